@@ -1,0 +1,143 @@
+"""The controller interface and the data layouts shared with the compiled path.
+
+A controller is any object with ``reset()`` and ``step(measurement, reference)
+-> valve voltage`` (:class:`Controller`).  The simulator accepts any such
+object; the built-in controllers derive from :class:`CompiledController`,
+whose ``step`` calls the same compiled kernel (:func:`arfic.control.kernel.
+controller_step`) that the fast simulation loop inlines: one source of truth.
+
+Layouts (all SI):
+
+* measurement, ``float64[N_MEAS]``: ``t`` [s], ``x_p`` [m], ``v`` [m/s],
+  ``P1`` [Pa], ``P2`` [Pa], ``F_L`` [N].  A missing value is NaN.
+* reference, ``float64[N_REF]``: desired velocity ẋ_d [m/s] and its first and
+  second derivatives ẍ_d [m/s²], x⃛_d [m/s³].
+* diagnostics, ``float64[N_DIAG]``: written by each step (see ``D_*``).
+* parameters: ``params[P_DT]`` control period [s], ``params[P_UMAX]`` valve
+  voltage limit [V], ``params[P_USAFE]`` safe output [V]; controller-specific
+  entries follow from ``P_FIRST``.
+* state: ``state[S_FAULT]`` latched fault flag (1.0 = faulted); controller
+  specific entries follow from ``S_FIRST``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+M_T, M_X, M_V, M_P1, M_P2, M_FL = range(6)
+N_MEAS = 6
+MEASUREMENT_NAMES = ("t", "x_p", "v", "P1", "P2", "F_L")
+
+R_V, R_A, R_J = range(3)
+N_REF = 3
+
+# Diagnostics written by every step.
+D_XS, D_XS_D1, D_XS_D2 = 0, 1, 2        # regulated command ẋ_s [m/s], ẍ_s, x⃛_s
+D_TH1, D_TH2, D_TH3 = 3, 4, 5           # parameter estimates θ̂1 [1/kg], θ̂2 [N/kg], θ̂3 [Pa]
+D_FAULT = 6                             # 1.0 once a fault has latched
+D_U_RAW = 7                             # output before saturation [V]
+D_FL_DOT = 8                            # estimated load-force rate Ḟ_L [N/s]
+D_MC, D_BC = 9, 10                      # impedance mass [kg] and damping [N·s/m] in use
+D_Z1 = 11                               # velocity tracking error z1 = v - ẋ_s [m/s]
+N_DIAG = 12
+DIAG_NAMES = ("xs_dot", "xs_ddot", "xs_dddot", "theta1", "theta2", "theta3", "fault",
+              "u_raw", "FL_dot", "m_c", "b_c", "z1")
+
+P_DT, P_UMAX, P_USAFE = 0, 1, 2
+P_FIRST = 3
+S_FAULT = 0
+S_FIRST = 1
+
+# Controller kinds understood by the compiled dispatch.
+K_OPEN_LOOP, K_PI, K_ARC, K_ARFIC = 0, 1, 2, 3
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the simulator needs from a controller."""
+
+    def reset(self) -> None:
+        """Return to the initial state."""
+
+    def step(self, measurement: np.ndarray, reference: np.ndarray) -> float:
+        """One control period: measurement and reference in, valve voltage [V] out."""
+
+
+def _as_f64(a: Any, n: int, what: str) -> np.ndarray:
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,):
+        return a
+    arr = np.asarray(a, dtype=np.float64).reshape(-1)
+    if arr.shape != (n,):
+        raise ValueError(f"{what} must have {n} entries, got shape {np.shape(a)}")
+    return arr
+
+
+class CompiledController:
+    """Base of the built-in controllers: state in arrays, step in compiled code.
+
+    Subclasses build ``params``, the initial ``state`` and (ARFIC) the packed
+    fuzzy system, and set ``kind``.  ``step`` then costs one compiled call.
+
+    Attributes
+    ----------
+    diag : ndarray
+        Diagnostics of the last step (``D_*`` indices of this module).
+    """
+
+    kind: int = K_OPEN_LOOP
+
+    def __init__(self, params: np.ndarray, state0: np.ndarray, fuzzy: np.ndarray | None = None) -> None:
+        self._params = np.ascontiguousarray(params, dtype=np.float64)
+        self._state0 = np.ascontiguousarray(state0, dtype=np.float64).copy()
+        self._fuzzy = np.zeros(1) if fuzzy is None else np.ascontiguousarray(fuzzy, dtype=np.float64)
+        self.state = self._state0.copy()
+        self.diag = np.zeros(N_DIAG)
+        from arfic.control.kernel import controller_step  # compiled on first use
+
+        self._kernel = controller_step
+
+    # The arrays handed to the compiled simulation loop.
+    @property
+    def params(self) -> np.ndarray:
+        return self._params
+
+    @property
+    def fuzzy(self) -> np.ndarray:
+        return self._fuzzy
+
+    @property
+    def initial_state(self) -> np.ndarray:
+        return self._state0.copy()
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+        return float(self._params[P_DT])
+
+    @property
+    def fault(self) -> bool:
+        """True once a non-finite input has latched the safe output (cleared by reset)."""
+        return bool(self.state[S_FAULT] != 0.0)
+
+    def reset(self) -> None:
+        self.state[:] = self._state0
+        self.diag[:] = 0.0
+
+    def step(self, measurement: Any, reference: Any) -> float:
+        """One control period; returns the valve voltage [V], already limited."""
+        m = _as_f64(measurement, N_MEAS, "measurement")
+        r = _as_f64(reference, N_REF, "reference")
+        return self._kernel(self.kind, self._params, self.state, self._fuzzy, m, r, self.diag)
+
+    def get_state(self) -> np.ndarray:
+        """A copy of the internal state (for :meth:`set_state`)."""
+        return self.state.copy()
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Restore a state saved by :meth:`get_state`."""
+        s = np.asarray(state, dtype=np.float64)
+        if s.shape != self.state.shape:
+            raise ValueError(f"state must have shape {self.state.shape}, got {s.shape}")
+        self.state[:] = s
