@@ -1,0 +1,137 @@
+"""Sensor models, sampled at the control rate.
+
+Two profiles:
+
+``ideal``
+    The true position, velocity, pressures and load force.
+``realistic``
+    What a rig's data acquisition gives (defaults in :class:`SensorParams`):
+
+    * position: Gaussian noise (σ = 0.5 µm) then quantisation to 1 µm (a
+      linear encoder or magnetostrictive transducer);
+    * velocity: *estimated from the measured position*, as on a rig without a
+      velocity sensor: backward difference ``(x_k − x_{k−1})/T`` filtered by a
+      second-order Butterworth low-pass (cut-off 150 Hz, bilinear transform,
+      ``scipy.signal.butter``), run as one biquad;
+    * chamber pressures P1, P2: Gaussian noise σ = 20 kPa (0.1 % of a 21 MPa
+      full scale);
+    * load force: computed from the load pressure sensor, ``A3·(P_L + noise)``
+      with the same pressure noise (for a load without a pressure, the force
+      noise is ``A3·σ_p``).
+
+Noise is drawn up front from ``numpy.random.default_rng(seed)`` (standard
+normals, one row per sample), so a run is deterministic under its seed and the
+compiled loop and the Python loop see the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from arfic.control.base import M_FL, M_P1, M_P2, M_T, M_V, M_X
+from arfic.errors import ConfigError
+
+N_NOISE = 4  # position, P1, P2, load pressure
+N_SENSOR_STATE = 5  # previous position, biquad state (2), initialised flag, spare
+
+PROFILES = ("ideal", "realistic")
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Sensor profile and its numbers (SI).
+
+    Attributes
+    ----------
+    profile : {"ideal", "realistic"}
+        "ideal" ignores every other field.
+    position_resolution : float
+        Quantisation step of the position, m (0 = none).
+    position_noise : float
+        Standard deviation of the position noise, m.
+    pressure_noise : float
+        Standard deviation of each pressure sensor's noise, Pa.
+    velocity_cutoff : float
+        Cut-off of the velocity estimator's Butterworth low-pass, Hz (must lie
+        below the Nyquist frequency of the control rate).
+    """
+
+    profile: str = "ideal"
+    position_resolution: float = 1.0e-6
+    position_noise: float = 0.5e-6
+    pressure_noise: float = 2.0e4
+    velocity_cutoff: float = 150.0
+
+    def __post_init__(self) -> None:
+        if self.profile not in PROFILES:
+            raise ConfigError("sensors.profile", self.profile, "", f"one of {list(PROFILES)}")
+        for name, unit in (("position_resolution", "m"), ("position_noise", "m"),
+                           ("pressure_noise", "Pa")):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"sensors.{name}", v, unit, "a finite number >= 0")
+        if not (math.isfinite(self.velocity_cutoff) and self.velocity_cutoff > 0):
+            raise ConfigError("sensors.velocity_cutoff", self.velocity_cutoff, "Hz", "a finite number > 0")
+
+    def pack(self, dt: float) -> np.ndarray:
+        """Packed numbers for :func:`sense`: ``[realistic, q, σx, σp, b0, b1, b2, a1, a2, T]``."""
+        nyquist = 0.5 / dt
+        if self.profile == "realistic" and not self.velocity_cutoff < nyquist:
+            raise ConfigError("sensors.velocity_cutoff", self.velocity_cutoff, "Hz",
+                              f"below the Nyquist frequency {nyquist:g} Hz of the control rate")
+        from scipy.signal import butter
+
+        b, a = butter(2, min(self.velocity_cutoff, 0.99 * nyquist), fs=1.0 / dt)
+        realistic = 1.0 if self.profile == "realistic" else 0.0
+        return np.array([realistic, self.position_resolution, self.position_noise,
+                         self.pressure_noise, b[0], b[1], b[2], a[1], a[2], dt])
+
+    def noise(self, n_samples: int, seed: int) -> np.ndarray:
+        """Standard-normal draws, shape (n_samples, N_NOISE), reproducible under ``seed``."""
+        if self.profile == "ideal":
+            return np.zeros((max(n_samples, 1), N_NOISE))
+        return np.random.default_rng(seed).standard_normal((n_samples, N_NOISE))
+
+    def to_dict(self) -> dict:
+        return {"profile": self.profile, "position_resolution": self.position_resolution,
+                "position_noise": self.position_noise, "pressure_noise": self.pressure_noise,
+                "velocity_cutoff": self.velocity_cutoff}
+
+
+@njit(cache=True)
+def sense(t: float, x: np.ndarray, F_L: float, A3: float, has_pressure: bool,
+          sp: np.ndarray, noise_row: np.ndarray, sstate: np.ndarray, meas: np.ndarray) -> None:
+    """Fill ``meas`` (layout of :mod:`arfic.control.base`) from the true state.
+
+    ``sstate`` (length N_SENSOR_STATE, zeros at start) carries the velocity
+    estimator between samples.
+    """
+    meas[M_T] = t
+    if sp[0] == 0.0:
+        meas[M_X], meas[M_V], meas[M_P1], meas[M_P2], meas[M_FL] = x[0], x[1], x[2], x[3], F_L
+        return
+    q, sx, sp_ = sp[1], sp[2], sp[3]
+    xm = x[0] + sx * noise_row[0]
+    if q > 0.0:
+        xm = q * np.round(xm / q)
+    if sstate[3] == 0.0:  # first sample: no difference yet, the actuator starts at rest
+        sstate[0] = xm
+        sstate[3] = 1.0
+    raw = (xm - sstate[0]) / sp[9]
+    sstate[0] = xm
+    # Biquad, transposed direct form II.
+    vf = sp[4] * raw + sstate[1]
+    sstate[1] = sp[5] * raw - sp[7] * vf + sstate[2]
+    sstate[2] = sp[6] * raw - sp[8] * vf
+    meas[M_X] = xm
+    meas[M_V] = vf
+    meas[M_P1] = x[2] + sp_ * noise_row[1]
+    meas[M_P2] = x[3] + sp_ * noise_row[2]
+    if has_pressure:
+        meas[M_FL] = A3 * (x[4] + sp_ * noise_row[3])
+    else:
+        meas[M_FL] = F_L + A3 * sp_ * noise_row[3]

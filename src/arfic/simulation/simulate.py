@@ -1,0 +1,216 @@
+"""Closed-loop simulation at a fixed control rate.
+
+Each control period T: the sensors sample the true state, the controller
+computes a valve voltage from the measurement and the reference, and the plant
+advances by ``substeps`` classical RK4 steps of T/substeps with that voltage
+held (zero-order hold, as on a 1 kHz rig).
+
+Built-in controllers (:class:`~arfic.control.base.CompiledController`) run
+in one compiled loop (:func:`_run_compiled`); any other object with
+``reset()`` and ``step(measurement, reference)`` runs in a Python loop that
+calls the very same compiled sampling, recording and integration functions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from arfic.control.base import (
+    D_XS, D_XS_D1, D_XS_D2, DIAG_NAMES, N_DIAG, N_MEAS, N_REF, CompiledController, Controller,
+)
+from arfic.control.kernel import controller_step
+from arfic.errors import ConfigError
+from arfic.plant.dynamics import (
+    N_STATE, STATE_NAMES, Actuator, load_command, load_force, rk4_advance,
+)
+from arfic.plant.loads import LOAD_CYLINDER
+from arfic.plant.params import I_A3, I_XMAX, I_XMIN
+from arfic.plant.sensors import N_SENSOR_STATE, SensorParams, sense
+from arfic.simulation.references import Reference, Sine, reference_eval
+from arfic.simulation.result import SimulationResult
+
+#: Recorded columns, one row per control period (sampled at its start).
+COLUMNS: tuple[str, ...] = (
+    ("t",) + STATE_NAMES + ("F_L", "u", "u_L")
+    + tuple("meas_" + n for n in ("x_p", "v", "P1", "P2", "F_L"))
+    + ("xd_dot", "xd_ddot", "xd_dddot") + DIAG_NAMES
+)
+_C_STATE, _C_FL, _C_U, _C_UL, _C_MEAS, _C_REF, _C_DIAG = 1, 6, 7, 8, 9, 14, 17
+N_COLUMNS = len(COLUMNS)
+
+EVENTS = {0: "completed", 1: "stroke_end", 2: "diverged"}
+
+
+@njit(cache=True)
+def _sample(t, x, p, load, ref, sp, noise_row, sstate, meas, r):
+    """Sensors and reference at the start of a period; returns the true F_L [N]."""
+    FL = load_force(t, x, p, load)
+    sense(t, x, FL, p[I_A3], int(load[0]) == LOAD_CYLINDER, sp, noise_row, sstate, meas)
+    reference_eval(ref, t, r)
+    return FL
+
+
+@njit(cache=True)
+def _record(row, t, x, FL, u, uL, meas, r, diag):
+    row[0] = t
+    for i in range(N_STATE):
+        row[_C_STATE + i] = x[i]
+    row[_C_FL], row[_C_U], row[_C_UL] = FL, u, uL
+    for i in range(5):
+        row[_C_MEAS + i] = meas[1 + i]
+    for i in range(N_REF):
+        row[_C_REF + i] = r[i]
+    for i in range(N_DIAG):
+        row[_C_DIAG + i] = diag[i]
+
+
+@njit(cache=True)
+def _run_compiled(x, p, load, dist, ref, sp, noise, kind, cparams, cstate, fuzzy,
+                  n_steps, n_sub, dt, rec):
+    """The fast path: the whole closed loop in compiled code.  Returns (rows, event)."""
+    work = np.zeros((5, N_STATE))
+    meas = np.zeros(N_MEAS)
+    r = np.zeros(N_REF)
+    diag = np.zeros(N_DIAG)
+    sstate = np.zeros(N_SENSOR_STATE)
+    for k in range(n_steps):
+        t = k * dt
+        FL = _sample(t, x, p, load, ref, sp, noise[k], sstate, meas, r)
+        u = controller_step(kind, cparams, cstate, fuzzy, meas, r, diag)
+        _record(rec[k], t, x, FL, u, load_command(t, load), meas, r, diag)
+        ev = rk4_advance(t, x, u, dt / n_sub, n_sub, p, load, dist, work)
+        if ev != 0:
+            return k + 1, ev
+    return n_steps, 0
+
+
+def _check_run(duration: float, dt: float, substeps: int) -> int:
+    if not (math.isfinite(dt) and dt > 0):
+        raise ConfigError("dt", dt, "s", "a finite control period > 0")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ConfigError("duration", duration, "s", "a finite number > 0")
+    if not (isinstance(substeps, (int, np.integer)) and 1 <= substeps <= 1000):
+        raise ConfigError("substeps", substeps, "", "an integer in [1, 1000]")
+    n = int(round(duration / dt))
+    if n < 1:
+        raise ConfigError("duration", duration, "s", f"at least one control period ({dt} s)")
+    return n
+
+
+def simulate(
+    controller: Controller,
+    reference: Reference | None = None,
+    *,
+    actuator: Actuator | None = None,
+    duration: float = 20.0,
+    dt: float = 1e-3,
+    substeps: int = 1,
+    sensors: SensorParams | None = None,
+    seed: int = 0,
+    compiled: bool | None = None,
+    metadata: dict | None = None,
+) -> SimulationResult:
+    """Simulate the closed loop.
+
+    Parameters
+    ----------
+    controller : Controller
+        Any object with ``reset()`` and ``step(measurement, reference) -> u [V]``
+        (layouts in :mod:`arfic.control.base`).  It is reset before the run.
+    reference : Reference, optional
+        Desired velocity ẋ_d(t); the paper's sine (Fig 5) if omitted.
+    actuator : Actuator, optional
+        The true plant, its load and disturbance; paper defaults if omitted.
+    duration : float
+        Simulated time, s (``round(duration/dt)`` control periods).
+    dt : float
+        Control period, s (1e-3 for the paper's 1 kHz).
+    substeps : int
+        RK4 steps per control period.
+    sensors : SensorParams, optional
+        Sensor profile; ideal if omitted.
+    seed : int
+        Seed of the sensor noise.
+    compiled : bool, optional
+        Force (True) or forbid (False) the compiled loop; by default built-in
+        controllers use it and other controllers the Python loop.
+    metadata : dict, optional
+        Stored in the result (e.g. the resolved scenario).
+
+    Returns
+    -------
+    SimulationResult
+        Named signals, one sample per control period; ``event`` says whether
+        the run completed or ended early at a stroke end or by divergence.
+    """
+    n = _check_run(duration, dt, substeps)
+    reference = Sine() if reference is None else reference
+    actuator = Actuator() if actuator is None else actuator
+    sensors = SensorParams() if sensors is None else sensors
+    if not isinstance(controller, Controller):
+        raise TypeError("controller must have reset() and step(measurement, reference) methods")
+    c_dt = getattr(controller, "dt", dt)
+    if not math.isclose(c_dt, dt, rel_tol=1e-12):
+        raise ConfigError("controller.dt", c_dt, "s", f"equal to the simulation's control period {dt} s")
+
+    p, load, dist = actuator.packed
+    ref = reference.pack()
+    sp = sensors.pack(dt)
+    noise = sensors.noise(n, seed)
+    if noise.shape[0] < n:
+        noise = np.broadcast_to(noise[:1], (n, noise.shape[1]))
+    x = actuator.initial_state()
+    rec = np.full((n, N_COLUMNS), np.nan)
+    controller.reset()
+    use_compiled = isinstance(controller, CompiledController) if compiled is None else compiled
+    if use_compiled:
+        if not isinstance(controller, CompiledController):
+            raise TypeError("compiled=True needs a built-in (CompiledController) controller")
+        state = controller.state
+        rows, ev = _run_compiled(x, p, load, dist, ref, sp, np.ascontiguousarray(noise),
+                                 controller.kind, controller.params, state, controller.fuzzy,
+                                 n, int(substeps), dt, rec)
+        controller.diag[:] = rec[rows - 1, _C_DIAG:_C_DIAG + N_DIAG]
+    else:
+        rows, ev = _run_python(controller, x, p, load, dist, ref, sp, noise, n, int(substeps), dt, rec)
+    rec = rec[:rows]
+    event = EVENTS[int(ev)]
+    t_end = rows * dt
+    message = ""
+    if event == "stroke_end":
+        side = "rod-end" if x[0] >= p[I_XMAX] else "cap-end"
+        message = (f"the piston reached the {side} stop (x_p = {x[0]:.4g} m, allowed "
+                   f"({p[I_XMIN]:.4g}, {p[I_XMAX]:.4g}) m) during the period ending at t = {t_end:.6g} s")
+    elif event == "diverged":
+        message = f"the plant state became non-finite during the period ending at t = {t_end:.6g} s"
+    signals = {name: rec[:, i].copy() for i, name in enumerate(COLUMNS)}
+    return SimulationResult(signals=signals, dt=dt, event=event, event_time=t_end if ev else None,
+                            message=message, seed=seed, metadata=dict(metadata or {}))
+
+
+def _run_python(controller, x, p, load, dist, ref, sp, noise, n, n_sub, dt, rec):
+    """The same loop as :func:`_run_compiled`, calling a Python controller."""
+    work = np.zeros((5, N_STATE))
+    meas = np.zeros(N_MEAS)
+    r = np.zeros(N_REF)
+    sstate = np.zeros(N_SENSOR_STATE)
+    diag_own = getattr(controller, "diag", None)
+    for k in range(n):
+        t = k * dt
+        FL = _sample(t, x, p, load, ref, sp, noise[k], sstate, meas, r)
+        u = float(controller.step(meas.copy(), r.copy()))
+        if not math.isfinite(u):
+            raise ValueError(f"controller {type(controller).__name__} returned u = {u} at t = {t:.6g} s")
+        if isinstance(diag_own, np.ndarray) and diag_own.shape == (N_DIAG,):
+            diag = diag_own
+        else:
+            diag = np.full(N_DIAG, np.nan)
+            diag[D_XS], diag[D_XS_D1], diag[D_XS_D2] = r[0], r[1], r[2]
+        _record(rec[k], t, x, FL, u, load_command(t, load), meas, r, diag)
+        ev = rk4_advance(t, x, u, dt / n_sub, n_sub, p, load, dist, work)
+        if ev != 0:
+            return k + 1, ev
+    return n, 0
