@@ -11,9 +11,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from arfic.control.arc import _arc_step
+from arfic.control.arfic import _arfic_step
 from arfic.control.base import (
-    D_FAULT, D_U_RAW, K_OPEN_LOOP, M_T, N_DIAG, P_FIRST, P_UMAX, P_USAFE, S_FAULT,
+    D_FAULT, D_U_RAW, K_ARC, K_ARFIC, K_OPEN_LOOP, K_PI, M_T, N_DIAG, P_FIRST, P_UMAX, P_USAFE,
+    S_FAULT,
 )
+from arfic.control.pi import _pi_step
 from arfic.schedule import schedule_eval
 
 
@@ -44,6 +48,12 @@ def controller_step(kind, params, state, fuzzy, meas, ref, diag):
         return params[P_USAFE]
     if kind == K_OPEN_LOOP:
         u = _open_loop_step(params, state, meas, ref, diag)
+    elif kind == K_PI:
+        u = _pi_step(params, state, meas, ref, diag)
+    elif kind == K_ARC:
+        u = _arc_step(params, state, meas, ref, diag)
+    elif kind == K_ARFIC:
+        u = _arfic_step(params, state, fuzzy, meas, ref, diag)
     else:
         u = np.nan
     diag[D_U_RAW] = u
