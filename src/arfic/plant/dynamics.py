@@ -3,7 +3,9 @@
 State ``x = [x_p, ẋ_p, P1, P2, P_L]`` (m, m/s, Pa, Pa, Pa); input ``u`` is the
 drive-valve voltage, V.  :func:`rhs_into` is the single implementation used by
 the fixed-step integrator, by the fast simulation loop and (through
-:func:`rhs`) by scipy's ``solve_ivp`` or python-control.
+:func:`rhs`) by scipy's ``solve_ivp`` or python-control.  Time enters only
+through the exogenous inputs (load command or force, disturbance), which the
+simulator samples once per control period and holds.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from arfic.plant.loads import (
 )
 from arfic.plant.params import (
     I_A1, I_A2, I_A3, I_B, I_BETA, I_CT, I_ETA, I_FFC0, I_G, I_KQX, I_KQXL, I_M,
-    I_PS, I_PT, I_V01, I_V02, I_VL0, I_XMAX, I_XMIN, PlantParams,
+    I_DPTR, I_PS, I_PT, I_V01, I_V02, I_VL0, I_XMAX, I_XMIN, PlantParams,
 )
 from arfic.schedule import Schedule, schedule_eval
 
@@ -30,8 +32,17 @@ X_P, X_V, X_P1, X_P2, X_PL = range(5)
 
 
 @njit(cache=True, inline="always")
-def ssqrt(d: float) -> float:
-    """Signed square root: sign(d)·√|d|, so orifice flow reverses with Δp."""
+def ssqrt(d: float, d_tr: float) -> float:
+    """Orifice law: signed square root sign(d)·√|d| [√Pa], so flow reverses with Δp.
+
+    With ``d_tr > 0`` the root is regularised as ``d / (d² + d_tr²)^¼``: equal
+    to the signed root to a relative 1e-3 for |d| > 22·d_tr, linear (laminar)
+    near d = 0, and smooth everywhere, so that fixed-step RK4 keeps its fourth
+    order when a pressure difference crosses zero (a pure root has an infinite
+    slope there).  ``d_tr = 0`` gives the pure signed root.
+    """
+    if d_tr > 0.0:
+        return d / math.sqrt(math.sqrt(d * d + d_tr * d_tr))
     return math.sqrt(d) if d >= 0.0 else -math.sqrt(-d)
 
 
@@ -44,13 +55,29 @@ def valve_flows(u: float, P1: float, P2: float, p: np.ndarray) -> tuple[float, f
     chamber pressure crosses the supply or tank pressure.
     """
     kq = p[I_KQX] * u
+    tr = p[I_DPTR]
     if u >= 0.0:
-        return kq * ssqrt(p[I_PS] - P1), kq * ssqrt(P2 - p[I_PT])
-    return kq * ssqrt(P1 - p[I_PT]), kq * ssqrt(p[I_PS] - P2)
+        return kq * ssqrt(p[I_PS] - P1, tr), kq * ssqrt(P2 - p[I_PT], tr)
+    return kq * ssqrt(P1 - p[I_PT], tr), kq * ssqrt(p[I_PS] - P2, tr)
+
+
+N_EXO = 2  # exogenous inputs: load input (u_L [V] or prescribed F_L [N]), disturbance f [N]
 
 
 @njit(cache=True, inline="always")
-def load_force(t: float, x: np.ndarray, p: np.ndarray, load: np.ndarray) -> float:
+def exogenous(t: float, load: np.ndarray, dist: np.ndarray, exo: np.ndarray) -> None:
+    """Sample the exogenous inputs at ``t``: ``exo = [u_L or F_L(t), f(t)]``.
+
+    The simulator samples them at the start of each control period and holds
+    them, like the valve voltage (a rig's DAQ writes u_L at the control rate).
+    """
+    kind = int(load[0])
+    exo[0] = schedule_eval(load[1:], t) if kind != LOAD_SPRING_DAMPER else 0.0
+    exo[1] = schedule_eval(dist, t)
+
+
+@njit(cache=True, inline="always")
+def load_force(x: np.ndarray, exo: np.ndarray, p: np.ndarray, load: np.ndarray) -> float:
     """Load force F_L on the mass, N (positive opposes +x motion, Eq 1)."""
     kind = int(load[0])
     if kind == LOAD_CYLINDER:
@@ -60,33 +87,24 @@ def load_force(t: float, x: np.ndarray, p: np.ndarray, load: np.ndarray) -> floa
         if pen <= 0.0:
             return 0.0
         return max(0.0, load[1] * pen + load[2] * x[X_V])
-    return schedule_eval(load[1:], t)
-
-
-@njit(cache=True, inline="always")
-def load_command(t: float, load: np.ndarray) -> float:
-    """Load-valve command u_L(t), V (NaN for loads without a valve)."""
-    if int(load[0]) == LOAD_CYLINDER:
-        return schedule_eval(load[1:], t)
-    return np.nan
+    return exo[0]
 
 
 @njit(cache=True)
-def rhs_into(t: float, x: np.ndarray, u: float, p: np.ndarray, load: np.ndarray,
-             dist: np.ndarray, dx: np.ndarray) -> None:
-    """Write ẋ into ``dx`` for state ``x`` at time ``t`` [s] with valve voltage ``u`` [V].
+def rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.ndarray,
+             dx: np.ndarray) -> None:
+    """Write ẋ into ``dx`` for state ``x`` with valve voltage ``u`` [V].
 
-    ``p`` is ``PlantParams.pack()``, ``load`` a packed load model, ``dist`` the
-    packed schedule of the lumped disturbance force f(t) [N] of Eq 1.
+    ``exo`` are the exogenous inputs (see :func:`exogenous`), ``p`` is
+    ``PlantParams.pack()`` and ``load`` a packed load model.
     """
     xp, v, P1, P2, PL = x[0], x[1], x[2], x[3], x[4]
     A1, A2 = p[I_A1], p[I_A2]
-    FL = load_force(t, x, p, load)
-    f = schedule_eval(dist, t)
+    FL = load_force(x, exo, p, load)
     Ffc = p[I_FFC0] * math.tanh(p[I_ETA] * v)
     # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
     dx[0] = v
-    dx[1] = (A1 * P1 - A2 * P2 - p[I_B] * v - FL + p[I_G] - Ffc + f) / p[I_M]
+    dx[1] = (A1 * P1 - A2 * P2 - p[I_B] * v - FL + p[I_G] - Ffc + exo[1]) / p[I_M]
     # Eqs 2–3: chamber pressures
     Q1, Q2 = valve_flows(u, P1, P2, p)
     leak = p[I_CT] * (P1 - P2)
@@ -95,17 +113,16 @@ def rhs_into(t: float, x: np.ndarray, u: float, p: np.ndarray, load: np.ndarray,
     # Load chamber (NOTES.md, "The load cylinder"); other loads hold P_L.
     if int(load[0]) == LOAD_CYLINDER:
         A3 = p[I_A3]
-        uL = schedule_eval(load[1:], t)
-        qL = p[I_KQXL] * abs(uL) * ssqrt(PL - p[I_PT])
+        qL = p[I_KQXL] * abs(exo[0]) * ssqrt(PL - p[I_PT], p[I_DPTR])
         dx[4] = p[I_BETA] / (p[I_VL0] - A3 * xp) * (A3 * v - qL)
     else:
         dx[4] = 0.0
 
 
 @njit(cache=True)
-def rk4_advance(t: float, x: np.ndarray, u: float, h: float, n: int, p: np.ndarray,
-                load: np.ndarray, dist: np.ndarray, work: np.ndarray) -> int:
-    """Advance ``x`` in place by ``n`` classical RK4 steps of ``h`` [s], ``u`` held.
+def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray, h: float, n: int, p: np.ndarray,
+                load: np.ndarray, work: np.ndarray) -> int:
+    """Advance ``x`` in place by ``n`` classical RK4 steps of ``h`` [s], ``u`` and ``exo`` held.
 
     ``work`` is scratch of shape (5, N_STATE).  Returns 0 on success, 1 if the
     piston reached an end of the stroke, 2 if the state became non-finite; on
@@ -113,18 +130,17 @@ def rk4_advance(t: float, x: np.ndarray, u: float, h: float, n: int, p: np.ndarr
     """
     k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
     ns = x.shape[0]
-    for s in range(n):
-        ts = t + s * h
-        rhs_into(ts, x, u, p, load, dist, k1)
+    for _ in range(n):
+        rhs_into(x, u, exo, p, load, k1)
         for i in range(ns):
             xs[i] = x[i] + 0.5 * h * k1[i]
-        rhs_into(ts + 0.5 * h, xs, u, p, load, dist, k2)
+        rhs_into(xs, u, exo, p, load, k2)
         for i in range(ns):
             xs[i] = x[i] + 0.5 * h * k2[i]
-        rhs_into(ts + 0.5 * h, xs, u, p, load, dist, k3)
+        rhs_into(xs, u, exo, p, load, k3)
         for i in range(ns):
             xs[i] = x[i] + h * k3[i]
-        rhs_into(ts + h, xs, u, p, load, dist, k4)
+        rhs_into(xs, u, exo, p, load, k4)
         for i in range(ns):
             x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         for i in range(ns):
@@ -183,6 +199,8 @@ def rhs(t: float, x: np.ndarray, u: float | np.ndarray, params: Actuator | None 
     """
     act = Actuator() if params is None else params
     p, load, dist = act.packed
+    exo = np.empty(N_EXO)
+    exogenous(float(t), load, dist, exo)
     dx = np.empty(N_STATE)
-    rhs_into(float(t), np.asarray(x, dtype=np.float64), float(np.asarray(u).reshape(-1)[0]), p, load, dist, dx)
+    rhs_into(np.asarray(x, dtype=np.float64), float(np.asarray(u).reshape(-1)[0]), exo, p, load, dx)
     return dx

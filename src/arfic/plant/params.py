@@ -19,8 +19,8 @@ from arfic.errors import ConfigError
 # Index of each quantity in the packed parameter array (plant.pack()).
 I_A1, I_A2, I_M, I_B, I_FFC0, I_ETA, I_G, I_A3 = range(8)
 I_PS, I_PT, I_CT, I_KQX, I_BETA, I_V01, I_V02 = range(8, 15)
-I_XMIN, I_XMAX, I_VL0, I_KQXL = range(15, 19)
-N_PLANT = 19
+I_XMIN, I_XMAX, I_VL0, I_KQXL, I_DPTR = range(15, 20)
+N_PLANT = 20
 
 #: Units of every field, used in error messages and in the resolved scenario.
 UNITS: dict[str, str] = {
@@ -28,7 +28,7 @@ UNITS: dict[str, str] = {
     "G": "N", "A3": "m^2", "P_s": "Pa", "P_t": "Pa", "C_t": "m^5/(N*s)",
     "k_qx": "m^3/(s*V*sqrt(Pa))", "beta_e": "Pa", "stroke": "m", "x_start": "m",
     "V_dead1": "m^3", "V_dead2": "m^3", "V_L0": "m^3", "k_qxL": "m^3/(s*V*sqrt(Pa))",
-    "P1_init": "Pa", "P2_init": "Pa", "P_L_init": "Pa",
+    "dp_transition": "Pa", "P1_init": "Pa", "P2_init": "Pa", "P_L_init": "Pa",
 }
 
 
@@ -89,6 +89,11 @@ class PlantParams:
         Load-chamber volume at ``x_p = 0``, m³.
     k_qxL : float
         Load valve flow gain, m³/(s·V·√Pa).
+    dp_transition : float
+        Pressure difference below which the orifice flows of both valves turn
+        laminar, Pa: the law is ``Δp/(Δp² + dp_transition²)^¼`` instead of
+        ``sign(Δp)√|Δp|`` (0 gives the pure root; see ``dynamics.ssqrt``).
+        The default 0.05 MPa changes no flow by more than 0.1 % above 1.1 MPa.
     P1_init, P2_init : float or None
         Initial chamber pressures, Pa.  ``None`` (default) puts the piston in
         static equilibrium with ``P2_init = P_s/2`` and P1 from the force balance.
@@ -115,6 +120,7 @@ class PlantParams:
     V_dead2: float = 1.0e-4
     V_L0: float = 3.56e-3
     k_qxL: float = 3.5635e-8
+    dp_transition: float = 5.0e4
     P1_init: float | None = None
     P2_init: float | None = None
     P_L_init: float | None = None
@@ -123,7 +129,7 @@ class PlantParams:
         for name in ("A1", "A2", "m", "A3", "k_qx", "beta_e", "stroke", "V_dead1",
                      "V_dead2", "V_L0", "P_s"):
             _positive(name, float(getattr(self, name)))
-        for name in ("b", "F_fc0", "eta", "C_t", "P_t", "k_qxL"):
+        for name in ("b", "F_fc0", "eta", "C_t", "P_t", "k_qxL", "dp_transition"):
             _nonnegative(name, float(getattr(self, name)))
         if not math.isfinite(self.G):
             raise ConfigError("G", self.G, "N", "a finite number")
@@ -187,6 +193,7 @@ class PlantParams:
         p[I_PS], p[I_PT], p[I_CT], p[I_KQX] = self.P_s, self.P_t, self.C_t, self.k_qx
         p[I_BETA], p[I_V01], p[I_V02] = self.beta_e, self.V01, self.V02
         p[I_XMIN], p[I_XMAX], p[I_VL0], p[I_KQXL] = self.x_min, self.x_max, self.V_L0, self.k_qxL
+        p[I_DPTR] = self.dp_transition
         return p
 
     def replace(self, **changes: Any) -> "PlantParams":

@@ -24,7 +24,7 @@ from arfic.control.base import (
 from arfic.control.kernel import controller_step
 from arfic.errors import ConfigError
 from arfic.plant.dynamics import (
-    N_STATE, STATE_NAMES, Actuator, load_command, load_force, rk4_advance,
+    N_EXO, N_STATE, STATE_NAMES, Actuator, exogenous, load_force, rk4_advance,
 )
 from arfic.plant.loads import LOAD_CYLINDER
 from arfic.plant.params import I_A3, I_XMAX, I_XMIN
@@ -45,12 +45,19 @@ EVENTS = {0: "completed", 1: "stroke_end", 2: "diverged"}
 
 
 @njit(cache=True)
-def _sample(t, x, p, load, ref, sp, noise_row, sstate, meas, r):
-    """Sensors and reference at the start of a period; returns the true F_L [N]."""
-    FL = load_force(t, x, p, load)
+def _sample(t, x, p, load, dist, ref, sp, noise_row, sstate, exo, meas, r):
+    """Exogenous inputs, sensors and reference at the start of a period; returns the true F_L [N]."""
+    exogenous(t, load, dist, exo)
+    FL = load_force(x, exo, p, load)
     sense(t, x, FL, p[I_A3], int(load[0]) == LOAD_CYLINDER, sp, noise_row, sstate, meas)
     reference_eval(ref, t, r)
     return FL
+
+
+@njit(cache=True, inline="always")
+def load_command(exo, load):
+    """The recorded u_L [V]: NaN for loads without a valve."""
+    return exo[0] if int(load[0]) == LOAD_CYLINDER else np.nan
 
 
 @njit(cache=True)
@@ -76,12 +83,13 @@ def _run_compiled(x, p, load, dist, ref, sp, noise, kind, cparams, cstate, fuzzy
     r = np.zeros(N_REF)
     diag = np.zeros(N_DIAG)
     sstate = np.zeros(N_SENSOR_STATE)
+    exo = np.zeros(N_EXO)
     for k in range(n_steps):
         t = k * dt
-        FL = _sample(t, x, p, load, ref, sp, noise[k], sstate, meas, r)
+        FL = _sample(t, x, p, load, dist, ref, sp, noise[k], sstate, exo, meas, r)
         u = controller_step(kind, cparams, cstate, fuzzy, meas, r, diag)
-        _record(rec[k], t, x, FL, u, load_command(t, load), meas, r, diag)
-        ev = rk4_advance(t, x, u, dt / n_sub, n_sub, p, load, dist, work)
+        _record(rec[k], t, x, FL, u, load_command(exo, load), meas, r, diag)
+        ev = rk4_advance(x, u, exo, dt / n_sub, n_sub, p, load, work)
         if ev != 0:
             return k + 1, ev
     return n_steps, 0
@@ -107,7 +115,7 @@ def simulate(
     actuator: Actuator | None = None,
     duration: float = 20.0,
     dt: float = 1e-3,
-    substeps: int = 1,
+    substeps: int = 2,
     sensors: SensorParams | None = None,
     seed: int = 0,
     compiled: bool | None = None,
@@ -129,7 +137,8 @@ def simulate(
     dt : float
         Control period, s (1e-3 for the paper's 1 kHz).
     substeps : int
-        RK4 steps per control period.
+        RK4 steps per control period.  Two keep the velocity within 1e-6 m/s of
+        Radau (rtol 1e-10) even for a 2.5 V valve step at 1 kHz (one step: 1.6e-5 m/s).
     sensors : SensorParams, optional
         Sensor profile; ideal if omitted.
     seed : int
@@ -197,10 +206,11 @@ def _run_python(controller, x, p, load, dist, ref, sp, noise, n, n_sub, dt, rec)
     meas = np.zeros(N_MEAS)
     r = np.zeros(N_REF)
     sstate = np.zeros(N_SENSOR_STATE)
+    exo = np.zeros(N_EXO)
     diag_own = getattr(controller, "diag", None)
     for k in range(n):
         t = k * dt
-        FL = _sample(t, x, p, load, ref, sp, noise[k], sstate, meas, r)
+        FL = _sample(t, x, p, load, dist, ref, sp, noise[k], sstate, exo, meas, r)
         u = float(controller.step(meas.copy(), r.copy()))
         if not math.isfinite(u):
             raise ValueError(f"controller {type(controller).__name__} returned u = {u} at t = {t:.6g} s")
@@ -209,8 +219,8 @@ def _run_python(controller, x, p, load, dist, ref, sp, noise, n, n_sub, dt, rec)
         else:
             diag = np.full(N_DIAG, np.nan)
             diag[D_XS], diag[D_XS_D1], diag[D_XS_D2] = r[0], r[1], r[2]
-        _record(rec[k], t, x, FL, u, load_command(t, load), meas, r, diag)
-        ev = rk4_advance(t, x, u, dt / n_sub, n_sub, p, load, dist, work)
+        _record(rec[k], t, x, FL, u, load_command(exo, load), meas, r, diag)
+        ev = rk4_advance(x, u, exo, dt / n_sub, n_sub, p, load, work)
         if ev != 0:
             return k + 1, ev
     return n, 0
