@@ -15,6 +15,7 @@ from arfic.fuzzy import kernel as K
 from arfic.fuzzy.membership import MembershipFunction
 
 IMPLICATIONS = {"min": K.IMPL_MIN, "prod": K.IMPL_PROD}
+_PARALLEL_MIN = 4096  # batches at least this long are evaluated on several threads
 
 
 @dataclass(frozen=True)
@@ -256,6 +257,15 @@ class MamdaniSystem:
         if len(inputs) != self.n_inputs:
             raise ValueError(f"{self.name} takes {self.n_inputs} inputs "
                              f"({', '.join(v.name for v in self.inputs)}), got {len(inputs)}")
+        if all(isinstance(x, (float, int, np.floating, np.integer)) for x in inputs):
+            x1 = np.array(inputs, dtype=np.float64)
+            if not np.isfinite(x1).all():
+                bad = [v.name for v, a in zip(self.inputs, x1) if not np.isfinite(a)]
+                raise ValueError(f"non-finite value in input(s) {', '.join(bad)}")
+            y = np.empty(self.n_outputs)
+            flag = K.eval_packed(self._packed, x1, y)
+            scalar = tuple(float(v) for v in y)
+            return (scalar, int(flag)) if return_flags else scalar
         arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in inputs))
         shape = arrays[0].shape
         x = np.ascontiguousarray(np.stack([a.reshape(-1) for a in arrays], axis=1))
@@ -264,7 +274,8 @@ class MamdaniSystem:
             raise ValueError(f"non-finite value in input(s) {', '.join(bad)}")
         out = np.empty((x.shape[0], self.n_outputs))
         flags = np.empty(x.shape[0], dtype=np.int64)
-        K.eval_packed_batch(self._packed, x, out, flags)
+        batch = K.eval_packed_batch_parallel if x.shape[0] >= _PARALLEL_MIN else K.eval_packed_batch
+        batch(self._packed, x, out, flags)
         result = _broadcast_outputs(out, shape)
         if not return_flags:
             return result

@@ -43,7 +43,7 @@ Semantics
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 MAGIC = 7.4656e6
 VERSION = 1.0
@@ -62,7 +62,7 @@ def work_size(n_in_terms: int, n_out_terms: int, max_out_terms: int) -> int:
     return n_in_terms + n_out_terms + 5 * max_out_terms + (4 * max_out_terms + 2) + 2 * max_out_terms
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _trapezoid(x, a, b, c, d):
     if x < a or x > d:
         return 0.0
@@ -73,7 +73,7 @@ def _trapezoid(x, a, b, c, d):
     return (d - x) / (d - c)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _insert_sorted(bp, n, v):
     """Insert ``v`` into the sorted ``bp[:n]`` unless present; return the new length."""
     i = n
@@ -89,7 +89,7 @@ def _insert_sorted(bp, n, v):
     return n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _centroid(packed, off, work, s0, impl, max_t):
     """Centroid of one output's aggregate; returns (value, fired)."""
     lo = packed[off + V_LO]
@@ -161,6 +161,13 @@ def _centroid(packed, off, work, s0, impl, max_t):
             nl += 1
         if nl == 0:
             continue
+        dx = x1 - x0
+        if nl == 1:
+            ya = work[uu]
+            yb = work[ww]
+            area += 0.5 * dx * (ya + yb)
+            moment += dx * (ya * (2.0 * x0 + x1) + yb * (x0 + 2.0 * x1)) / 6.0
+            continue
         # upper envelope of the lines y_j(s) = u_j + (w_j - u_j) s on s in [0, 1]
         cur = 0
         for j in range(1, nl):
@@ -168,7 +175,6 @@ def _centroid(packed, off, work, s0, impl, max_t):
             uc = work[uu + cur]
             if uj > uc or (uj == uc and work[ww + j] - uj > work[ww + cur] - uc):
                 cur = j
-        dx = x1 - x0
         s_a = 0.0
         while True:
             uc = work[uu + cur]
@@ -209,7 +215,7 @@ def _centroid(packed, off, work, s0, impl, max_t):
     return y, True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def eval_packed_work(packed, x_in, out, work):
     """Evaluate the packed system at ``x_in`` using the caller's scratch ``work``.
 
@@ -255,6 +261,8 @@ def eval_packed_work(packed, x_in, out, work):
                 m = work[int(packed[int(packed[H_VARS + i]) + V_WORK]) + t]
                 if m < fire:
                     fire = m
+                    if fire <= 0.0:
+                        break
         fire *= packed[row]
         if fire <= 0.0:
             continue
@@ -275,7 +283,7 @@ def eval_packed_work(packed, x_in, out, work):
     return flags
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def eval_packed(packed, x_in, out):
     """Evaluate the packed Mamdani system: ``x_in`` float64[n_in] -> ``out`` float64[n_out].
 
@@ -288,9 +296,21 @@ def eval_packed(packed, x_in, out):
     return eval_packed_work(packed, x_in, out, work)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def eval_packed_batch(packed, x, out, flags):
     """Row-wise :func:`eval_packed`: ``x`` (N, n_in) -> ``out`` (N, n_out), ``flags`` (N,)."""
     work = np.empty(int(packed[H_WORK]))
     for n in range(x.shape[0]):
         flags[n] = eval_packed_work(packed, x[n], out[n], work)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def eval_packed_batch_parallel(packed, x, out, flags):
+    """:func:`eval_packed_batch` split over threads in chunks (one scratch array per chunk)."""
+    n = x.shape[0]
+    chunk = 1024
+    n_chunks = (n + chunk - 1) // chunk
+    for c in prange(n_chunks):
+        work = np.empty(int(packed[H_WORK]))
+        for r in range(c * chunk, min(n, (c + 1) * chunk)):
+            flags[r] = eval_packed_work(packed, x[r], out[r], work)
