@@ -226,7 +226,6 @@ class MamdaniSystem:
         for i, v in hdr.items():
             blob[i] = float(v)
         out = np.asarray(blob, dtype=np.float64)
-        out.flags.writeable = False
         return out
 
     def evaluate(self, *inputs: ArrayLike, return_flags: bool = False):
