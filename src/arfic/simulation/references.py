@@ -55,27 +55,35 @@ class Sine:
 
 @dataclass(frozen=True)
 class Table:
-    """A tabulated velocity, m/s: ``interpolation`` "linear" (default) or "previous"."""
+    """A tabulated velocity, m/s: ``interpolation`` "linear" (default) or "previous".
+
+    ``label`` and ``spec`` record which constructor made it (constant, steps,
+    trapezoid) so that :meth:`to_dict` writes the scenario form back.
+    """
 
     schedule: Schedule
     label: str = "table"
+    spec: tuple[tuple[str, object], ...] = ()
 
     def pack(self) -> np.ndarray:
         return np.concatenate(([float(REF_TABLE)], self.schedule.pack()))
 
     def to_dict(self) -> dict:
-        return {"kind": self.label, **self.schedule.to_dict()}
+        if self.label == "table":
+            return {"kind": "table", **self.schedule.to_dict()}
+        return {"kind": self.label, **dict(self.spec)}
 
 
 def Constant(value: float = 0.02) -> Table:
     """A constant velocity, m/s."""
     _finite("reference.value", value, "m/s")
-    return Table(Schedule.constant(value, name="reference"), label="constant")
+    return Table(Schedule.constant(value, name="reference"), "constant", (("value", float(value)),))
 
 
 def Steps(times: Sequence[float], values: Sequence[float]) -> Table:
     """Velocity ``values[i]`` (m/s) from ``times[i]`` (s) on."""
-    return Table(Schedule(tuple(times), tuple(values), "previous", name="reference"), label="steps")
+    sched = Schedule(tuple(times), tuple(values), "previous", name="reference")
+    return Table(sched, "steps", (("times", list(sched.times)), ("values", list(sched.values))))
 
 
 def Trapezoid(peak: float = 0.03, start: float = 1.0, ramp: float = 1.0, hold: float = 5.0) -> Table:
@@ -89,7 +97,8 @@ def Trapezoid(peak: float = 0.03, start: float = 1.0, ramp: float = 1.0, hold: f
         t, y = [t[0], t[1], t[3]], [0.0, peak, 0.0]
     else:
         y = [0.0, peak, peak, 0.0]
-    return Table(Schedule(tuple(t), tuple(y), "linear", name="reference"), label="trapezoid")
+    spec = (("peak", float(peak)), ("start", float(start)), ("ramp", float(ramp)), ("hold", float(hold)))
+    return Table(Schedule(tuple(t), tuple(y), "linear", name="reference"), "trapezoid", spec)
 
 
 Reference = Sine | Table

@@ -1,0 +1,83 @@
+"""Result files, written whole or not at all.
+
+Each file is written to a temporary file in the target folder and moved into
+place with :func:`os.replace` (atomic on POSIX and Windows), so a crash or an
+interrupted run never leaves a truncated ``timeseries.csv`` or ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from arfic.simulation.result import SIGNAL_UNITS, SimulationResult
+
+
+def atomic_write(path: str | Path, write: Callable[[io.TextIOBase], None]) -> Path:
+    """Call ``write(f)`` on a temporary text file, then move it to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        os.chmod(tmp, 0o666 & ~umask)
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    return atomic_write(path, lambda f: f.write(text))
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _clean(o: Any) -> Any:
+    """Non-finite floats become null: JSON has no NaN."""
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, (float, np.floating)) and not math.isfinite(float(o)):
+        return None
+    return o
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    text = json.dumps(_clean(data), indent=2, default=_json_default, allow_nan=False) + "\n"
+    return atomic_write_text(path, text)
+
+
+def write_timeseries_csv(path: str | Path, res: SimulationResult, fmt: str = "%.10g") -> Path:
+    """All signals as CSV; the header names each column with its unit, e.g. ``v[m/s]``."""
+    names, data = res.to_array()
+    header = ",".join(f"{n}[{SIGNAL_UNITS[n]}]" if SIGNAL_UNITS.get(n) else n for n in names)
+
+    def write(f):
+        f.write(header + "\n")
+        np.savetxt(f, data, fmt=fmt, delimiter=",")
+
+    return atomic_write(path, write)

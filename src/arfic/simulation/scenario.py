@@ -1,0 +1,421 @@
+"""Scenarios: a whole experiment as one TOML file, validated before any work starts.
+
+A scenario file (every key optional; units in brackets)::
+
+    name = "fig09_arfic"
+    duration = 20.0            # [s]
+    control_rate = 1000.0      # [Hz]
+    substeps = 2               # RK4 steps per control period
+    seed = 0                   # sensor-noise seed
+
+    [plant]                    # the nominal plant: any PlantParams field (SI)
+    P_s = 2.1e7
+    [plant_scale]              # the true plant = nominal × these factors
+    m = 1.3
+
+    [reference]                # desired velocity ẋ_d [m/s]
+    kind = "sine"              # sine | constant | steps | trapezoid | table
+    offset = 0.03              # sine: offset, amplitude [m/s], frequency [Hz], phase [rad]
+                               # constant: value; steps/table: times [s], values [m/s]
+                               # (table: interpolation = "linear"|"previous");
+                               # trapezoid: peak [m/s], start, ramp, hold [s]
+    [load]
+    kind = "cylinder"          # cylinder | spring_damper | force | none
+    u_L = -2.0                 # cylinder: a number [V] or {times, values, interpolation}
+                               # spring_damper: stiffness [N/m], damping [N*s/m], contact_position [m]
+                               # force: force = a number [N] or {times, values, interpolation}
+    [disturbance]              # lumped force f(t) of Eq 1 [N]: value, or times/values/interpolation
+
+    [controller]
+    kind = "arfic"             # open_loop | pi | arc | drc | arfic | fixed_impedance
+    u_max = 10.0               # [V]
+    u_safe = 0.0               # output after a fault [V]
+    [controller.model]         # the controller's model: overrides of [plant] (not of the true plant)
+    [controller.params]        # ARCParams (arc, drc, arfic, fixed_impedance) or PIParams (pi)
+    [controller.impedance]     # ImpedanceParams (arfic, fixed_impedance); F_Ln = "calibrate" or [N]
+    [controller.schedule]      # open_loop: times [s], values [V], interpolation
+
+    [calibration]              # the nominal load force "measured in advance" (NOTES #12)
+    duration = 8.0             # [s] an ARC run at the reference velocity and the first load command
+    window = 1.0               # [s] F_Ln = mean measured F_L over the last `window`
+    start_at_nominal_force = false   # start the load chamber at F_Ln/A3 (steady state)
+
+    [sensors]                  # SensorParams: profile = "ideal" | "realistic", …
+    [metrics]
+    settle_time = 1.0          # [s] metrics leave out t < settle_time
+    band = 0.1                 # regular force band, fraction of F_Ln
+    force_reference = "auto"   # "auto" (the controller's F_Ln, else calibrated), "calibrate", "none" or [N]
+
+:func:`load_scenario` parses and validates; :meth:`Scenario.run` simulates;
+:meth:`Scenario.resolved` gives the scenario with every default filled in
+(and the calibrated F_Ln as a number), which reproduces the run exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import tomli_w
+
+from arfic.control import ARCParams, ImpedanceParams, PIParams, make_controller
+from arfic.control.arc import ARC
+from arfic.control.base import CompiledController
+from arfic.errors import ConfigError
+from arfic.plant.dynamics import Actuator
+from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
+from arfic.plant.params import UNITS as PLANT_UNITS
+from arfic.plant.params import PlantParams
+from arfic.plant.sensors import SensorParams
+from arfic.schedule import Schedule
+from arfic.simulation.config import build, to_plain
+from arfic.simulation.metrics import compute_metrics
+from arfic.simulation.references import Constant, Sine, Steps, Table, Trapezoid
+from arfic.simulation.result import SimulationResult
+from arfic.simulation.simulate import simulate
+
+TOP_KEYS = {"name", "description", "duration", "control_rate", "substeps", "seed", "plant",
+            "plant_scale", "reference", "load", "disturbance", "controller", "calibration",
+            "sensors", "metrics"}
+ARC_BASED = {"arc", "drc", "arfic", "fixed_impedance"}
+IMPEDANCE = {"arfic", "fixed_impedance"}
+
+
+def _number(path: str, value: Any, unit: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(path, value, unit, "a finite number")
+    if positive and not value > 0:
+        raise ConfigError(path, value, unit, "a number > 0")
+    if nonneg and not value >= 0:
+        raise ConfigError(path, value, unit, "a number >= 0")
+    return float(value)
+
+
+def _check_keys(path: str, table: Mapping[str, Any], allowed: set[str]) -> None:
+    if not isinstance(table, Mapping):
+        raise ConfigError(path, table, "", "a table of settings")
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{path}.{key}", table[key], "", f"a known key; allowed: {', '.join(sorted(allowed))}")
+
+
+def _schedule(path: str, value: Any, unit: str, default_interp: str = "previous") -> Schedule:
+    """A number (constant) or a table ``{times, values, interpolation}``."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return Schedule.constant(_number(path, value, unit), name=path)
+    _check_keys(path, value, {"times", "values", "interpolation"})
+    for key in ("times", "values"):
+        if key not in value:
+            raise ConfigError(f"{path}.{key}", None, "s" if key == "times" else unit, "a list of numbers (missing)")
+        if not isinstance(value[key], list) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value[key]):
+            raise ConfigError(f"{path}.{key}", value[key], "s" if key == "times" else unit, "a list of numbers")
+    return Schedule(tuple(value["times"]), tuple(value["values"]), value.get("interpolation", default_interp), name=path)
+
+
+def _reference(t: Mapping[str, Any]):
+    kind = t.get("kind", "sine")
+    fields = {"sine": {"offset", "amplitude", "frequency", "phase"}, "constant": {"value"},
+              "steps": {"times", "values"}, "trapezoid": {"peak", "start", "ramp", "hold"},
+              "table": {"times", "values", "interpolation"}}
+    if kind not in fields:
+        raise ConfigError("reference.kind", kind, "", f"one of {sorted(fields)}")
+    _check_keys("reference", t, fields[kind] | {"kind"})
+    args = {k: v for k, v in t.items() if k != "kind"}
+    if kind == "sine":
+        return build(Sine, args, "reference", {"offset": "m/s", "amplitude": "m/s", "frequency": "Hz", "phase": "rad"})
+    if kind == "constant":
+        return Constant(_number("reference.value", args.get("value", 0.02), "m/s"))
+    if kind == "trapezoid":
+        return Trapezoid(**{k: _number(f"reference.{k}", v, "m/s" if k == "peak" else "s") for k, v in args.items()})
+    sched = _schedule("reference", {"times": args.get("times"), "values": args.get("values"),
+                                    "interpolation": args.get("interpolation", "previous" if kind == "steps" else "linear")},
+                      "m/s")
+    return Steps(sched.times, sched.values) if kind == "steps" else Table(sched)
+
+
+def _load(t: Mapping[str, Any]):
+    kind = t.get("kind", "cylinder")
+    fields = {"cylinder": {"u_L"}, "spring_damper": {"stiffness", "damping", "contact_position"},
+              "force": {"force"}, "none": set()}
+    if kind not in fields:
+        raise ConfigError("load.kind", kind, "", f"one of {sorted(fields)}")
+    _check_keys("load", t, fields[kind] | {"kind"})
+    if kind == "cylinder":
+        return ThrottlingCylinder(_schedule("load.u_L", t.get("u_L", -2.0), "V"))
+    if kind == "spring_damper":
+        return build(SpringDamper, {k: v for k, v in t.items() if k != "kind"}, "load",
+                     {"stiffness": "N/m", "damping": "N*s/m", "contact_position": "m"})
+    if kind == "force":
+        return PrescribedForce(_schedule("load.force", t.get("force", 0.0), "N"))
+    return PrescribedForce()
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """How the nominal load force F_Ln is "measured in advance" (NOTES #12).
+
+    Attributes
+    ----------
+    duration : float
+        Length of the calibration run, s: ARC at the scenario's reference, the
+        load held at its first command.
+    window : float
+        F_Ln is the mean measured load force over the last ``window`` s.
+    start_at_nominal_force : bool
+        Start the experiment with the load chamber at F_Ln/A3 (steady state),
+        as a rig that has been running at the nominal load.
+    """
+
+    duration: float = 8.0
+    window: float = 1.0
+    start_at_nominal_force: bool = False
+
+    def __post_init__(self) -> None:
+        _number("calibration.duration", self.duration, "s", positive=True)
+        _number("calibration.window", self.window, "s", positive=True)
+        if self.window > self.duration:
+            raise ConfigError("calibration.window", self.window, "s", f"at most calibration.duration = {self.duration} s")
+
+
+@dataclass(frozen=True)
+class MetricsSpec:
+    """Evaluation window and force band of the metrics (see :func:`compute_metrics`)."""
+
+    settle_time: float = 1.0
+    band: float = 0.10
+    force_reference: str | float = "auto"
+
+    def __post_init__(self) -> None:
+        _number("metrics.settle_time", self.settle_time, "s", nonneg=True)
+        if not (0 <= _number("metrics.band", self.band, "") < 1):
+            raise ConfigError("metrics.band", self.band, "", "a fraction in [0, 1)")
+        fr = self.force_reference
+        if isinstance(fr, str):
+            if fr not in ("auto", "calibrate", "none"):
+                raise ConfigError("metrics.force_reference", fr, "N", "'auto', 'calibrate', 'none' or a number")
+        else:
+            _number("metrics.force_reference", fr, "N")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario (see the module docstring for the file format)."""
+
+    name: str
+    duration: float
+    dt: float
+    substeps: int
+    seed: int
+    plant: PlantParams
+    true_plant: PlantParams
+    plant_scale: dict[str, float]
+    reference: Any
+    load: Any
+    disturbance: Schedule
+    controller_kind: str
+    controller_args: dict[str, Any]
+    F_Ln_calibrate: bool
+    calibration: Calibration
+    sensors: SensorParams
+    metrics: MetricsSpec
+    description: str = ""
+    source: dict = field(default_factory=dict, compare=False)
+
+    # Building -------------------------------------------------------------------
+    def actuator(self, plant: PlantParams | None = None, load=None) -> Actuator:
+        return Actuator(plant=self.true_plant if plant is None else plant,
+                        load=self.load if load is None else load, disturbance=self.disturbance)
+
+    def calibrate_nominal_force(self) -> float:
+        """F_Ln [N]: mean measured F_L at the reference velocity with the first load command."""
+        load = self.load
+        if isinstance(load, ThrottlingCylinder):
+            load = ThrottlingCylinder(Schedule.constant(load.u_L.values[0], name="load.u_L"))
+        elif isinstance(load, PrescribedForce):
+            load = PrescribedForce(Schedule.constant(load.force.values[0], name="load.force"))
+        args = {k: v for k, v in self.controller_args.items() if k in ("model", "u_max", "u_safe")}
+        params = self.controller_args.get("params")
+        ctrl = ARC(params=params if isinstance(params, ARCParams) else ARCParams(), dt=self.dt, **args)
+        res = simulate(ctrl, self.reference, actuator=self.actuator(load=load), duration=self.calibration.duration,
+                       dt=self.dt, substeps=self.substeps, sensors=self.sensors, seed=self.seed)
+        if not res.completed:
+            raise ConfigError("calibration.duration", self.calibration.duration, "s",
+                              f"a calibration run that completes; it ended early: {res.message}")
+        n = max(1, int(round(self.calibration.window / self.dt)))
+        return float(res["meas_F_L"][-n:].mean())
+
+    def resolve(self) -> "Scenario":
+        """The scenario with F_Ln calibrated where asked, the start state and force reference set.
+
+        ``metrics.force_reference = "auto"`` is the impedance controller's F_Ln,
+        else the calibrated force for a load cylinder, else none.
+        """
+        fr = self.metrics.force_reference
+        auto_cal = fr == "auto" and self.controller_kind not in IMPEDANCE and isinstance(self.load, ThrottlingCylinder)
+        need_cal = self.F_Ln_calibrate or self.calibration.start_at_nominal_force or fr == "calibrate" or auto_cal
+        F = self.calibrate_nominal_force() if need_cal else None
+        args = dict(self.controller_args)
+        if self.F_Ln_calibrate:
+            args["impedance"] = dataclasses.replace(args["impedance"], F_Ln=F)
+        true_plant, plant = self.true_plant, self.plant
+        if self.calibration.start_at_nominal_force and isinstance(self.load, ThrottlingCylinder):
+            true_plant = true_plant.replace(P_L_init=F / true_plant.A3)
+            plant = plant.replace(P_L_init=F / plant.A3)
+        if fr == "auto":
+            fr = args["impedance"].F_Ln if self.controller_kind in IMPEDANCE else F
+        elif fr == "calibrate":
+            fr = F
+        return dataclasses.replace(
+            self, controller_args=args, F_Ln_calibrate=False, true_plant=true_plant, plant=plant,
+            metrics=dataclasses.replace(self.metrics, force_reference="none" if fr is None else fr),
+            calibration=dataclasses.replace(self.calibration, start_at_nominal_force=False))
+
+    def make_controller(self) -> CompiledController:
+        if self.F_Ln_calibrate:
+            raise RuntimeError("resolve() the scenario first: F_Ln is still to be calibrated")
+        return make_controller(self.controller_kind, dt=self.dt, **self.controller_args)
+
+    def run(self) -> tuple[SimulationResult, dict]:
+        """Resolve, simulate and evaluate: ``(result, metrics)``."""
+        sc = self.resolve()
+        res = simulate(sc.make_controller(), sc.reference, actuator=sc.actuator(), duration=sc.duration,
+                       dt=sc.dt, substeps=sc.substeps, sensors=sc.sensors, seed=sc.seed,
+                       metadata=sc.resolved())
+        fr = sc.metrics.force_reference
+        metrics = compute_metrics(res, settle_time=sc.metrics.settle_time, band=sc.metrics.band,
+                                  force_reference=None if fr == "none" else float(fr))
+        metrics = {"scenario": sc.name, "controller": sc.controller_kind, "sensors": sc.sensors.profile, **metrics}
+        return res, metrics
+
+    # Writing --------------------------------------------------------------------
+    def resolved(self) -> dict:
+        """The scenario as plain data with every default filled in."""
+        ctrl: dict[str, Any] = {"kind": self.controller_kind}
+        for k, v in self.controller_args.items():
+            if k == "model":
+                diff = {f: val for f, val in to_plain(v).items() if to_plain(self.plant).get(f) != val}
+                ctrl["model"] = diff
+            elif k == "schedule":
+                ctrl["schedule"] = v.to_dict()
+            else:
+                ctrl[k] = to_plain(v)
+        if self.F_Ln_calibrate:
+            ctrl["impedance"]["F_Ln"] = "calibrate"
+        out = {
+            "name": self.name, "description": self.description, "duration": self.duration,
+            "control_rate": 1.0 / self.dt, "substeps": self.substeps, "seed": self.seed,
+            "plant": to_plain(self.plant), "plant_scale": dict(self.plant_scale),
+            "reference": self.reference.to_dict(), "load": self.load.to_dict(),
+            "disturbance": self.disturbance.to_dict(), "controller": ctrl,
+            "calibration": to_plain(self.calibration), "sensors": self.sensors.to_dict(),
+            "metrics": to_plain(self.metrics),
+        }
+        if isinstance(self.load, PrescribedForce) and self.source.get("load", {}).get("kind") == "none":
+            out["load"] = {"kind": "none"}
+        return out
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(self.resolved())
+
+
+def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
+    """Validate a scenario given as a mapping (a parsed TOML file)."""
+    _check_keys("scenario", data, TOP_KEYS)
+    duration = _number("duration", data.get("duration", 20.0), "s", positive=True)
+    rate = _number("control_rate", data.get("control_rate", 1000.0), "Hz", positive=True)
+    substeps = data.get("substeps", 2)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 1000:
+        raise ConfigError("substeps", substeps, "", "an integer in [1, 1000]")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError("seed", seed, "", "an integer >= 0")
+    dt = 1.0 / rate
+    if duration < dt:
+        raise ConfigError("duration", duration, "s", f"at least one control period (1/control_rate = {dt} s)")
+
+    plant = build(PlantParams, data.get("plant"), "plant", PLANT_UNITS)
+    scale_tbl = data.get("plant_scale", {})
+    _check_keys("plant_scale", scale_tbl, {f.name for f in dataclasses.fields(PlantParams)
+                                           if f.type in ("float", float)})
+    scale = {k: _number(f"plant_scale.{k}", v, "", positive=True) for k, v in scale_tbl.items()}
+    try:
+        true_plant = plant.scaled(**scale)
+    except ConfigError as e:
+        raise ConfigError(f"plant_scale.{e.field.split('.')[-1]}", scale.get(e.field.split('.')[-1], e.value),
+                          "", f"a factor that keeps the plant valid ({e})") from None
+
+    reference = _reference(data.get("reference", {}))
+    load = _load(data.get("load", {}))
+    dist_tbl = data.get("disturbance")
+    if dist_tbl is None:
+        disturbance = Schedule.constant(0.0, name="disturbance")
+    elif isinstance(dist_tbl, Mapping) and "value" in dist_tbl:
+        _check_keys("disturbance", dist_tbl, {"value"})
+        disturbance = _schedule("disturbance", dist_tbl["value"], "N")
+    else:
+        disturbance = _schedule("disturbance", dist_tbl, "N")
+
+    ctrl = dict(data.get("controller", {}))
+    kind = ctrl.pop("kind", "arfic")
+    from arfic.control import CONTROLLERS
+
+    if kind not in CONTROLLERS:
+        raise ConfigError("controller.kind", kind, "", f"one of {sorted(CONTROLLERS)}")
+    allowed = {"u_max", "u_safe"}
+    if kind in ARC_BASED | {"pi"}:
+        allowed |= {"model", "params"}
+    if kind in IMPEDANCE:
+        allowed |= {"impedance"}
+    if kind == "open_loop":
+        allowed |= {"schedule"}
+    _check_keys("controller", ctrl, allowed)
+    args: dict[str, Any] = {}
+    for key in ("u_max", "u_safe"):
+        if key in ctrl:
+            args[key] = _number(f"controller.{key}", ctrl[key], "V", positive=key == "u_max")
+    if "model" in allowed:
+        args["model"] = build(PlantParams, {**{k: v for k, v in to_plain(plant).items()}, **ctrl.get("model", {})},
+                              "controller.model", PLANT_UNITS)
+    if "params" in allowed:
+        args["params"] = build(PIParams if kind == "pi" else ARCParams, ctrl.get("params"), "controller.params")
+    F_cal = False
+    if kind in IMPEDANCE:
+        imp = dict(ctrl.get("impedance", {}))
+        F_cal = imp.get("F_Ln", "calibrate") == "calibrate"
+        if F_cal:
+            imp.pop("F_Ln", None)
+        args["impedance"] = build(ImpedanceParams, imp, "controller.impedance")
+    if kind == "open_loop":
+        args["schedule"] = _schedule("controller.schedule", ctrl.get("schedule", 0.0), "V")
+
+    sensors = build(SensorParams, data.get("sensors"), "sensors")
+    sensors.pack(dt)  # validates the velocity filter against the control rate
+    cal = build(Calibration, data.get("calibration"), "calibration")
+    metrics = build(MetricsSpec, data.get("metrics"), "metrics")
+    sc = Scenario(name=str(data.get("name", name)), description=str(data.get("description", "")),
+                  duration=duration, dt=dt, substeps=substeps, seed=seed, plant=plant, true_plant=true_plant,
+                  plant_scale=scale, reference=reference, load=load, disturbance=disturbance,
+                  controller_kind=kind, controller_args=args, F_Ln_calibrate=F_cal, calibration=cal,
+                  sensors=sensors, metrics=metrics, source=dict(data))
+    sc_ctrl = make_controller(kind, dt=dt, **{k: v for k, v in args.items()})  # validates the combination
+    del sc_ctrl
+    return sc
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ConfigError("scenario", str(p), "", f"a readable file ({e.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError("scenario", str(p), "", f"valid TOML ({e})") from None
+    return parse_scenario(data, name=p.stem)
