@@ -1,0 +1,109 @@
+"""Constructors, validation, the factory and the exact sign(u) resolution."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from arfic.control import (
+    ARC, ARCParams, ARFIC, CONTROLLERS, DRC, FixedImpedanceARC, OpenLoop, PIParams, PIVelocity,
+    alpha2_terms, make_controller,
+)
+from arfic.control.base import K_ARC, K_ARFIC, K_OPEN_LOOP, K_PI, CompiledController
+from arfic.errors import ConfigError
+from arfic.plant.params import PlantParams
+from arfic.schedule import Schedule
+
+
+def test_factory_builds_every_kind():
+    kinds = {"open_loop": K_OPEN_LOOP, "pi": K_PI, "arc": K_ARC, "drc": K_ARC, "arfic": K_ARFIC,
+             "fixed_impedance": K_ARFIC}
+    assert set(CONTROLLERS) == set(kinds)
+    for name, kind in kinds.items():
+        kw = {"schedule": Schedule.constant(1.0)} if name == "open_loop" else {"dt": 5e-4}
+        c = make_controller(name, **kw)
+        assert isinstance(c, CompiledController) and c.kind == kind
+
+
+def test_factory_rejects_unknown_names_and_keywords():
+    with pytest.raises(ConfigError, match="controller.kind"):
+        make_controller("lqr")
+    with pytest.raises(ConfigError, match="controller.gain"):
+        make_controller("arc", gain=3.0)
+
+
+@pytest.mark.parametrize("kw", [dict(k1=0.0), dict(k2s1=-1.0), dict(k3s1=np.inf), dict(gamma=(1.0, -1.0, 0.0)),
+                                dict(gamma=(1.0, 2.0)), dict(w2=0.0), dict(theta_min=(0.0, -30.0, 7e7)),
+                                dict(theta_max=(6e-2, -40.0, 7e9)), dict(theta0=(1.0, 0.0, 7e8)),
+                                dict(tau_FL_dot=-1e-3), dict(eps2=0.0), dict(h3=-1.0), dict(dp_min=0.0),
+                                dict(include_theta_dot="yes")])
+def test_arc_params_validated(kw):
+    with pytest.raises(ConfigError):
+        ARCParams(**kw)
+
+
+def test_nominal_model_outside_bounds_is_rejected():
+    with pytest.raises(ConfigError, match="theta0"):
+        ARC(model=PlantParams(m=1.0))       # 1/m = 1 1/kg > θ1,max
+
+
+@pytest.mark.parametrize("kw", [dict(dt=0.0), dict(u_max=-1.0), dict(u_safe=11.0), dict(u_safe=np.nan)])
+def test_common_arguments_validated(kw):
+    for cls in (ARC, DRC, ARFIC, FixedImpedanceARC, PIVelocity):
+        with pytest.raises(ConfigError):
+            cls(**kw)
+    with pytest.raises(ConfigError):
+        OpenLoop(Schedule.constant(0.0), **kw)
+
+
+@pytest.mark.parametrize("kw", [dict(kp=-1.0), dict(omega_i=0.0), dict(dp_min=0.0), dict(feedforward=1)])
+def test_pi_params_validated(kw):
+    with pytest.raises(ConfigError):
+        PIParams(**kw)
+
+
+def test_pi_gains_from_the_linearised_plant():
+    m = PlantParams()
+    kp, ki = PIParams().gains(m)
+    dp = m.P_s * m.A1 ** 3 / (m.A1 ** 3 + m.A2 ** 3)
+    kv = m.k_qx * math.sqrt(dp) / m.A1
+    assert (kp * kv, ki * kv) == pytest.approx((0.5, 60.0))
+    assert ki * kv < (0.7 * m.b / (1.3 * m.m)) * (1 + kp * kv) / 5    # Routh margin ≥ 5 at ±30 %
+
+
+def test_open_loop_plays_and_clips_its_schedule():
+    c = OpenLoop(Schedule.steps([0.0, 1.0], [2.0, 12.0]))
+    assert c.step([0.5, 0, 0, 0, 0, 0], [0, 0, 0]) == 2.0
+    assert c.step([1.5, 0, 0, 0, 0, 0], [0, 0, 0]) == 10.0
+
+
+def _f3(model, x1, P1, P2, sign_pos):
+    h1 = 1 / (model.V01 + model.A1 * x1)
+    h2 = 1 / (model.V02 - model.A2 * x1)
+    if sign_pos:
+        g1, g2 = math.sqrt(model.P_s - P1), math.sqrt(P2 - model.P_t)
+    else:
+        g1, g2 = math.sqrt(P1 - model.P_t), math.sqrt(model.P_s - P2)
+    return h1 * g1 + model.A2 / model.A1 * h2 * g2
+
+
+@pytest.mark.parametrize("v, xs", [(0.02, 0.02), (0.0, 0.03), (0.03, 0.0), (-0.02, 0.01), (0.01, -0.03)])
+def test_first_step_matches_eq26_with_exact_sign(v, xs):
+    """u = N/(k_qx f3(sign N)) with N of Eq 26 assembled independently (first step: Ḟ_L = 0, ∫z1 = 0)."""
+    model = PlantParams()
+    g = ARCParams(include_theta_dot=False)
+    c = ARC(model=model, params=g, u_max=1e9)
+    x1, P1, P2, FL, acc, jerk = 0.05, 7e6, 9e6, 1.2e4, 0.01, -0.2
+    th1, th2, th3 = 1 / model.m, 0.0, model.beta_e
+    a2, d_x2, _, d_xs, d_xs1, d_int, _, _, _, z2 = alpha2_terms(c.params, v, FL, xs, acc, 0.0, th1, th2)
+    A1, ar = model.A1, model.A2 / model.A1
+    phi = A1 * (P1 - ar * P2) - model.b * v - FL + model.G - model.F_fc0 * math.tanh(model.eta * v)
+    a2c = d_x2 * (th1 * phi + th2) + d_xs * acc + d_xs1 * jerk + d_int * (v - xs)
+    h1 = 1 / (model.V01 + A1 * x1)
+    h2 = 1 / (model.V02 - model.A2 * x1)
+    f1 = h1 * A1 + ar * h2 * model.A2
+    n = f1 * v + (a2c - th1 * A1 * z2) / th3 - g.k3s1 * (P1 - ar * P2 - a2)
+    u = c.step([0.0, x1, v, P1, P2, FL], [xs, acc, jerk])
+    assert u == pytest.approx(n / (model.k_qx * _f3(model, x1, P1, P2, n >= 0)), rel=1e-12)
