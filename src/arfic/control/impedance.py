@@ -1,7 +1,7 @@
 """The impedance layer of ARFIC (paper Sec. 3, Eqs 9–10, NOTES.md #12–#15).
 
-With w = ė_x (the velocity correction) the first-order impedance rule
-m_c ẅ + … of Eq 9 reads (NOTES #13)
+With w = ė_x (the velocity correction) the impedance rule of Eq 9,
+m_c ë_x + b_c ė_x = e_F, reads (NOTES #13)
 
     ẇ = (e_F − b_c w) / m_c,   ẋ_s = ẋ_d − w,   ẍ_s = ẍ_d − ẇ,
     x⃛_s = x⃛_d − (ė_F − b_c ẇ) / m_c.
@@ -25,7 +25,8 @@ m_c and b_c come either from the fuzzy system (Eq 10: V_c from ẋ_d, F_c from
 F_Ln, both normalised with Table 6's ranges; outputs M, B ∈ [0, 1] scaled to
 [m_c,min, m_c,max] and [b_c,min, b_c,max]) or are fixed (``mode="fixed"``).
 Before ``t_enable`` the layer is off (ẋ_s = ẋ_d, w held at 0), so it engages
-bumplessly from w = 0.
+bumplessly from w = 0.  When ẋ_d varies, the fuzzy m_c, b_c vary with it;
+x⃛_s neglects their rate (they are piecewise constant in the paper's tests).
 """
 
 from __future__ import annotations
@@ -49,7 +50,9 @@ class ImpedanceParams:
     Attributes
     ----------
     F_Ln : float
-        Nominal load force F_L,d = F_Ln "measured in advance" (NOTES #12), N.
+        Nominal load force F_L,d = F_Ln "measured in advance" (NOTES #12), N.  The
+        default, 17 950 N, is NOTES.md's steady force at 0.02 m/s and −1 V; set it
+        from a calibration run for any other operating point.
     mode : {"fuzzy", "fixed"}
         Where m_c, b_c come from: the fuzzy system (Eq 10) or ``m_c``, ``b_c`` below.
     m_c, b_c : float
