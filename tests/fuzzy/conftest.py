@@ -53,3 +53,9 @@ def system(request, implication) -> MamdaniSystem:
     if request.param == "paper":
         return paper_impedance_system(implication=implication)
     return odd_system(implication)
+
+
+@pytest.fixture
+def make_odd():
+    """The odd-system factory (test modules cannot import conftest under importlib mode)."""
+    return odd_system
