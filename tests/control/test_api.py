@@ -107,3 +107,18 @@ def test_first_step_matches_eq26_with_exact_sign(v, xs):
     n = f1 * v + (a2c - th1 * A1 * z2) / th3 - g.k3s1 * (P1 - ar * P2 - a2)
     u = c.step([0.0, x1, v, P1, P2, FL], [xs, acc, jerk])
     assert u == pytest.approx(n / (model.k_qx * _f3(model, x1, P1, P2, n >= 0)), rel=1e-12)
+
+
+def test_factory_accepts_tables_of_fields():
+    c = make_controller("arfic", params={"k1": 40.0, "gamma": [0, 0, 0]},
+                        impedance={"F_Ln": 2e4, "band": 0.05, "scaling": {"v_max": 0.06}},
+                        model={"m": 200.0})
+    assert c.arc_params.k1 == 40.0 and c.impedance.scaling.v_max == 0.06 and c.model.m == 200.0
+    c = make_controller("open_loop", schedule={"times": [0, 1], "values": [1, 2]})
+    assert c.schedule.values == (1.0, 2.0)
+    with pytest.raises(ConfigError, match="controller.params.k9"):
+        make_controller("arc", params={"k9": 1.0})
+    with pytest.raises(ConfigError, match="controller.dt"):
+        make_controller("pi", dt="fast")
+    with pytest.raises(ConfigError, match="controller.params"):
+        make_controller("arc", params=3)

@@ -6,7 +6,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
+import math
+import typing
 from typing import Any
 
 from arfic.control.arc import ARC, DRC, ARCParams, alpha2_terms
@@ -23,22 +26,48 @@ CONTROLLERS: dict[str, type[CompiledController]] = {
 }
 
 
+def _coerce(field: str, hint: Any, value: Any) -> Any:
+    """``value`` as an instance of ``hint``: dataclasses may be given as dicts (scenario files)."""
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(field, value, "", "a finite number")
+        return float(value)
+    if not (isinstance(hint, type) and dataclasses.is_dataclass(hint)):
+        return value
+    if isinstance(value, hint):
+        return value
+    if not isinstance(value, dict):
+        raise ConfigError(field, value, "", f"a {hint.__name__} or a table of its fields")
+    hints = typing.get_type_hints(hint)
+    names = [f.name for f in dataclasses.fields(hint) if f.init]
+    for key in value:
+        if key not in names:
+            raise ConfigError(f"{field}.{key}", value[key], "", f"one of {names}")
+    return hint(**{k: _coerce(f"{field}.{k}", hints.get(k), v) for k, v in value.items()})
+
+
 def make_controller(kind: str, **kwargs: Any) -> CompiledController:
     """Build the controller named ``kind`` with the constructor keywords ``kwargs``.
+
+    Parameter objects (``model``, ``params``, ``impedance``, ``schedule``) may be
+    given as instances or as dicts of their fields.
 
     Raises
     ------
     ConfigError
-        Unknown name, or a keyword the controller does not take.
+        Unknown name, a keyword the controller does not take, or an invalid value.
     """
     cls = CONTROLLERS.get(kind)
     if cls is None:
         raise ConfigError("controller.kind", kind, "", f"one of {sorted(CONTROLLERS)}")
     allowed = [n for n in inspect.signature(cls.__init__).parameters if n != "self"]
-    for key in kwargs:
+    hints = typing.get_type_hints(cls.__init__)
+    args = {}
+    for key, value in kwargs.items():
         if key not in allowed:
-            raise ConfigError(f"controller.{key}", kwargs[key], "", f"one of {allowed} for '{kind}'")
-    return cls(**kwargs)
+            raise ConfigError(f"controller.{key}", value, "", f"one of {allowed} for '{kind}'")
+        args[key] = _coerce(f"controller.{key}", hints.get(key), value)
+    return cls(**args)
 
 
 __all__ = ["ARC", "ARCParams", "ARFIC", "CONTROLLERS", "CompiledController", "Controller", "DRC",

@@ -24,6 +24,7 @@ from arfic.control.impedance import (
     IMP_FUZZY, ImpedanceParams, force_deviation, impedance_advance, impedance_outputs,
 )
 from arfic.errors import ConfigError
+from arfic.fuzzy.engine import MamdaniSystem
 from arfic.fuzzy.kernel import H_NIN, H_NOUT, H_WORK, eval_packed_work
 from arfic.fuzzy.scaling import denormalise, normalise
 from arfic.plant.params import PlantParams
@@ -99,7 +100,7 @@ class ARFIC(CompiledController):
     kind = K_ARFIC
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: ARCParams = ARCParams(),
-                 impedance: ImpedanceParams = ImpedanceParams(), fuzzy_system=None,
+                 impedance: ImpedanceParams = ImpedanceParams(), fuzzy_system: MamdaniSystem | None = None,
                  dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0) -> None:
         if fuzzy_system is None:
             from arfic.fuzzy import paper_impedance_system
@@ -125,7 +126,7 @@ class FixedImpedanceARC(ARFIC):
     """
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: ARCParams = ARCParams(),
-                 impedance: ImpedanceParams = ImpedanceParams(mode="fixed"), fuzzy_system=None,
+                 impedance: ImpedanceParams = ImpedanceParams(mode="fixed"), fuzzy_system: MamdaniSystem | None = None,
                  dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0) -> None:
         super().__init__(model=model, params=params, impedance=dataclasses.replace(impedance, mode="fixed"),
                          fuzzy_system=fuzzy_system, dt=dt, u_max=u_max, u_safe=u_safe)
