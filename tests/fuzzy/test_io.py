@@ -79,13 +79,46 @@ MF1='cheap':'trimf',[0 5 10]
 MF2='generous':'trimf',[20 25 30]
 
 [Rules]
-1, 1 (1) : 1
+1.000 , 1.000 (1.000) : 1
 2, 2 (0.5) : 1
 """
     s = from_fis(text)
     assert s.evaluate(0.0) == (5.0,)
     assert s.evaluate(10.0) == (25.0,)
     assert s.rules[1].weight == 0.5
+
+
+def test_reads_fuzzylite_style_fll() -> None:
+    text = """Engine: tipper
+InputVariable: food
+  enabled: true
+  range: 0.000 10.000
+  lock-range: false
+  term: rancid Trapezoid 0.000 0.000 1.000 3.000
+  term: delicious Trapezoid 7.000 9.000 10.000 10.000
+OutputVariable: tip
+  enabled: true
+  range: 0.000 30.000
+  lock-range: false
+  accumulation: Maximum
+  defuzzifier: Centroid 200
+  default: nan
+  lock-previous: false
+  term: cheap Triangle 0.000 5.000 10.000
+  term: generous Triangle 20.000 25.000 30.000
+RuleBlock: 
+  enabled: true
+  conjunction: Minimum
+  disjunction: Maximum
+  implication: AlgebraicProduct
+  rule: if food is rancid then tip is cheap
+  rule: if food is delicious then tip is generous with 0.5
+"""
+    s = from_fll(text)
+    assert s.implication == "prod" and s.rules[1].weight == 0.5
+    assert s.evaluate(0.0) == (5.0,) and s.evaluate(10.0) == (25.0,)
+    (y,), fl = s.evaluate(5.0, return_flags=True)
+    assert y == 15.0 and fl == 2  # nan default -> midpoint fallback, flagged
 
 
 def test_unsupported_features_rejected() -> None:

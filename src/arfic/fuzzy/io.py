@@ -7,7 +7,9 @@ Mamdani, AND = min, implication min or product, aggregation max, centroid,
 ``Triangle``/``Trapezoid`` (FLL) or ``trimf``/``trapmf`` (FIS) terms, rules
 joined by "and".  Anything else raises :class:`ConfigError`.
 
-The no-rule fallback maps to FLL's ``default:`` of an output variable.  FIS has
+The no-rule fallback maps to FLL's ``default:`` of an output variable
+(fuzzylite's ``default: nan`` is read as arfic's midpoint fallback, which the
+kernel flags, since arfic never outputs NaN for finite inputs).  FIS has
 no such field: MATLAB uses the output range's midpoint (arfic's default), and
 a different fallback is written as the arfic extension line ``Fallback=...``.
 """
@@ -215,10 +217,11 @@ def from_fis(text: str) -> MamdaniSystem:
         (inputs if m.group(1) == "Input" else outputs).append(FuzzyVariable(unq(d["Name"]), (lo, hi), terms, fb))
     rules = []
     for line in rule_lines:
-        mm = re.fullmatch(r"([-\d\s]+),([-\d\s]+)\(\s*([^)]+)\)\s*:\s*(\d+)", line)
-        if not mm or mm.group(4) != "1":
+        mm = re.fullmatch(r"([-\d.\s]+),([-\d.\s]+)\(\s*([^)]+)\)\s*:\s*([\d.]+)", line)
+        if not mm or float(mm.group(4)) != 1.0:
             raise ConfigError("FIS rule", line, "", "'i1 i2 ..., o1 o2 ... (w) : 1' (AND rules only)")
-        ante, cons = [int(s) for s in mm.group(1).split()], [int(s) for s in mm.group(2).split()]
+        ante = [int(float(s)) for s in mm.group(1).split()]
+        cons = [int(float(s)) for s in mm.group(2).split()]
         if min(ante + cons) < 0:
             raise ConfigError("FIS rule", line, "", "non-negative term indices (NOT is not supported)")
         rules.append(Rule(tuple(None if i == 0 else inputs[k].term_names[i - 1] for k, i in enumerate(ante)),
