@@ -89,11 +89,12 @@ def _f3(model, x1, P1, P2, sign_pos):
     return h1 * g1 + model.A2 / model.A1 * h2 * g2
 
 
+@pytest.mark.parametrize("h3", [0.0, 3.0])
 @pytest.mark.parametrize("v, xs", [(0.02, 0.02), (0.0, 0.03), (0.03, 0.0), (-0.02, 0.01), (0.01, -0.03)])
-def test_first_step_matches_eq26_with_exact_sign(v, xs):
+def test_first_step_matches_eq26_with_exact_sign(v, xs, h3):
     """u = N/(k_qx f3(sign N)) with N of Eq 26 assembled independently (first step: Ḟ_L = 0, ∫z1 = 0)."""
     model = PlantParams()
-    g = ARCParams(include_theta_dot=False)
+    g = ARCParams(include_theta_dot=False, h3=h3, eps3=2e5)
     c = ARC(model=model, params=g, u_max=1e9)
     x1, P1, P2, FL, acc, jerk = 0.05, 7e6, 9e6, 1.2e4, 0.01, -0.2
     th1, th2, th3 = 1 / model.m, 0.0, model.beta_e
@@ -104,7 +105,8 @@ def test_first_step_matches_eq26_with_exact_sign(v, xs):
     h1 = 1 / (model.V01 + A1 * x1)
     h2 = 1 / (model.V02 - model.A2 * x1)
     f1 = h1 * A1 + ar * h2 * model.A2
-    n = f1 * v + (a2c - th1 * A1 * z2) / th3 - g.k3s1 * (P1 - ar * P2 - a2)
+    z3 = P1 - ar * P2 - a2
+    n = f1 * v + (a2c - th1 * A1 * z2) / th3 - g.k3s1 * z3 - h3 * math.tanh(z3 / g.eps3)
     u = c.step([0.0, x1, v, P1, P2, FL], [xs, acc, jerk])
     assert u == pytest.approx(n / (model.k_qx * _f3(model, x1, P1, P2, n >= 0)), rel=1e-12)
 

@@ -19,7 +19,7 @@ stable iff K_v k_i < (b/m)(1 + K_v k_p): independent of β_e and the volumes.
 We set K_v k_p = ``kp_loop`` (0.5) and K_v k_i = ``omega_i`` (60 1/s, a loop
 crossover of ≈ 70 rad/s), with K_v at the design pressure drop ``dp_design``
 (default the zero-load value (P_s − P_t) A1³/(A1³ + A2³) ≈ 17.1 MPa,
-K_v ≈ 0.0294 m/(s·V)).  Nominal b/m = 571 1/s gives a Routh limit of 857 1/s;
+K_v ≈ 0.0293 m/(s·V)).  Nominal b/m = 571 1/s gives a Routh limit of 857 1/s;
 with b ×0.7 and m ×1.3 (the ±30 % errors) it is 461 1/s, 7.7× the design
 value; a heavier load lowers K_v and only slows the loop.
 
