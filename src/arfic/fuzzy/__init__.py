@@ -1,6 +1,11 @@
-"""Exact, compiled Mamdani fuzzy inference and the paper's fuzzy impedance system."""
+"""Exact, compiled Mamdani fuzzy inference and the paper's fuzzy impedance system.
+
+Pictures live in :mod:`arfic.fuzzy.plots` (not imported here, to keep matplotlib
+out of the import of the control path).
+"""
 
 from arfic.fuzzy.engine import FuzzyVariable, MamdaniSystem, Rule, rules_from_tables
+from arfic.fuzzy.io import from_fis, from_fll, load, save, to_fis, to_fll
 from arfic.fuzzy.kernel import (
     FLAG_CLAMPED, FLAG_NO_RULE, FLAG_NONFINITE, eval_packed, eval_packed_batch, eval_packed_work,
 )
@@ -12,5 +17,6 @@ __all__ = [
     "FLAG_CLAMPED", "FLAG_NONFINITE", "FLAG_NO_RULE", "FuzzyVariable", "ImpedanceScaling",
     "LeftShoulder", "MamdaniSystem", "MembershipFunction", "RightShoulder", "Rule", "TABLE_B",
     "TABLE_M", "Trapezoid", "Triangle", "denormalise", "eval_packed", "eval_packed_batch",
-    "eval_packed_work", "normalise", "paper_impedance_system", "rules_from_tables",
+    "eval_packed_work", "from_fis", "from_fll", "load", "normalise", "paper_impedance_system",
+    "rules_from_tables", "save", "to_fis", "to_fll",
 ]
