@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from arfic.fuzzy import MamdaniSystem, paper_impedance_system
+from arfic.fuzzy import FLAG_CLAMPED, FuzzyVariable, MamdaniSystem, Rule, Trapezoid, paper_impedance_system
 
 N_TOP = 2**15         # top-level cells per universe
 LIN_TOL = 1e-15       # a cell is linear if its interior samples sit on the chord to this
@@ -126,3 +128,30 @@ def test_plain_dense_trapezoid_agrees_to_its_own_error() -> None:
             y = aggregate(s, k, acts[k])(x)
             want = np.trapezoid(x * y, x) / np.trapezoid(y, x)
             assert abs(s.evaluate(*p)[k] - want) < 1e-10
+
+
+@st.composite
+def random_system(draw) -> MamdaniSystem:
+    """One input, one output, 2-4 random (possibly degenerate-edged) trapezoids each, random rules."""
+    def var(name: str, lo: float, hi: float, n: int) -> FuzzyVariable:
+        terms = {}
+        for k in range(n):
+            v = sorted(draw(st.lists(st.floats(lo, hi), min_size=4, max_size=4)))
+            if v[3] - v[0] < 1e-3 * (hi - lo):
+                v[3] = v[0] + 0.2 * (hi - lo)
+            terms[f"t{k}"] = Trapezoid(*v)
+        return FuzzyVariable(name, (lo, hi), terms)
+    x = var("x", -1.0, 1.0, draw(st.integers(2, 4)))
+    y = var("y", 0.0, 3.0, draw(st.integers(2, 4)))
+    rules = tuple(Rule((tx,), (draw(st.sampled_from(y.term_names)),), draw(st.floats(0.1, 1.0)))
+                  for tx in x.term_names)
+    return MamdaniSystem((x,), (y,), rules, draw(st.sampled_from(["min", "prod"])))
+
+
+@settings(max_examples=25, deadline=None)
+@given(random_system(), st.floats(-1.2, 1.2))
+def test_random_systems_against_oracle(system: MamdaniSystem, x: float) -> None:
+    (got,), fl = system.evaluate(x, return_flags=True)
+    (want,) = oracle(system, (x,))
+    assert abs(got - want) <= 1e-12 * 3.0
+    assert bool(fl & FLAG_CLAMPED) == (abs(x) > 1.0)

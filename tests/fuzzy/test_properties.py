@@ -10,7 +10,7 @@ from numba import njit
 
 from arfic.errors import ConfigError
 from arfic.fuzzy import (
-    FLAG_CLAMPED, FLAG_NO_RULE, FLAG_NONFINITE, FuzzyVariable, ImpedanceScaling, LeftShoulder, MamdaniSystem,
+    FLAG_BAD_BLOB, FLAG_CLAMPED, FLAG_NO_RULE, FLAG_NONFINITE, FuzzyVariable, ImpedanceScaling, LeftShoulder, MamdaniSystem,
     RightShoulder, Rule, TABLE_B, TABLE_M, Trapezoid, Triangle, denormalise, eval_packed, eval_packed_work,
     normalise, paper_impedance_system,
 )
@@ -168,6 +168,7 @@ def test_kernel_contract() -> None:
     out2 = np.empty(2)
     assert eval_packed_work(p, np.array([0.61, 0.12]), out2, work) == eval_packed(p, np.array([0.61, 0.12]), out)
     assert np.array_equal(out, out2)
+    assert eval_packed(np.zeros(20), np.array([0.3, 0.7]), out) == FLAG_BAD_BLOB and np.isnan(out).all()
     pg = gap_system(None).pack()
     y = np.empty(1)
     assert eval_packed(pg, np.array([0.5]), y) == FLAG_NO_RULE and y[0] == 3.0

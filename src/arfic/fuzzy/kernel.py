@@ -26,6 +26,8 @@ Indices are 0-based; -1 means "don't care" (antecedent) or "no consequent".
 Semantics
 ---------
 * A non-finite input: every output is NaN, flag ``FLAG_NONFINITE`` (4).
+* A blob without the magic number / version (not from ``pack``): every
+  output is NaN, flag ``FLAG_BAD_BLOB`` (8).
 * An input outside its universe is clamped to it, flag ``FLAG_CLAMPED`` (1).
 * Firing strength of a rule = weight · min of its antecedent memberships.
   Activation of an output term = max of the firing strengths of its rules.
@@ -55,6 +57,7 @@ IMPL_MIN, IMPL_PROD = 0, 1
 FLAG_CLAMPED = 1
 FLAG_NO_RULE = 2
 FLAG_NONFINITE = 4
+FLAG_BAD_BLOB = 8
 
 
 def work_size(n_in_terms: int, n_out_terms: int, max_out_terms: int) -> int:
@@ -222,6 +225,10 @@ def eval_packed_work(packed, x_in, out, work):
     Allocation-free variant of :func:`eval_packed`; ``work`` must hold at least
     ``int(packed[H_WORK])`` float64 entries.  Returns the flags.
     """
+    if packed.shape[0] < H_VARS or packed[H_MAGIC] != MAGIC or packed[H_VERSION] != VERSION:
+        for k in range(out.shape[0]):
+            out[k] = np.nan
+        return FLAG_BAD_BLOB
     n_in = int(packed[H_NIN])
     n_out = int(packed[H_NOUT])
     flags = 0
@@ -288,7 +295,8 @@ def eval_packed(packed, x_in, out):
     """Evaluate the packed Mamdani system: ``x_in`` float64[n_in] -> ``out`` float64[n_out].
 
     Returns int flags: 1 = some input clamped to its universe, 2 = no rule fired
-    for some output (its fallback was used), 4 = non-finite input (outputs NaN).
+    for some output (its fallback was used), 4 = non-finite input (outputs NaN),
+    8 = ``packed`` is not a blob from :meth:`MamdaniSystem.pack` (outputs NaN).
     Allocates one small scratch array (``packed[H_WORK]`` entries); use
     :func:`eval_packed_work` to supply it instead.
     """
