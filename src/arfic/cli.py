@@ -46,6 +46,52 @@ def run(scenario: Path, out: Path) -> None:
         sys.exit(1)
 
 
+@main.command()
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), default=Path("results"),
+              show_default=True, help="Folder for the figures, metrics and report.html.")
+@click.option("--quick", is_flag=True, help="Shorter runs: a smoke test of the whole pipeline, not the paper's numbers.")
+def reproduce(out: Path, quick: bool) -> None:
+    """Rerun the paper's experiments (Sec. 6) and write figures, metrics and a report."""
+    from arfic.experiments.paper import reproduce as run_all
+
+    run_all(out, quick=quick, progress=True)
+
+
+@main.command()
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write the figures as JSON.")
+@click.option("--size", type=click.Choice(["full", "tiny"]), default="full", show_default=True,
+              help="'tiny' only checks that every benchmark runs.")
+def bench(json_path: Path | None, size: str) -> None:
+    """Measure arfic against the tools a user would pick instead (scipy, scikit-fuzzy, simpful)."""
+    from arfic.bench import format_table, run_benchmarks
+    from arfic.report.files import write_json
+
+    results = run_benchmarks(size=size, progress=True)
+    click.echo(format_table(results))
+    if json_path is not None:
+        write_json(json_path, results)
+
+
+@main.command()
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--vary", "vary", multiple=True, metavar="KEY=V1,V2,...",
+              help="A scenario key (dotted, e.g. plant_scale.m or load.u_L) and its values; repeat to form a grid.")
+@click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for sweep.csv (one row of metrics per run).")
+def sweep(scenario: Path, vary: tuple[str, ...], jobs: int | None, out: Path) -> None:
+    """Run SCENARIO over a grid of parameter values, in parallel."""
+    from arfic.simulation.sweep import parse_vary, run_sweep_file
+
+    try:
+        grid = parse_vary(vary)
+        path = run_sweep_file(scenario, grid, out, jobs=jobs, progress=True)
+    except ConfigError as e:
+        _fail(f"{scenario}: {e}")
+    click.echo(str(path))
+
+
 @main.group()
 def fuzzy() -> None:
     """The fuzzy impedance system (paper Tables 1, 2)."""

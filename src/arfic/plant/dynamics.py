@@ -71,7 +71,7 @@ def exogenous(t: float, load: np.ndarray, dist: np.ndarray, exo: np.ndarray) -> 
     The simulator samples them at the start of each control period and holds
     them, like the valve voltage (a rig's DAQ writes u_L at the control rate).
     """
-    kind = int(load[0])
+    kind = load[0]
     exo[0] = schedule_eval(load[1:], t) if kind != LOAD_SPRING_DAMPER else 0.0
     exo[1] = schedule_eval(dist, t)
 
@@ -79,7 +79,7 @@ def exogenous(t: float, load: np.ndarray, dist: np.ndarray, exo: np.ndarray) -> 
 @njit(cache=True, inline="always")
 def load_force(x: np.ndarray, exo: np.ndarray, p: np.ndarray, load: np.ndarray) -> float:
     """Load force F_L on the mass, N (positive opposes +x motion, Eq 1)."""
-    kind = int(load[0])
+    kind = load[0]
     if kind == LOAD_CYLINDER:
         return p[I_A3] * x[X_PL]
     if kind == LOAD_SPRING_DAMPER:
@@ -90,7 +90,7 @@ def load_force(x: np.ndarray, exo: np.ndarray, p: np.ndarray, load: np.ndarray) 
     return exo[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.ndarray,
              dx: np.ndarray) -> None:
     """Write ẋ into ``dx`` for state ``x`` with valve voltage ``u`` [V].
@@ -100,7 +100,8 @@ def rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.n
     """
     xp, v, P1, P2, PL = x[0], x[1], x[2], x[3], x[4]
     A1, A2 = p[I_A1], p[I_A2]
-    FL = load_force(x, exo, p, load)
+    cylinder = load[0] == LOAD_CYLINDER
+    FL = p[I_A3] * PL if cylinder else load_force(x, exo, p, load)
     Ffc = p[I_FFC0] * math.tanh(p[I_ETA] * v)
     # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
     dx[0] = v
@@ -111,7 +112,7 @@ def rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.n
     dx[2] = p[I_BETA] / (p[I_V01] + A1 * xp) * (Q1 - A1 * v - leak)
     dx[3] = p[I_BETA] / (p[I_V02] - A2 * xp) * (-Q2 + A2 * v + leak)
     # Load chamber (NOTES.md, "The load cylinder"); other loads hold P_L.
-    if int(load[0]) == LOAD_CYLINDER:
+    if cylinder:
         A3 = p[I_A3]
         qL = p[I_KQXL] * abs(exo[0]) * ssqrt(PL - p[I_PT], p[I_DPTR])
         dx[4] = p[I_BETA] / (p[I_VL0] - A3 * xp) * (A3 * v - qL)
