@@ -15,6 +15,7 @@ from arfic.fuzzy import (
     normalise, paper_impedance_system,
 )
 from arfic.fuzzy.kernel import H_WORK
+from arfic.fuzzy.paper import SC_BMAX, SC_BMIN, SC_FMAX, SC_FMIN, SC_MMAX, SC_MMIN, SC_VMAX, SC_VMIN
 
 G = np.linspace(0.0, 1.0, 101)
 VC, FC = np.meshgrid(G, G, indexing="xy")  # rows: F_c, columns: V_c
@@ -208,3 +209,21 @@ def test_scaling_eq10() -> None:
         ImpedanceScaling(v_min=0.05, v_max=0.01)
     with pytest.raises(ConfigError, match="m_min"):
         ImpedanceScaling(m_min=-1.0)
+
+
+@njit
+def _impedance_njit(packed, sc, v, f, x, out):
+    from_v = normalise(v, sc[SC_VMIN], sc[SC_VMAX])
+    from_f = normalise(f, sc[SC_FMIN], sc[SC_FMAX])
+    x[0] = from_v
+    x[1] = from_f
+    fl = eval_packed(packed, x, out)
+    return denormalise(out[0], sc[SC_MMIN], sc[SC_MMAX]), denormalise(out[1], sc[SC_BMIN], sc[SC_BMAX]), fl
+
+
+def test_compiled_impedance_path_matches_python() -> None:
+    sc = ImpedanceScaling(v_min=0.005, v_max=0.06)
+    p = paper_impedance_system().pack()
+    for v, f in [(0.02, 20000.0), (0.04, 55000.0), (0.001, 1e5)]:
+        m_c, b_c, fl = _impedance_njit(p, sc.as_array(), v, f, np.empty(2), np.empty(2))
+        assert (m_c, b_c) == sc.impedance(v, f) and fl == 0  # Eq 10 clips, so no clamping flag

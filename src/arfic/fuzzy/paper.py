@@ -13,6 +13,7 @@ at V_c = F_c = 0 only "M is LB" fires and its centroid is 1 − (1/6)/3 = 17/18.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -99,6 +100,11 @@ def _apply(f, x: ArrayLike, lo: float, hi: float) -> np.ndarray | float:
     return float(f(float(xa), lo, hi)) if xa.ndim == 0 else f(xa, lo, hi)
 
 
+@lru_cache(maxsize=1)
+def _default_system() -> MamdaniSystem:
+    return paper_impedance_system()
+
+
 # Indices into ImpedanceScaling.as_array(), for compiled code.
 SC_VMIN, SC_VMAX, SC_FMIN, SC_FMAX, SC_MMIN, SC_MMAX, SC_BMIN, SC_BMAX = range(8)
 
@@ -158,6 +164,6 @@ class ImpedanceScaling:
 
         ``system`` defaults to :func:`paper_impedance_system`.
         """
-        sys_ = paper_impedance_system() if system is None else system
+        sys_ = _default_system() if system is None else system
         m, b = sys_.evaluate(*self.fuzzy_inputs(v_c, f_ln))
         return self.impedance_from_outputs(m, b)
