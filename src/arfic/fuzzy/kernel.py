@@ -7,7 +7,8 @@ Header, indices ``H_*``::
     [0] MAGIC (= 7.4656e6)       [1] VERSION (= 1)
     [2] n_in                      [3] n_out
     [4] n_rules                   [5] implication (0 = min, 1 = product)
-    [6] total length of the blob  [7] work size (float64 entries) the kernel needs
+    [6] total length of the blob  [7] work size W (float64 entries) the kernel needs:
+                                      W = Σ input terms + Σ output terms + 11·[9] + 2
     [8] offset of the rule table  [9] max number of terms of an output
     [10 : 10 + n_in + n_out]      offsets of the variable blocks (inputs, then outputs)
 
@@ -23,8 +24,8 @@ Rule table at ``packed[8]``, one row of ``1 + n_in + n_out`` entries per rule::
 
 Indices are 0-based; -1 means "don't care" (antecedent) or "no consequent".
 
-Semantics
----------
+Semantics (flags are OR-ed together)
+------------------------------------
 * A non-finite input: every output is NaN, flag ``FLAG_NONFINITE`` (4).
 * A blob without the magic number / version (not from ``pack``): every
   output is NaN, flag ``FLAG_BAD_BLOB`` (8).
