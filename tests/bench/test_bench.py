@@ -1,0 +1,63 @@
+"""`arfic bench` runs (size "tiny") and returns every stable JSON key with a finite number.
+
+A smoke test of the benchmark, not a benchmark: no timing is asserted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import pytest
+
+pytest.importorskip("skfuzzy")
+pytest.importorskip("simpful")
+
+from arfic.bench import exact_centroid, format_table, run_benchmarks  # noqa: E402
+
+KEYS = [
+    "closed_loop.realtime_factor", "closed_loop.speedup_vs_solve_ivp", "closed_loop.max_velocity_error",
+    "closed_loop.solve_ivp_max_velocity_error",
+    *[f"controller_step_us.{c}.{p}" for c in ("pid", "arc", "arfic") for p in ("p50", "p99", "p999")],
+    "fuzzy.arfic_us", "fuzzy.skfuzzy_us", "fuzzy.speedup_vs_skfuzzy", "fuzzy.arfic_max_error",
+    "fuzzy.skfuzzy_max_error", "sweep.runs_per_s",
+]
+
+
+def _get(d, dotted):
+    for k in dotted.split("."):
+        d = d[k]
+    return d
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    t0 = time.perf_counter()
+    res = run_benchmarks(size="tiny", progress=False)
+    return res, time.perf_counter() - t0
+
+
+def test_tiny_has_every_key_finite(tiny):
+    res, wall = tiny
+    for key in KEYS:
+        v = _get(res, key)
+        assert isinstance(v, (int, float)) and not isinstance(v, bool), key
+        assert math.isfinite(v), key
+    m = res["machine"]
+    assert m["cores"] >= 1 and m["cpu_model"] and m["python"] and m["versions"]["numpy"]
+    assert wall < 60.0
+    json.dumps(res)  # plain data
+
+
+def test_table_has_target_column(tiny):
+    text = format_table(tiny[0])
+    assert "target" in text and "met" in text and "real-time factor" in text
+
+
+def test_exact_centroid_known_value():
+    from arfic.fuzzy import paper_impedance_system
+
+    s = paper_impedance_system()
+    m, b = exact_centroid(s, (0.0, 0.0))
+    assert m == pytest.approx(17 / 18, abs=1e-15) and b == pytest.approx(1 / 18, abs=1e-15)
