@@ -98,32 +98,40 @@ class Schedule:
 
 
 @njit(cache=True, inline="always")
+def _segment(packed: np.ndarray, n: int, t: float) -> int:
+    """Index i with t_i <= t < t_{i+1} (binary search; 0 <= i <= n-2), for t_0 <= t < t_{n-1}."""
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if packed[2 + mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, inline="always")
 def schedule_eval(packed: np.ndarray, t: float) -> float:
     """Value of a packed schedule at time ``t`` (see module docstring)."""
     n = int(packed[0])
-    linear = packed[1] == INTERP_LINEAR
-    ts = packed[2 : 2 + n]
-    ys = packed[2 + n : 2 + 2 * n]
-    if t <= ts[0]:
-        return ys[0]
-    if t >= ts[n - 1]:
-        return ys[n - 1]
-    i = np.searchsorted(ts, t, side="right") - 1  # ts[i] <= t < ts[i+1]
-    if not linear:
-        return ys[i]
-    w = (t - ts[i]) / (ts[i + 1] - ts[i])
-    return ys[i] + w * (ys[i + 1] - ys[i])
+    y0 = 2 + n
+    if n == 1 or t <= packed[2]:
+        return packed[y0]
+    if t >= packed[1 + n]:
+        return packed[y0 + n - 1]
+    i = _segment(packed, n, t)
+    if packed[1] != INTERP_LINEAR:
+        return packed[y0 + i]
+    w = (t - packed[2 + i]) / (packed[3 + i] - packed[2 + i])
+    return packed[y0 + i] + w * (packed[y0 + i + 1] - packed[y0 + i])
 
 
 @njit(cache=True, inline="always")
 def schedule_slope(packed: np.ndarray, t: float) -> float:
     """Time derivative of a packed schedule at ``t`` (0 for steps and outside the table)."""
     n = int(packed[0])
-    if packed[1] != INTERP_LINEAR:
+    if n == 1 or packed[1] != INTERP_LINEAR or t < packed[2] or t >= packed[1 + n]:
         return 0.0
-    ts = packed[2 : 2 + n]
-    ys = packed[2 + n : 2 + 2 * n]
-    if t < ts[0] or t >= ts[n - 1]:
-        return 0.0
-    i = np.searchsorted(ts, t, side="right") - 1
-    return (ys[i + 1] - ys[i]) / (ts[i + 1] - ts[i])
+    i = _segment(packed, n, t)
+    y0 = 2 + n
+    return (packed[y0 + i + 1] - packed[y0 + i]) / (packed[3 + i] - packed[2 + i])

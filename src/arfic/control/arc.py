@@ -240,7 +240,7 @@ def common_params(n: int, dt: float, u_max: float, u_safe: float) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- compiled maths
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
     """Virtual pressure command α2 (Eq 18 with NOTES #2) and all its partial derivatives.
 
@@ -287,7 +287,7 @@ def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
     return a2a + a2s, d_x2, d_fl, d_xs, d_xs1, d_int, d_th1, d_th2, x2eq, z2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def load_rate_update(params, state, F_L):
     """Ḟ_L estimate [N/s]: low-pass filtered backward difference (NOTES #6); 0 on the first sample."""
     if state[S_FSEEDED] == 0.0:
@@ -313,7 +313,7 @@ def _project_step(th, inc, lo, hi):
     return min(max(c, lo), hi)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     """ARC law (Eqs 16–27, NOTES #2–#10) tracking ẋ_s; updates ∫z1 and θ̂; returns u [V] unlimited."""
     p = params
@@ -377,7 +377,7 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _arc_step(params, state, meas, ref, diag):
     """ARC alone: ẋ_s = ẋ_d."""
     fl_dot = load_rate_update(params, state, meas[M_FL])

@@ -41,7 +41,7 @@ S_FZ_IN, S_FZ_OUT = N_ARC_STATE + 5, N_ARC_STATE + 7
 S_FZ_WORK = N_ARC_STATE + 9
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _impedance_gains(params, state, fuzzy, xd):
     """(m_c [kg], b_c [N·s/m]): fixed, or the fuzzy system at (V_c(ẋ_d), F_c(F_Ln)) (Eq 10)."""
     if params[I_MODE] != IMP_FUZZY:
@@ -57,7 +57,7 @@ def _impedance_gains(params, state, fuzzy, xd):
     return state[S_MC], state[S_BC]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _arfic_step(params, state, fuzzy, meas, ref, diag):
     """Impedance layer (Eq 9, NOTES #13–#15) feeding the ARC law."""
     fl_dot = load_rate_update(params, state, meas[M_FL])

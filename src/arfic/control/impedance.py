@@ -100,7 +100,7 @@ class ImpedanceParams:
                 sc.m_min, sc.m_max, sc.b_min, sc.b_max)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def force_deviation(F_L, F_L_dot, F_Ln, band):
     """(e_F [N], ė_F [N/s]) with the continuous deadzone of NOTES #14."""
     e = F_L - F_Ln
@@ -112,14 +112,14 @@ def force_deviation(F_L, F_L_dot, F_Ln, band):
     return 0.0, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def impedance_outputs(w, e_F, e_F_dot, m_c, b_c, xd, xd_d1, xd_d2):
     """Regulated command (ẋ_s, ẍ_s, x⃛_s) from Eq 9 in the form of NOTES #13."""
     w_dot = (e_F - b_c * w) / m_c
     return xd - w, xd_d1 - w_dot, xd_d2 - (e_F_dot - b_c * w_dot) / m_c
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def impedance_advance(w, e_F, m_c, b_c, T):
     """w after one period T with e_F held: the exact solution of Eq 9 (NOTES #15)."""
     decay = math.exp(-b_c / m_c * T)

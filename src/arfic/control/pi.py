@@ -106,7 +106,7 @@ class PIParams:
         return kp, ki
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pi_step(params, state, meas, ref, diag):
     """PI on the velocity error with flow feed-forward and conditional integration."""
     p = params

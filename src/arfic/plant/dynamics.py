@@ -21,7 +21,7 @@ from arfic.plant.loads import (
     LOAD_CYLINDER, LOAD_FORCE, LOAD_SPRING_DAMPER, LoadModel, ThrottlingCylinder,
 )
 from arfic.plant.params import (
-    I_A1, I_A2, I_A3, I_B, I_BETA, I_CT, I_ETA, I_FFC0, I_G, I_KQX, I_KQXL, I_M,
+    I_A1, I_A2, I_A3, I_B, I_INVM, I_BETA, I_CT, I_ETA, I_FFC0, I_G, I_KQX, I_KQXL, I_M,
     I_DPTR, I_PS, I_PT, I_V01, I_V02, I_VL0, I_XMAX, I_XMIN, PlantParams,
 )
 from arfic.schedule import Schedule, schedule_eval
@@ -99,23 +99,26 @@ def rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.n
     ``PlantParams.pack()`` and ``load`` a packed load model.
     """
     xp, v, P1, P2, PL = x[0], x[1], x[2], x[3], x[4]
-    A1, A2 = p[I_A1], p[I_A2]
+    A1, A2, A3 = p[I_A1], p[I_A2], p[I_A3]
     cylinder = load[0] == LOAD_CYLINDER
-    FL = p[I_A3] * PL if cylinder else load_force(x, exo, p, load)
+    FL = A3 * PL if cylinder else load_force(x, exo, p, load)
     Ffc = p[I_FFC0] * math.tanh(p[I_ETA] * v)
     # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
     dx[0] = v
-    dx[1] = (A1 * P1 - A2 * P2 - p[I_B] * v - FL + p[I_G] - Ffc + exo[1]) / p[I_M]
-    # Eqs 2–3: chamber pressures
+    dx[1] = (A1 * P1 - A2 * P2 - p[I_B] * v - FL + p[I_G] - Ffc + exo[1]) * p[I_INVM]
+    # Eqs 2–3: chamber pressures; β_e/V of the chambers from one division.
+    V1 = p[I_V01] + A1 * xp
+    V2 = p[I_V02] - A2 * xp
+    VL = p[I_VL0] - A3 * xp if cylinder else 1.0
+    r = p[I_BETA] / (V1 * V2 * VL)
     Q1, Q2 = valve_flows(u, P1, P2, p)
     leak = p[I_CT] * (P1 - P2)
-    dx[2] = p[I_BETA] / (p[I_V01] + A1 * xp) * (Q1 - A1 * v - leak)
-    dx[3] = p[I_BETA] / (p[I_V02] - A2 * xp) * (-Q2 + A2 * v + leak)
+    dx[2] = r * V2 * VL * (Q1 - A1 * v - leak)
+    dx[3] = r * V1 * VL * (-Q2 + A2 * v + leak)
     # Load chamber (NOTES.md, "The load cylinder"); other loads hold P_L.
     if cylinder:
-        A3 = p[I_A3]
         qL = p[I_KQXL] * abs(exo[0]) * ssqrt(PL - p[I_PT], p[I_DPTR])
-        dx[4] = p[I_BETA] / (p[I_VL0] - A3 * xp) * (A3 * v - qL)
+        dx[4] = r * V1 * V2 * (A3 * v - qL)
     else:
         dx[4] = 0.0
 
@@ -130,7 +133,7 @@ def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray, h: float, n: int, p: n
     an event ``x`` holds the state at the end of the step that crossed it.
     """
     k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    ns = x.shape[0]
+    ns = N_STATE
     for _ in range(n):
         rhs_into(x, u, exo, p, load, k1)
         for i in range(ns):

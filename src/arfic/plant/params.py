@@ -20,7 +20,8 @@ from arfic.errors import ConfigError
 I_A1, I_A2, I_M, I_B, I_FFC0, I_ETA, I_G, I_A3 = range(8)
 I_PS, I_PT, I_CT, I_KQX, I_BETA, I_V01, I_V02 = range(8, 15)
 I_XMIN, I_XMAX, I_VL0, I_KQXL, I_DPTR = range(15, 20)
-N_PLANT = 20
+I_INVM = 20  # derived: 1/m
+N_PLANT = 21
 
 #: Units of every field, used in error messages and in the resolved scenario.
 UNITS: dict[str, str] = {
@@ -194,6 +195,7 @@ class PlantParams:
         p[I_BETA], p[I_V01], p[I_V02] = self.beta_e, self.V01, self.V02
         p[I_XMIN], p[I_XMAX], p[I_VL0], p[I_KQXL] = self.x_min, self.x_max, self.V_L0, self.k_qxL
         p[I_DPTR] = self.dp_transition
+        p[I_INVM] = 1.0 / self.m
         return p
 
     def replace(self, **changes: Any) -> "PlantParams":

@@ -102,7 +102,7 @@ class SensorParams:
                 "velocity_cutoff": self.velocity_cutoff}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sense(t: float, x: np.ndarray, F_L: float, A3: float, has_pressure: bool,
           sp: np.ndarray, noise_row: np.ndarray, sstate: np.ndarray, meas: np.ndarray) -> None:
     """Fill ``meas`` (layout of :mod:`arfic.control.base`) from the true state.

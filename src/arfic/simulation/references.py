@@ -104,7 +104,7 @@ def Trapezoid(peak: float = 0.03, start: float = 1.0, ramp: float = 1.0, hold: f
 Reference = Sine | Table
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reference_eval(ref: np.ndarray, t: float, out: np.ndarray) -> None:
     """Write ``[ẋ_d, ẍ_d, x⃛_d]`` at time ``t`` into ``out``."""
     if int(ref[0]) == REF_SINE:

@@ -44,7 +44,7 @@ N_COLUMNS = len(COLUMNS)
 EVENTS = {0: "completed", 1: "stroke_end", 2: "diverged"}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sample(t, x, p, load, dist, ref, sp, noise_row, sstate, exo, meas, r):
     """Exogenous inputs, sensors and reference at the start of a period; returns the true F_L [N]."""
     exogenous(t, load, dist, exo)
@@ -60,7 +60,7 @@ def load_command(exo, load):
     return exo[0] if int(load[0]) == LOAD_CYLINDER else np.nan
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _record(row, t, x, FL, u, uL, meas, r, diag):
     row[0] = t
     for i in range(N_STATE):
