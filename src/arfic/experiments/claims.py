@@ -24,6 +24,7 @@ import numpy as np
 TRACK_RMS_FRAC = 0.02
 SMOOTH_FRAC = 0.05
 INBAND_TOL = 1e-9
+CONVERGED = 0.05
 
 AGREES, PARTLY, NOT = "agrees", "agrees partly", "does not agree"
 
@@ -97,7 +98,7 @@ def evaluate_claims(runs) -> list[Claim]:
         rng.append(f"θ̂{i} in [{lo:.4g}, {hi:.4g}]")
     claims.append(Claim("C3", "Fig 8", "the parameter estimates stay within their bounds (Table 4)",
                         _verdict(ok, len(runs)), f"{ok}/{len(runs)} runs (all experiments) in bounds; " + ", ".join(rng)))
-    parts = []
+    parts, off = [], 0
     for r in arc_alone:
         if r.plant == "nominal":
             continue
@@ -106,23 +107,29 @@ def evaluate_claims(runs) -> list[Claim]:
         e3 = r.result["theta3"][-1] / tp.beta_e - 1.0
         s1 = r.result["theta1"][0] * tp.m - 1.0
         s3 = r.result["theta3"][0] / tp.beta_e - 1.0
+        off += abs(e1) > CONVERGED or abs(e3) > CONVERGED
         parts.append(f"{_variant(r)}: θ̂1 {100 * s1:+.3g} % → {100 * e1:+.3g} % off 1/m, "
                      f"θ̂3 {100 * s3:+.3g} % → {100 * e3:+.3g} % off β_e")
     if parts:
-        claims.append(Claim("C3b", "Fig 8", "convergence of the estimates to the true values cannot be guaranteed "
-                            "(no persistent excitation)", AGREES,
-                            "consistent: on the 30 %-off plant the estimates move little from the nominal start — "
-                            + "; ".join(parts)))
+        n = len(parts)
+        claims.append(Claim(
+            "C3b", "Fig 8", "the estimates need not converge to the true values (no persistent excitation)",
+            AGREES if off else PARTLY,
+            f"on the perturbed plant {off}/{n} runs end with an estimate more than {100 * CONVERGED:g} % off "
+            "its true value (start → end of the run) — " + "; ".join(parts)))
 
     # Figs 9–12 c ------------------------------------------------------------------------------
     for ctrl in ("arfic", "arc"):
         rs = [r for r in comp if r.controller == ctrl]
         if not rs:
             continue
-        ok, worst, wr = 0, -1.0, None
+        ok, worst, wr, fails = 0, -1.0, None, []
         for r in rs:
             rel = r.metrics["rms_velocity_error"] / _cmd_rms(r)
-            ok += _fin(rel) and rel <= TRACK_RMS_FRAC and r.metrics["event"] == "completed"
+            good = _fin(rel) and rel <= TRACK_RMS_FRAC and r.metrics["event"] == "completed"
+            ok += good
+            if not good:
+                fails.append(f"{r.experiment} {_variant(r)} {100 * rel:.3g} %")
             if _fin(rel) and rel > worst:
                 worst, wr = rel, r
         ideal = [r.metrics["rms_velocity_error"] for r in rs if r.sensors == "ideal"]
@@ -136,8 +143,11 @@ def evaluate_claims(runs) -> list[Claim]:
         claims.append(Claim(
             "C4" + ("a" if ctrl == "arfic" else "b"), "Figs 9–12 c",
             f"{ctrl.upper()} achieved accurate velocity tracking (of the command it tracks)", _verdict(ok, len(rs)),
-            f"{ok}/{len(rs)} runs within {100 * TRACK_RMS_FRAC:g} % of the RMS command; worst "
-            f"{100 * worst:.3g} % ({wr.experiment} {_variant(wr)}){extra}; max |error| {mx:.2e} m/s"))
+            f"{ok}/{len(rs)} runs with RMS error within {100 * TRACK_RMS_FRAC:g} % of the RMS command"
+            + (f" (beyond: {', '.join(fails)})" if fails else "")
+            + f"; worst {100 * worst:.3g} % ({wr.experiment} {_variant(wr)}){extra}; max |error| {mx:.2e} m/s"
+            + ("; with realistic sensors the error is the noise floor of the velocity estimated from a 1 µm "
+               "position (ARFIC and ARC alike)" if real else "")))
 
     # Figs 9–12 d ------------------------------------------------------------------------------
     pairs = []
@@ -156,7 +166,7 @@ def evaluate_claims(runs) -> list[Claim]:
         per_fig = {}
         for a, c, q in ratios:
             per_fig.setdefault(a.figure, []).append(q)
-        figtxt = ", ".join(f"Fig {f}: {min(v):.2f}–{max(v):.2f}" for f, v in sorted(per_fig.items()))
+        figtxt = ", ".join(f"Fig {f}: {min(v):.3f}–{max(v):.3f}" for f, v in sorted(per_fig.items()))
         claims.append(Claim("C5", "Figs 9–12 d", "ARFIC keeps the load force in a closer range than ARC",
                             _verdict(ok, len(ratios)),
                             f"ARFIC/ARC peak |F_L − F_Ln| ratio < 1 in {ok}/{len(ratios)} runs; ratio {figtxt} "
@@ -173,8 +183,9 @@ def evaluate_claims(runs) -> list[Claim]:
                              f"{a.metrics['force_out_of_band_s']:.3g} s vs {c.metrics['force_out_of_band_s']:.3g} s")
         claims.append(Claim("C6", "Figs 9–12 d", "the load force is regulated to the regular range (F_Ln ± 10 %)",
                             _verdict(ok, len(ratios)),
-                            f"ARFIC's peak deviation within the band in {ok}/{len(ratios)} runs; the deadzone "
-                            "impedance only acts on the excess, so the force settles beyond the band edge — "
+                            f"ARFIC's peak deviation within the band in {ok}/{len(ratios)} runs; the impedance acts "
+                            "only on the excess beyond the band (NOTES #14 deadzone), so the force settles beyond the "
+                            "band edge, closer than ARC's but not inside the band — "
                             + "; ".join(parts) + " (realistic sensors, nominal plant)"))
 
         # Fig 9 b and 10–12 b: direction and smoothness of the regulated command.

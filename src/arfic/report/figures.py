@@ -68,6 +68,16 @@ def _new(nrows: int, height: float, width: float = 8.0) -> tuple[Figure, list]:
     return fig, axes
 
 
+def _ylim_after(ax, t: np.ndarray, settle: float, *signals: np.ndarray) -> None:
+    """Symmetric y-range fitted to the signals after the start-up transient (t ≥ settle)."""
+    w = t >= settle - 1e-12
+    if not np.any(w):
+        return
+    m = max(float(np.nanmax(np.abs(s[w]))) for s in signals)
+    if np.isfinite(m) and m > 0:
+        ax.set_ylim(-1.15 * m, 1.15 * m)
+
+
 def _label(run) -> str:
     return f"{run.sensors} sensors, {run.plant} plant"
 
@@ -112,7 +122,9 @@ def fig_reference(runs) -> Figure:
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("velocity [m/s]")
     ax.set_title(r"Fig. 5: desired velocity $\dot x_d = 0.02\,\sin(\pi t/5 + 3\pi/2) + 0.03$ m/s")
-    ax.legend(fontsize=8, loc="upper left")
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, hi + 0.45 * (hi - lo))
+    ax.legend(fontsize=8, loc="upper center", ncol=2)
     return fig
 
 
@@ -127,6 +139,9 @@ def fig_tracking_errors(runs) -> Figure:
             c, _ = VARIANT_STYLE.get((r.sensors, r.plant), ("gray", "-"))
             t, e = _thin(r.result.t, r.result["v"] - r.result["xs_dot"])
             ax.plot(t, e, color=c, lw=0.7, label=f"{r.plant} plant")
+        sel = [r for r in runs if r.sensors == prof]
+        _ylim_after(ax, sel[0].result.t, sel[0].scenario.metrics.settle_time,
+                    *[r.result["v"] - r.result["xs_dot"] for r in sel])
         ax.set_ylabel(r"$\dot x_p - \dot x_d$ [m/s]")
         ax.set_title(f"{prof} sensors", fontsize=10)
         ax.legend(fontsize=8, loc="upper right")
@@ -137,17 +152,22 @@ def fig_tracking_errors(runs) -> Figure:
 
 
 def fig_control_input(runs) -> Figure:
-    """Fig 7: ARC's control input u."""
-    fig, (ax,) = _new(1, 3.8)
-    for r in runs:
-        c, _ = VARIANT_STYLE.get((r.sensors, r.plant), ("gray", "-"))
-        t, u = _thin(r.result.t, r.result["u"])
-        ax.plot(t, u, color=c, lw=0.7, label=_label(r))
-    ax.set_xlabel("time t [s]")
-    ax.set_ylabel("control input u [V]")
+    """Fig 7: ARC's control input u, one panel per sensor profile."""
+    profiles = list(dict.fromkeys(r.sensors for r in runs))
+    fig, axes = _new(len(profiles), 2.8 * len(profiles))
     u_max = float(runs[0].scenario.controller_args.get("u_max", 10.0))
-    ax.set_title(f"Fig. 7: control input of ARC (saturation at ±{u_max:g} V)")
-    ax.legend(fontsize=8, loc="upper left")
+    for ax, prof in zip(axes, profiles):
+        for r in runs:
+            if r.sensors != prof:
+                continue
+            c, _ = VARIANT_STYLE.get((r.sensors, r.plant), ("gray", "-"))
+            t, u = _thin(r.result.t, r.result["u"])
+            ax.plot(t, u, color=c, lw=0.7, alpha=0.85, label=f"{r.plant} plant")
+        ax.set_ylabel("control input u [V]")
+        ax.set_title(f"{prof} sensors", fontsize=10)
+        ax.legend(fontsize=8, loc="upper left")
+    axes[-1].set_xlabel("time t [s]")
+    fig.suptitle(f"Fig. 7: control input of ARC (saturation at ±{u_max:g} V)")
     return fig
 
 
@@ -174,7 +194,7 @@ def fig_estimates(runs) -> Figure:
         ax.set_title(title + bounds, fontsize=10)
         ax.set_ylabel(yl)
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useOffset=False)
-    axes[0].legend(fontsize=7, loc="center right")
+    axes[0].legend(fontsize=7, loc="lower left")
     axes[-1].set_xlabel("time t [s]")
     fig.suptitle("Fig. 8: parameter estimates of ARC")
     return fig
@@ -204,10 +224,13 @@ def fig_comparison(arfic_run, arc_run, number: int, title: str) -> Figure:
 
     ax = axes[2]
     tt, ea, ec = _thin(t, ra["v"] - ra["xs_dot"], rc["v"] - rc["xs_dot"])
-    ax.plot(tt, ec, color=COLORS["arc"], lw=0.7, alpha=0.85, label=r"ARC: $\dot x_p - \dot x_d$")
-    ax.plot(tt, ea, color=COLORS["arfic"], lw=0.7, alpha=0.85, label=r"ARFIC: $\dot x_p - \dot x_s$")
+    ax.plot(tt, ec, color=COLORS["arc"], lw=0.9, alpha=0.9, label=r"ARC: $\dot x_p - \dot x_d$")
+    ax.plot(tt, ea, color=COLORS["arfic"], lw=0.7, alpha=0.6, label=r"ARFIC: $\dot x_p - \dot x_s$")
+    settle = arfic_run.scenario.metrics.settle_time
+    _ylim_after(ax, t, settle, ra["v"] - ra["xs_dot"], rc["v"] - rc["xs_dot"])
     ax.set_ylabel("tracking error [m/s]")
-    ax.set_title("(c) velocity tracking errors (each against the command it tracks)", fontsize=10, loc="left")
+    ax.set_title(f"(c) velocity tracking errors (each against the command it tracks; y-range from t ≥ {settle:g} s)",
+                 fontsize=10, loc="left")
     ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     ax.legend(fontsize=8, loc="best")
 
