@@ -1,0 +1,109 @@
+"""Scenario files: every shipped example runs; bad input is caught before any work."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from arfic.errors import ConfigError
+from arfic.simulation.scenario import load_scenario, parse_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIOS = sorted((ROOT / "scenarios").rglob("*.toml"))
+
+
+def test_examples_are_shipped():
+    assert len(SCENARIOS) >= 6
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_shipped_scenario_runs(path):
+    res, metrics = load_scenario(path).run()
+    assert res.completed, res.message
+    assert math.isfinite(metrics["rms_velocity_error"])
+    assert metrics["u_min"] >= -10.0 and metrics["u_max"] <= 10.0
+    df = res.to_pandas()
+    assert {"x_p", "v", "P1", "P2", "P_L", "F_L", "u", "u_L", "xd_dot", "xs_dot",
+            "theta1", "theta2", "theta3"} <= set(df.columns)
+    assert df.index.name == "t" and len(df) == len(res.t)
+
+
+def test_resolved_scenario_reproduces_the_run_exactly(tmp_path):
+    sc = load_scenario(ROOT / "scenarios" / "arfic_realistic_perturbed.toml")
+    res, metrics = sc.run()
+    resolved = res.metadata
+    assert resolved["controller"]["impedance"]["F_Ln"] > 0  # calibrated, now a number
+    res2, metrics2 = parse_scenario(resolved).run()
+    np.testing.assert_array_equal(res.v, res2.v)
+    assert metrics == metrics2
+
+
+def test_seed_makes_realistic_runs_deterministic():
+    base = tomllib.loads((ROOT / "scenarios" / "pi_trapezoid_realistic.toml").read_text())
+    base["duration"] = 3.0
+    a, _ = parse_scenario(base).run()
+    b, _ = parse_scenario(base).run()
+    np.testing.assert_array_equal(a.meas_v, b.meas_v)
+    c, _ = parse_scenario({**base, "seed": base["seed"] + 1}).run()
+    assert np.max(np.abs(a.meas_v - c.meas_v)) > 0
+
+
+def test_realistic_sensors_estimate_velocity_from_quantised_position():
+    base = tomllib.loads((ROOT / "scenarios" / "pi_trapezoid_realistic.toml").read_text())
+    base["duration"] = 4.0
+    res, _ = parse_scenario(base).run()
+    q = base.get("sensors", {}).get("position_resolution", 1e-6)
+    assert np.allclose(res.meas_x_p / q, np.round(res.meas_x_p / q), atol=1e-6)
+    err = res.meas_v - res.v
+    assert 1e-6 < np.std(err) < 2e-3  # noisy but usable: 150 Hz filter on 1 µm steps
+
+
+@pytest.mark.parametrize("data,field,fragment", [
+    ({"duration": -1.0}, "duration", "-1.0 s: must be a number > 0"),
+    ({"durations": 3.0}, "scenario.durations", "allowed:"),
+    ({"plant": {"mass": 3}}, "plant.mass", "allowed:"),
+    ({"plant": {"m": -175.0}}, "plant.m", "kg"),
+    ({"plant": {"P_s": "high"}}, "plant.P_s", "Pa: must be a number"),
+    ({"plant_scale": {"m": 0.0}}, "plant_scale.m", "> 0"),
+    ({"reference": {"kind": "sine", "frequency": -2.0}}, "reference.frequency", "Hz"),
+    ({"reference": {"kind": "ramp"}}, "reference.kind", "one of"),
+    ({"reference": {"kind": "steps", "times": [0, 2, 1], "values": [0, 1, 2]}}, "reference.times", "increasing"),
+    ({"load": {"kind": "cylinder", "u_L": {"times": [0, 1], "values": [-1]}}}, "load.u_L.values", "as long as"),
+    ({"load": {"kind": "spring_damper", "stiffness": -1.0}}, "load.stiffness", "N/m"),
+    ({"controller": {"kind": "lqr"}}, "controller.kind", "one of"),
+    ({"controller": {"kind": "arc", "params": {"k1": "x"}}}, "controller.params.k1", "must be a number"),
+    ({"controller": {"kind": "arc", "params": {"gamma": [1, 2]}}}, "controller.params.gamma", "exactly 3"),
+    ({"controller": {"kind": "pi", "impedance": {}}}, "controller.impedance", "allowed:"),
+    ({"controller": {"kind": "arfic", "impedance": {"band": 1.5}}}, "controller.impedance.band", "[0, 1)"),
+    ({"sensors": {"profile": "noisy"}}, "sensors.profile", "one of"),
+    ({"sensors": {"profile": "realistic", "velocity_cutoff": 900.0}}, "sensors.velocity_cutoff", "Nyquist"),
+    ({"substeps": 0}, "substeps", "integer in [1, 1000]"),
+    ({"metrics": {"force_reference": "maybe"}}, "metrics.force_reference", "'auto'"),
+])
+def test_invalid_scenarios_name_field_value_and_allowed(data, field, fragment):
+    with pytest.raises(ConfigError) as ei:
+        parse_scenario(data)
+    assert ei.value.field == field
+    assert fragment in str(ei.value)
+
+
+def test_unreadable_or_malformed_file(tmp_path):
+    with pytest.raises(ConfigError, match="readable file"):
+        load_scenario(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration = = 3\n")
+    with pytest.raises(ConfigError, match="valid TOML"):
+        load_scenario(bad)
+
+
+def test_stroke_end_is_reported_in_scenario_metrics():
+    res, metrics = parse_scenario({
+        "duration": 30.0, "reference": {"kind": "constant", "value": 0.05},
+        "load": {"kind": "none"}, "controller": {"kind": "arc"},
+    }).run()
+    assert res.event == "stroke_end" and metrics["event"] == "stroke_end"
+    assert 15.0 < metrics["event_time"] < 20.0  # 0.9 m at 0.05 m/s

@@ -1,0 +1,74 @@
+"""The command line: results written whole, bad input exits 2 with one line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from arfic.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+FIG9 = ROOT / "scenarios" / "paper" / "fig09_arfic.toml"
+
+
+def test_run_writes_three_complete_files(tmp_path):
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["run", str(FIG9), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "scenario.toml", "timeseries.csv"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["event"] == "completed" and metrics["rms_velocity_error"] < 1e-3
+    resolved = tomllib.loads((out / "scenario.toml").read_text())
+    assert isinstance(resolved["controller"]["impedance"]["F_Ln"], float)
+    assert resolved["controller"]["params"]["k1"] == 56.0  # defaults filled in
+    lines = (out / "timeseries.csv").read_text().splitlines()
+    assert lines[0].startswith("t[s],x_p[m],v[m/s]")
+    assert len(lines) == 1 + int(round(resolved["duration"] * resolved["control_rate"]))
+    # The resolved scenario reproduces the run.
+    r2 = CliRunner().invoke(main, ["run", str(out / "scenario.toml"), "--out", str(tmp_path / "again")])
+    assert r2.exit_code == 0
+    assert json.loads((tmp_path / "again" / "metrics.json").read_text()) == metrics
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("duration = -1\n", "duration = -1 s"),
+    ("[controller]\nkind = 'arc'\n[controller.params]\nk2s1 = 'big'\n", "controller.params.k2s1"),
+    ("[load]\nkind = 'cylinder'\ncommand = -1\n", "load.command"),
+])
+def test_invalid_scenario_exits_2_with_one_line(tmp_path, text, needle):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "arfic.cli", "run", str(bad), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and "Traceback" not in proc.stderr
+    assert not (tmp_path / "o").exists()  # nothing written before validation passes
+
+
+def test_interrupted_write_leaves_no_partial_file(tmp_path, monkeypatch):
+    from arfic.report import files
+
+    target = tmp_path / "metrics.json"
+    target.write_text('{"old": true}\n')
+
+    def boom(f):
+        f.write('{"half": ')
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        files.atomic_write(target, boom)
+    assert target.read_text() == '{"old": true}\n'
+    assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]
+
+
+def test_fuzzy_plot_command(tmp_path):
+    r = CliRunner().invoke(main, ["fuzzy", "plot", "--out", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    assert {p.suffix for p in tmp_path.iterdir()} >= {".png", ".svg"}
