@@ -315,9 +315,91 @@ def rows_to_markdown(rows: list[dict], columns: list[str] = COLUMNS) -> str:
 
 
 # Entry point --------------------------------------------------------------------------------
+def _jobs(jobs: int | None) -> int:
+    """Worker processes for drawing: 2 where ``fork`` exists (the runs are shared, not pickled), else 1."""
+    import multiprocessing as mp
+    import os
+
+    if "fork" not in mp.get_all_start_methods():
+        return 1
+    n = jobs if jobs is not None else min(2, os.cpu_count() or 1)
+    return max(1, int(n))
+
+
+# Specs a forked worker draws: set before the fork, so the child inherits them (closures over the
+# runs cannot be pickled, and pickling the time series would cost more than drawing them).
+_FORK_SPECS: list = []
+
+
+def _render_index(i: int, out: str, formats: tuple[str, ...]):
+    from arfic.report import figures
+
+    spec = _FORK_SPECS[i]
+    paths, png = figures.render(spec, Path(out), formats)
+    return spec.stem, (paths, png)
+
+
+def _start(specs: list, out: Path, formats: tuple[str, ...]):
+    """Fork one worker drawing ``specs``; returns (executor, futures)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    global _FORK_SPECS
+    _FORK_SPECS = list(specs)
+    ex = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
+    futs = [ex.submit(_render_index, i, str(out), formats) for i in range(len(specs))]
+    return ex, futs
+
+
+def _render_all(specs: list, out: Path, formats: tuple[str, ...], jobs: int, early=None):
+    """Yield ``(stem, (paths, png))`` for every spec, in order; with ``jobs > 1`` a forked worker
+    draws every other figure while this process draws the rest.  ``early`` = (executor, futures)
+    already drawing the first specs."""
+    from arfic.report import figures
+
+    n_early = 0
+    pending = []
+    if early is not None:
+        ex0, futs0 = early
+        n_early = len(futs0)
+        pending.append(ex0)
+    rest = specs[n_early:]
+    mine, theirs = rest, []
+    ex = None
+    if jobs > 1 and len(rest) > 1:
+        theirs, mine = rest[1::2], rest[0::2]
+        try:
+            ex, futs = _start(theirs, out, formats)
+            pending.append(ex)
+        except (OSError, ValueError):
+            theirs, mine, ex = [], rest, None
+    try:
+        if early is not None:
+            for f in futs0:
+                stem, r = f.result()
+                yield stem, r
+        it_theirs = iter(futs) if ex is not None else iter(())
+        for k, spec in enumerate(mine):
+            yield spec.stem, figures.render(spec, out, formats)
+            if k < len(theirs):
+                stem, r = next(it_theirs).result()
+                yield stem, r
+        for f in it_theirs:
+            stem, r = f.result()
+            yield stem, r
+    finally:
+        for e in pending:
+            e.shutdown(wait=True, cancel_futures=True)
+
+
 def reproduce(out: Path, quick: bool = False, progress: bool = True, scenario_dir: str | Path | None = None,
-              formats: tuple[str, ...] = ("png", "svg")) -> dict:
+              formats: tuple[str, ...] = ("png", "svg"), jobs: int | None = None) -> dict:
     """Run every experiment of ``scenario_dir`` and write figures, metrics and report into ``out``.
+
+    The simulations run in this process (each takes tens of ms once compiled; a pool would only
+    compile the simulator twice).  Drawing is the larger cost: with ``jobs = 2`` (default where the
+    ``fork`` start method exists) a forked worker draws half of the figures, and the fuzzy figures
+    while the simulator compiles.
 
     Returns a summary: ``{"runs": [...metrics rows], "claims": [...], "files": [...], "wall_s": ...}``.
     """
@@ -332,19 +414,22 @@ def reproduce(out: Path, quick: bool = False, progress: bool = True, scenario_di
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     experiments = load_experiments(scenario_dir)
+    jobs = _jobs(jobs)
+    # The fuzzy figures need no simulation: a forked worker draws them while the simulator compiles.
+    fuzzy_specs = figures.fuzzy_specs()
+    fuzzy_futures = _start(fuzzy_specs, out, formats) if jobs > 1 else None
     runs = run_all(experiments, quick=quick, progress=progress)
     rows = metrics_rows(runs)
     files = [atomic_write_text(out / "metrics.csv", rows_to_csv(rows)),
              atomic_write_text(out / "metrics.md", rows_to_markdown(rows))]
     claims = evaluate_claims(runs)
-    specs = figures.figure_specs(experiments, runs)
+    specs = fuzzy_specs + figures.figure_specs(experiments, runs, fuzzy=False)
     pngs: dict[str, bytes] = {}
     with tqdm(total=len(specs), desc="figures", unit="fig", disable=not progress) as bar:
-        for spec in specs:
-            bar.set_postfix_str(spec.stem)
-            written, png = figures.render(spec, out, formats)
+        for stem, (written, png) in _render_all(specs, out, formats, jobs, early=fuzzy_futures):
+            bar.set_postfix_str(stem)
             files.extend(written)
-            pngs[spec.stem] = png
+            pngs[stem] = png
             bar.update()
     html = render_report(experiments=experiments, runs=runs, rows=rows, claims=claims, specs=specs, pngs=pngs,
                          quick=quick, perturbed_scale=PERTURBED_SCALE,

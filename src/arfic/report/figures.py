@@ -255,7 +255,7 @@ def fig_comparison(arfic_run, arc_run, number: int, title: str) -> Figure:
 
 
 # Specs --------------------------------------------------------------------------------------
-def _fuzzy_specs() -> list[FigureSpec]:
+def fuzzy_specs() -> list[FigureSpec]:
     from arfic.fuzzy.plots import plot_membership_functions, plot_surfaces
 
     def canvas(f):
@@ -284,9 +284,9 @@ def _comparison_title(exp) -> str:
     return f"{v:g} m/s velocity command, load command {steps}"
 
 
-def figure_specs(experiments, runs) -> list[FigureSpec]:
-    """Every figure of the report, in order."""
-    specs = _fuzzy_specs()
+def figure_specs(experiments, runs, fuzzy: bool = True) -> list[FigureSpec]:
+    """Every figure of the report, in order (the fuzzy ones first, unless ``fuzzy=False``)."""
+    specs = fuzzy_specs() if fuzzy else []
     by = {r.key: r for r in runs}
     for exp in experiments:
         mine = [r for r in runs if r.experiment == exp.name]
