@@ -17,7 +17,9 @@ from arfic.simulation.scenario import load_scenario
 REQUIRED = ["experiment", "controller", "sensors", "plant", "rms_velocity_error", "max_velocity_error",
             "force_min", "force_max", "peak_force_deviation", "force_out_of_band_s", "u_min", "u_max"]
 ALWAYS_FINITE = ["rms_velocity_error", "max_velocity_error", "force_min", "force_max", "u_min", "u_max",
-                 "peak_force_deviation", "force_out_of_band_s", "force_reference"]
+                 "theta1_min", "theta3_max", "x_p_max"]
+# Only where there is a nominal force (the comparisons of Figs 9-12; fig05 has force_reference = "none").
+FORCE = ["peak_force_deviation", "force_out_of_band_s", "force_reference", "xs_correction_max", "xs_roughness"]
 
 
 @pytest.fixture(scope="module")
@@ -71,8 +73,10 @@ def test_metrics_csv(out):
     assert len(keys) == len(rows)
     for r in rows:
         assert r["event"] == "completed", r
-        for c in ALWAYS_FINITE:
+        for c in ALWAYS_FINITE + (FORCE if r["experiment"] != "fig05_arc_sine" else []):
             assert math.isfinite(float(r[c])), (c, r)
+        if r["experiment"] == "fig05_arc_sine":
+            assert r["peak_force_deviation"] == ""
         assert float(r["force_min"]) <= float(r["force_max"])
         assert float(r["u_min"]) <= float(r["u_max"])
     # ARC in a comparison is measured against the same F_Ln as ARFIC.

@@ -197,7 +197,7 @@ def extra_metrics(rs: Scenario, res: SimulationResult, base: dict) -> dict:
     corr = xd - xs
     out["xs_correction_max"] = float(np.max(np.abs(corr)))
     i_pk = int(np.argmax(np.abs(corr)))
-    out["xs_shift_peak"] = float(-corr[i_pk])  # signed ẋ_s − ẋ_d of largest magnitude
+    out["xs_shift_peak"] = float(-corr[i_pk]) + 0.0  # signed ẋ_s − ẋ_d of largest magnitude
     # Roughness: RMS of the correction ẋ_d − ẋ_s about its own 50 ms centred moving average
     # (0 for a smooth command; ẋ_d itself is left out, so a sine reference does not count).
     n = max(1, int(round(0.05 / res.dt)))
