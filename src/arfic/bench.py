@@ -12,10 +12,10 @@ noisy: compare ratios across machines, not absolute times).
    (t_k, t_k + dt), x, method="LSODA")`` with default tolerances.  Both are
    scored by the maximum velocity error against the same loop integrated with
    Radau at rtol 1e-10 (atol 1e-12 m, 1e-12 m/s, 1e-3 Pa).  The scipy loops
-   are slow (milliseconds per period), so they run over a shorter horizon
-   (``reference_horizon_s``); their wall time is extrapolated linearly to the
-   full duration (time only, never the error), and the errors of all three are
-   taken over that common horizon.
+   are slow (about a millisecond per period), so "full" runs them over the
+   whole 20 s but "tiny" over a short horizon (``reference_horizon_s``) whose
+   wall time is extrapolated linearly to the duration (time only, never the
+   error); the errors of all three are taken over that common horizon.
 2. **Controller step from Python** (``controller_step_us``): PI, ARC and
    ARFIC ``step`` called with the measurements and references recorded in the
    Fig 9 closed loop (slowly varying, realistic), each call timed with
@@ -43,6 +43,7 @@ import os
 import platform
 import statistics
 import time
+import warnings
 from typing import Any, Callable
 
 import numpy as np
@@ -62,11 +63,12 @@ FIG09: dict[str, Any] = {
 #: Per size: closed-loop duration and repeats, scipy horizon, controller calls,
 #: fuzzy grid, fuzzy latency calls, sweep grid.
 SIZES: dict[str, dict[str, Any]] = {
-    "full": dict(duration=20.0, repeats=7, horizon=2.0, scipy_repeats=1, ctrl_passes=5, ctrl_repeats=3,
-                 fuzzy_grid=41, fuzzy_calls=2000, fuzzy_sk_calls=200, fuzzy_repeats=5,
+    "full": dict(duration=20.0, repeats=7, horizon=20.0, scipy_repeats=1, ctrl_passes=5, ctrl_repeats=3,
+                 fuzzy_grid=61, fuzzy_sk_grid=21, fuzzy_sp_grid=11, fuzzy_calls=2000, fuzzy_sk_calls=100,
+                 fuzzy_repeats=3,
                  sweep_m=[0.8, 0.9, 1.0, 1.1, 1.2, 1.3], sweep_uL=[-0.8, -1.0, -1.2, -1.5], sweep_duration=20.0),
     "tiny": dict(duration=1.0, repeats=3, horizon=0.03, scipy_repeats=1, ctrl_passes=1, ctrl_repeats=1,
-                 fuzzy_grid=4, fuzzy_calls=200, fuzzy_sk_calls=5, fuzzy_repeats=1,
+                 fuzzy_grid=5, fuzzy_sk_grid=3, fuzzy_sp_grid=2, fuzzy_calls=200, fuzzy_sk_calls=5, fuzzy_repeats=1,
                  sweep_m=[0.9, 1.1], sweep_uL=[-1.0], sweep_duration=0.3),
 }
 
@@ -216,7 +218,12 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
         "error_horizon_s": horizon,
         "max_velocity_error": err_arfic,
         "solve_ivp_max_velocity_error": err_lsoda,
-        "note": (f"arfic timed over the full {sc.duration:g} s; solve_ivp timed over {horizon:g} s and its "
+        "max_velocity_error_at_s": float(np.argmax(np.abs(v_arfic - v_ref)) * sc.dt),
+        "solve_ivp_max_velocity_error_at_s": float(np.argmax(np.abs(v_lsoda - v_ref)) * sc.dt),
+        "extrapolated": horizon < sc.duration,
+        "note": (f"arfic, solve_ivp and Radau all timed and compared over the full {sc.duration:g} s"
+                 if horizon >= sc.duration else
+                 f"arfic timed over the full {sc.duration:g} s; solve_ivp timed over {horizon:g} s and its "
                  f"time extrapolated x{sc.duration / horizon:g}; all errors over the first {horizon:g} s "
                  "against Radau"),
     }, res, sc
@@ -510,14 +517,21 @@ def bench_fuzzy(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
     from arfic.fuzzy import eval_packed_batch, paper_impedance_system
 
     system = paper_impedance_system()
-    g = np.linspace(0.0, 1.0, cfg["fuzzy_grid"])
-    grid = [(float(a), float(b)) for a in g for b in g]
+    def grid_of(n):
+        g = np.linspace(0.0, 1.0, n)
+        pts = [(float(a), float(b)) for a in g for b in g]
+        return pts, [exact_centroid(system, p) for p in pts]
+
+    progress(f"fuzzy: exact centroids on {cfg['fuzzy_grid']}x{cfg['fuzzy_grid']}, {cfg['fuzzy_sk_grid']}x"
+             f"{cfg['fuzzy_sk_grid']} and {cfg['fuzzy_sp_grid']}x{cfg['fuzzy_sp_grid']} grids")
+    grid, exact = grid_of(cfg["fuzzy_grid"])
+    grid_sk, exact_sk = grid_of(cfg["fuzzy_sk_grid"])
+    grid_sp, exact_sp = grid_of(cfg["fuzzy_sp_grid"])
     rng = np.random.default_rng(1)
     pts = [(float(a), float(b)) for a, b in rng.random((cfg["fuzzy_calls"], 2))]
-    progress(f"fuzzy: exact centroids on a {len(g)}x{len(g)} grid")
-    exact = [exact_centroid(system, p) for p in grid]
 
-    out: dict[str, Any] = {"grid_points": len(grid), "skfuzzy_universe_points": 1001,
+    out: dict[str, Any] = {"grid_points": len(grid), "skfuzzy_grid_points": len(grid_sk),
+                           "simpful_grid_points": len(grid_sp), "skfuzzy_universe_points": 1001,
                            "simpful_subdivisions": 1000,
                            "error_unit": "output units (universe [0, 1]); max over both outputs"}
     ev = system.evaluate
@@ -540,9 +554,12 @@ def bench_fuzzy(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
     except ImportError as e:  # skfuzzy.control needs networkx
         sk = build_skfuzzy_functional(system)
         out["skfuzzy_api"] = f"skfuzzy functional API (skfuzzy.control unavailable: {e})"
-    sk(0.3, 0.4)
-    out["skfuzzy_us"] = _latency_us(sk, pts[:cfg["fuzzy_sk_calls"]], cfg["fuzzy_repeats"])
-    out["skfuzzy_max_error"] = _max_error(sk, grid, exact)
+    with warnings.catch_warnings():  # skfuzzy 0.5 on numpy 2: a DeprecationWarning per call
+        warnings.simplefilter("ignore", DeprecationWarning)
+        sk(0.3, 0.4)
+        out["skfuzzy_us"] = _latency_us(sk, pts[:cfg["fuzzy_sk_calls"]], cfg["fuzzy_repeats"])
+        out["skfuzzy_max_error"] = _max_error(sk, grid_sk, exact_sk)
+        out["arfic_max_error_on_skfuzzy_grid"] = _max_error(ev, grid_sk, exact_sk)
     out["speedup_vs_skfuzzy"] = out["skfuzzy_us"] / out["arfic_us"]
 
     try:
@@ -550,7 +567,7 @@ def bench_fuzzy(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
         sp(0.3, 0.4)
         progress("fuzzy: simpful")
         out["simpful_us"] = _latency_us(sp, pts[:cfg["fuzzy_sk_calls"]], cfg["fuzzy_repeats"])
-        out["simpful_max_error"] = _max_error(sp, grid, exact)
+        out["simpful_max_error"] = _max_error(sp, grid_sp, exact_sp)
         out["speedup_vs_simpful"] = out["simpful_us"] / out["arfic_us"]
     except ImportError:  # pragma: no cover - optional
         out["simpful_us"] = None
@@ -570,6 +587,11 @@ def bench_sweep(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
     jobs = machine_info()["cores"]
     progress(f"sweep: {len(points)} runs on {jobs} processes")
     wall, rows = _timed(lambda: run_sweep(points, jobs=jobs, progress=False))
+    progress(f"sweep: {len(points)} runs on {jobs} processes, fork start method")
+    try:
+        wall_fork, _ = _timed(lambda: run_sweep(points, jobs=jobs, progress=False, start_method="fork"))
+    except Exception:  # no fork on this platform
+        wall_fork = math.nan
     # the same runs in this process, one after the other (already compiled): the per-run cost
     serial, _ = _timed(lambda: run_sweep(points[:max(1, len(points) // 4)], jobs=1, progress=False))
     n_serial = max(1, len(points) // 4)
@@ -581,11 +603,12 @@ def bench_sweep(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
         "runs": len(points), "jobs": jobs, "grid": {k: list(v) for k, v in grid.items()},
         "simulated_s_per_run": cfg["sweep_duration"] + 8.0 * (cfg["sweep_duration"] >= 2.0)
         + 0.3 * (cfg["sweep_duration"] < 2.0),
-        "wall_s": wall, "runs_per_s": len(points) / wall,
+        "wall_s": wall, "runs_per_s": len(points) / wall, "start_method": "spawn",
+        "fork_wall_s": wall_fork, "fork_runs_per_s": len(points) / wall_fork,
         "serial_s_per_run": per_run,
         "ideal_runs_per_s": jobs / per_run,
         "events": events,
-        "note": "wall time includes starting the worker processes (spawn) and loading numba's cache",
+        "note": "wall time includes starting the worker processes and loading numba's cache",
     }
 
 
@@ -666,12 +689,16 @@ def format_table(results: dict[str, Any]) -> str:
         f"{_g(cl['wall_s'] * 1e3)} ms")
     add("  real-time factor", _g(cl["realtime_factor"], ".0f"), *met("realtime_factor"))
     add("  per control period", f"{_g(cl['us_per_period'])} us")
-    add(f"  solve_ivp LSODA loop (timed over {cl['solve_ivp_horizon_s']:g} s, extrapolated)",
-        f"{_g(cl['solve_ivp_wall_s_extrapolated'])} s")
+    if cl.get("extrapolated", True):
+        add(f"  solve_ivp LSODA loop (timed over {cl['solve_ivp_horizon_s']:g} s, extrapolated)",
+            f"{_g(cl['solve_ivp_wall_s_extrapolated'])} s")
+    else:
+        add(f"  solve_ivp LSODA loop, {cl['duration_s']:g} s", f"{_g(cl['solve_ivp_wall_s_extrapolated'])} s")
+    add("  Radau rtol 1e-10 reference loop", f"{_g(cl['reference_wall_s'])} s")
     add("  speed-up vs solve_ivp", f"{_g(cl['speedup_vs_solve_ivp'], '.0f')}x", *met("speedup_vs_solve_ivp"))
-    add(f"  max |v error| vs Radau 1e-10 (first {cl['error_horizon_s']:g} s): arfic",
+    add(f"  max |v error| vs Radau ({cl['error_horizon_s']:g} s): arfic",
         f"{_g(cl['max_velocity_error'])} m/s")
-    add("                                               solve_ivp", f"{_g(cl['solve_ivp_max_velocity_error'])} m/s")
+    add("                                  solve_ivp", f"{_g(cl['solve_ivp_max_velocity_error'])} m/s")
     add("controller step from Python (p50 / p99 / p99.9)", "")
     for key, label in (("pid", "PI"), ("arc", "ARC"), ("arfic", "ARFIC")):
         s = cs[key]
@@ -687,13 +714,16 @@ def format_table(results: dict[str, Any]) -> str:
     if fz.get("simpful_us") is not None:
         add("                              simpful (1000 subdiv.)", f"{_g(fz['simpful_us'])} us")
     add("  speed-up vs scikit-fuzzy", f"{_g(fz['speedup_vs_skfuzzy'], '.0f')}x", *met("fuzzy_speedup_vs_skfuzzy"))
-    add(f"  max error vs exact centroid ({fz['grid_points']} pts): arfic", _g(fz["arfic_max_error"]),
+    add(f"  max error vs exact centroid: arfic ({fz['grid_points']} pts)", _g(fz["arfic_max_error"]),
         *met("fuzzy_max_error"))
-    add("                                          scikit-fuzzy", _g(fz["skfuzzy_max_error"]))
+    add(f"                               scikit-fuzzy ({fz['skfuzzy_grid_points']} pts)",
+        _g(fz["skfuzzy_max_error"]))
     if fz.get("simpful_max_error") is not None:
-        add("                                          simpful", _g(fz["simpful_max_error"]))
+        add(f"                               simpful ({fz['simpful_grid_points']} pts)",
+            _g(fz["simpful_max_error"]))
     add(f"sweep: {sw['runs']} Fig 9 runs on {sw['jobs']} processes", f"{_g(sw['runs_per_s'])} runs/s")
-    add("  (serial, in-process, per run)", f"{_g(sw['serial_s_per_run'] * 1e3)} ms")
+    add("  same, fork start method (opt-in)", f"{_g(sw.get('fork_runs_per_s'))} runs/s")
+    add("  serial, in-process, per run (compute only)", f"{_g(sw['serial_s_per_run'] * 1e3)} ms")
 
     w = [max(len(row[i]) for row in rows + [("benchmark", "value", "target", "met")]) for i in range(4)]
     line = "  ".join("-" * n for n in w)

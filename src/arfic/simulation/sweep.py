@@ -166,6 +166,28 @@ def _run_one(data: dict, name: str) -> dict[str, Any]:
     return row
 
 
+def _warm_up(data: dict, name: str) -> None:
+    """Run the first scenario for two control periods here, before any worker starts.
+
+    If numba's disk cache is cold (arfic's source changed since the last run),
+    this compiles the kernels once and writes the cache; otherwise every worker
+    would compile them at the same time.  With a warm cache it costs a few
+    tenths of a second.
+    """
+    from arfic.simulation.scenario import parse_scenario
+
+    try:
+        short = _plain(data)
+        rate = float(short.get("control_rate", 1000.0))
+        short["duration"] = 2.0 / rate
+        cal = short.setdefault("calibration", {})
+        if isinstance(cal, dict):
+            cal["duration"], cal["window"] = 2.0 / rate, 1.0 / rate
+        parse_scenario(short, name=name).run()
+    except Exception:  # only a warm-up: the real run reports any problem
+        pass
+
+
 def _init_worker() -> None:
     # One process per core already: keep numba from oversubscribing.
     try:
@@ -177,7 +199,8 @@ def _init_worker() -> None:
 
 
 def run_sweep(scenarios: Iterable[Mapping[str, Any] | tuple[Mapping[str, Any], Mapping[str, Any]]],
-              jobs: int | None = None, progress: bool = True, name: str = "scenario") -> list[dict[str, Any]]:
+              jobs: int | None = None, progress: bool = True, name: str = "scenario",
+              start_method: str = "spawn") -> list[dict[str, Any]]:
     """Run scenarios (raw mappings, or ``(varied, mapping)`` pairs from :func:`expand_grid`).
 
     Parameters
@@ -186,6 +209,12 @@ def run_sweep(scenarios: Iterable[Mapping[str, Any] | tuple[Mapping[str, Any], M
         Worker processes; default all cores.  ``1`` runs in this process.
     progress : bool
         Show a tqdm progress bar.
+    start_method : {"spawn", "forkserver", "fork"}
+        How worker processes start.  "spawn" (default, every platform) pays
+        about a second per worker to import arfic and load numba's cache;
+        "fork" (POSIX) inherits the parent's loaded code and starts at once, but
+        is unsafe if the parent has started threads (e.g. numba's parallel
+        threading layer).
 
     Returns
     -------
@@ -218,7 +247,11 @@ def run_sweep(scenarios: Iterable[Mapping[str, Any] | tuple[Mapping[str, Any], M
                 if bar is not None:
                     bar.update(1)
         else:
-            ctx = multiprocessing.get_context("spawn")
+            if start_method not in multiprocessing.get_all_start_methods():
+                raise ConfigError("start_method", start_method, "",
+                                  f"one of {multiprocessing.get_all_start_methods()}")
+            ctx = multiprocessing.get_context(start_method)
+            _warm_up(items[0][1], name)
             with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker) as ex:
                 futs = {ex.submit(_run_one, data, name): i for i, (_, data) in enumerate(items)}
                 for f in as_completed(futs):
