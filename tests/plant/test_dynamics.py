@@ -186,3 +186,27 @@ def test_erratum_supply_pressure_is_one_parameter_away():
 def test_invalid_parameters_name_field_value_unit(field, value, msg):
     with pytest.raises(ConfigError, match=msg.replace("(", r"\(").replace(")", r"\)")):
         PlantParams(**{field: value})
+
+
+def test_compiled_arc_closed_loop_matches_radau():
+    """The built-in ARC on the compiled fast path against Radau driven by the same controller."""
+    from arfic.control import ARC
+    from arfic.simulation import Sine
+
+    n = 3000
+    act = Actuator(load=ThrottlingCylinder(Schedule.constant(-2.0)))
+    ref_sig = Sine()
+    res = simulate(ARC(), ref_sig, actuator=act, duration=n * DT)
+    ctrl = ARC()
+    ctrl.reset()
+    w = 2 * math.pi * ref_sig.frequency
+
+    def u_of(k, x):
+        t = k * DT
+        s, c = math.sin(w * t + ref_sig.phase), math.cos(w * t + ref_sig.phase)
+        r = [ref_sig.offset + ref_sig.amplitude * s, ref_sig.amplitude * w * c, -ref_sig.amplitude * w * w * s]
+        return ctrl.step(np.r_[t, x[:4], act.plant.A3 * x[4]], r)
+
+    ref = radau_zoh(act, u_of, n)
+    assert np.max(np.abs(res.v - ref[:, 1])) < 1e-6  # measured 1.3e-7 m/s at 2 sub-steps
+    assert np.max(np.abs(res.v - res.xd_dot)[1000:]) < 1e-6  # and it tracks
