@@ -106,3 +106,21 @@ def test_report(out):
     assert base64.b64decode(imgs[0])[:8] == b"\x89PNG\r\n\x1a\n"
     # Self-contained: no external resources.
     assert not re.search(r"(src|href)=['\"](?!data:|#)", page)
+
+
+def _die(*args, **kwargs):  # a drawing worker that crashes
+    import os
+
+    os._exit(3)
+
+
+def test_figures_survive_a_dead_worker(tmp_path, monkeypatch):
+    import arfic.experiments.paper as paper
+
+    if paper._jobs(2) < 2:
+        pytest.skip("no fork start method: figures are drawn in-process anyway")
+    monkeypatch.setattr(paper, "_render_index", _die)
+    paper.reproduce(tmp_path, quick=True, progress=False, formats=("png",), jobs=2)
+    pngs = {p.stem for p in tmp_path.glob("*.png")}
+    assert {"fig02", "fig03", "fuzzy_surfaces", "fig05", "fig08", "fig09", "fig12_perturbed"} <= pngs
+    assert (tmp_path / "report.html").is_file()

@@ -326,6 +326,19 @@ def _jobs(jobs: int | None) -> int:
     return max(1, int(n))
 
 
+def _numba_threads_started() -> bool:
+    """Whether numba's parallel threading layer runs in this process: a forked child must not use it
+    then (the layers are not fork-safe), so the fuzzy surfaces (a parallel kernel) stay here."""
+    try:
+        from numba.np.ufunc import parallel
+
+        return bool(getattr(parallel, "_is_initialized", True))
+    except Exception:  # unknown numba layout: be safe
+        return True
+
+
+WORKER_TIMEOUT = 120.0  # s, per figure; then it is drawn in this process instead
+
 # Specs a forked worker draws: set before the fork, so the child inherits them (closures over the
 # runs cannot be pickled, and pickling the time series would cost more than drawing them).
 _FORK_SPECS: list = []
@@ -373,23 +386,34 @@ def _render_all(specs: list, out: Path, formats: tuple[str, ...], jobs: int, ear
             pending.append(ex)
         except (OSError, ValueError):
             theirs, mine, ex = [], rest, None
+    failed = []
+
+    def collect(fut, spec):
+        """A worker's figure, or drawn here if the worker died or hung (never lose a figure to the pool)."""
+        try:
+            return fut.result(timeout=WORKER_TIMEOUT)
+        except Exception:  # BrokenProcessPool, a timeout, or an error inside the worker: redo it here
+            failed.append(spec.stem)
+            return spec.stem, figures.render(spec, out, formats)
+
     try:
         if early is not None:
-            for f in futs0:
-                stem, r = f.result()
-                yield stem, r
-        it_theirs = iter(futs) if ex is not None else iter(())
+            for f, spec in zip(futs0, specs[:n_early]):
+                yield collect(f, spec)
+        pairs = list(zip(futs, theirs)) if ex is not None else []
+        it_theirs = iter(pairs)
         for k, spec in enumerate(mine):
             yield spec.stem, figures.render(spec, out, formats)
-            if k < len(theirs):
-                stem, r = next(it_theirs).result()
-                yield stem, r
-        for f in it_theirs:
-            stem, r = f.result()
-            yield stem, r
+            if k < len(pairs):
+                yield collect(*next(it_theirs))
+        for f, spec in it_theirs:
+            yield collect(f, spec)
     finally:
         for e in pending:
-            e.shutdown(wait=True, cancel_futures=True)
+            if failed:  # a hung worker would block shutdown: end the processes this pool started
+                for proc in list(getattr(e, "_processes", {}).values()):
+                    proc.kill()
+            e.shutdown(wait=not failed, cancel_futures=True)
 
 
 def reproduce(out: Path, quick: bool = False, progress: bool = True, scenario_dir: str | Path | None = None,
@@ -417,7 +441,7 @@ def reproduce(out: Path, quick: bool = False, progress: bool = True, scenario_di
     jobs = _jobs(jobs)
     # The fuzzy figures need no simulation: a forked worker draws them while the simulator compiles.
     fuzzy_specs = figures.fuzzy_specs()
-    fuzzy_futures = _start(fuzzy_specs, out, formats) if jobs > 1 else None
+    fuzzy_futures = _start(fuzzy_specs, out, formats) if jobs > 1 and not _numba_threads_started() else None
     runs = run_all(experiments, quick=quick, progress=progress)
     rows = metrics_rows(runs)
     files = [atomic_write_text(out / "metrics.csv", rows_to_csv(rows)),
