@@ -63,7 +63,7 @@ FIG09: dict[str, Any] = {
 #: Per size: closed-loop duration and repeats, scipy horizon, controller calls,
 #: fuzzy grid, fuzzy latency calls, sweep grid.
 SIZES: dict[str, dict[str, Any]] = {
-    "full": dict(duration=20.0, repeats=7, horizon=20.0, scipy_repeats=1, ctrl_passes=5, ctrl_repeats=3,
+    "full": dict(duration=20.0, repeats=7, horizon=20.0, scipy_repeats=3, ctrl_passes=5, ctrl_repeats=3,
                  fuzzy_grid=61, fuzzy_sk_grid=21, fuzzy_sp_grid=11, fuzzy_calls=2000, fuzzy_sk_calls=100,
                  fuzzy_repeats=3,
                  sweep_m=[0.8, 0.9, 1.0, 1.1, 1.2, 1.3], sweep_uL=[-0.8, -1.0, -1.2, -1.5], sweep_duration=20.0),
@@ -180,13 +180,16 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
     horizon = min(cfg["horizon"], sc.duration)
     n_h = int(round(horizon / sc.dt))
 
-    progress(f"closed loop: solve_ivp LSODA loop over {horizon:g} s")
+    progress("closed loop: warming up the scipy loops (imports, first calls; not timed)")
+    atol = np.array([1e-12, 1e-12, 1e-3, 1e-3, 1e-3])
+    _scipy_loop(sc, sc.make_controller(), 5 * sc.dt, "LSODA")
+    _scipy_loop(sc, sc.make_controller(), 5 * sc.dt, "Radau", rtol=1e-10, atol=atol)
+    progress(f"closed loop: solve_ivp LSODA loop over {horizon:g} s, {cfg['scipy_repeats']} repeats")
     lsoda_walls, v_lsoda = [], None
     for _ in range(cfg["scipy_repeats"]):
         w, v_lsoda = _scipy_loop(sc, sc.make_controller(), horizon, "LSODA")
         lsoda_walls.append(w)
     progress(f"closed loop: Radau rtol 1e-10 reference over {horizon:g} s")
-    atol = np.array([1e-12, 1e-12, 1e-3, 1e-3, 1e-3])
     radau_wall, v_ref = _scipy_loop(sc, sc.make_controller(), horizon, "Radau", rtol=1e-10, atol=atol)
 
     v_arfic = res["v"][:n_h]
@@ -208,6 +211,7 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
         "solve_ivp_method": "LSODA (default rtol 1e-3, atol 1e-6)",
         "solve_ivp_horizon_s": horizon,
         "solve_ivp_wall_s_horizon": lsoda_wall_h,
+        "solve_ivp_wall_s_all": lsoda_walls,
         "solve_ivp_wall_s_extrapolated": lsoda_wall_full,
         "solve_ivp_us_per_period": lsoda_wall_h / n_h * 1e6,
         "solve_ivp_realtime_factor": horizon / lsoda_wall_h,

@@ -230,7 +230,10 @@ def run_sweep(scenarios: Iterable[Mapping[str, Any] | tuple[Mapping[str, Any], M
             items.append(({}, _plain(s)))
     n = len(items)
     if jobs is None:
-        jobs = os.cpu_count() or 1
+        try:
+            jobs = len(os.sched_getaffinity(0))
+        except AttributeError:  # not Linux
+            jobs = os.cpu_count() or 1
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ConfigError("--jobs", jobs, "", "an integer >= 1")
     jobs = max(1, min(jobs, n))
