@@ -181,7 +181,7 @@ def evaluate_claims(runs) -> list[Claim]:
             if a.sensors == "realistic" and a.plant == "nominal":
                 parts.append(f"Fig {a.figure}: ARFIC {100 * fa:.3g} % vs ARC {100 * fc:.3g} % of F_Ln, out of band "
                              f"{a.metrics['force_out_of_band_s']:.3g} s vs {c.metrics['force_out_of_band_s']:.3g} s")
-        claims.append(Claim("C6", "Figs 9–12 d", "the load force is regulated to the regular range (F_Ln ± 10 %)",
+        claims.append(Claim("C6", "Figs 9–12 d", "the load force is regulated to an acceptable range (strict reading: back inside F_Ln ± 10 %)",
                             _verdict(ok, len(ratios)),
                             f"ARFIC's peak deviation within the band in {ok}/{len(ratios)} runs; the impedance acts "
                             "only on the excess beyond the band (NOTES #14 deadzone), so the force settles beyond the "
