@@ -168,15 +168,36 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
                         substeps=sc.substeps, sensors=sc.sensors, seed=sc.seed)
 
     progress("closed loop: arfic fast path")
-    run_arfic()  # warm-up: compilation / cache load
-    walls, res = [], None
-    for _ in range(cfg["repeats"]):
-        w, res = _timed(run_arfic)
-        walls.append(w)
+    res = run_arfic()  # warm-up: compilation / cache load
+    walls: list[float] = []
+
+    def time_arfic(k: int) -> None:
+        for _ in range(k):
+            walls.append(_timed(run_arfic)[0])
+
+    time_arfic(cfg["repeats"])
     if not res.completed:
         raise RuntimeError(f"the Fig 9 run ended early: {res.message}")
-    wall = _median(walls)
-    # the compiled loop alone (without allocation of the record, noise, packing)
+    # the compiled loop alone (no packing, allocation or copying of the signals): splits the wrapper cost
+    from arfic.simulation.simulate import N_COLUMNS, _run_compiled
+
+    n_all = int(round(sc.duration / sc.dt))
+    p_, load_, dist_ = act.packed
+    ref_, sp_ = sc.reference.pack(), sc.sensors.pack(sc.dt)
+    noise_ = np.ascontiguousarray(sc.sensors.noise(n_all, sc.seed))
+    rec_ = np.empty((n_all, N_COLUMNS))
+
+    def run_core():
+        ctrl.reset()
+        _run_compiled(act.initial_state(), p_, load_, dist_, ref_, sp_, noise_, ctrl.kind, ctrl.params,
+                      ctrl.state, ctrl.fuzzy, n_all, int(sc.substeps), sc.dt, rec_)
+
+    core_walls = []
+    try:
+        run_core()
+        core_walls = [_timed(run_core)[0] for _ in range(cfg["repeats"])]
+    except Exception:  # private API moved: the extra figure is optional
+        pass
     horizon = min(cfg["horizon"], sc.duration)
     n_h = int(round(horizon / sc.dt))
 
@@ -187,11 +208,14 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
     progress(f"closed loop: solve_ivp LSODA loop over {horizon:g} s, {cfg['scipy_repeats']} repeats")
     lsoda_walls, v_lsoda = [], None
     for _ in range(cfg["scipy_repeats"]):
+        # arfic repeats interleaved with the scipy ones, so that both medians see the same machine load
         w, v_lsoda = _scipy_loop(sc, sc.make_controller(), horizon, "LSODA")
         lsoda_walls.append(w)
+        time_arfic(cfg["repeats"])
     progress(f"closed loop: Radau rtol 1e-10 reference over {horizon:g} s")
     radau_wall, v_ref = _scipy_loop(sc, sc.make_controller(), horizon, "Radau", rtol=1e-10, atol=atol)
 
+    wall = _median(walls)
     v_arfic = res["v"][:n_h]
     err_arfic = float(np.max(np.abs(v_arfic - v_ref)))
     err_lsoda = float(np.max(np.abs(v_lsoda - v_ref)))
@@ -202,10 +226,12 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
         "duration_s": sc.duration,
         "substeps": sc.substeps,
         "dt_s": sc.dt,
-        "repeats": cfg["repeats"],
+        "repeats": len(walls),
         "wall_s": wall,
         "wall_s_all": walls,
         "controller_construction_s": ctrl_build_s,
+        "compiled_loop_wall_s": _median(core_walls) if core_walls else None,
+        "compiled_loop_us_per_period": (_median(core_walls) / n_all * 1e6) if core_walls else None,
         "realtime_factor": sc.duration / wall,
         "us_per_period": wall / (sc.duration / sc.dt) * 1e6,
         "solve_ivp_method": "LSODA (default rtol 1e-3, atol 1e-6)",
@@ -547,8 +573,9 @@ def bench_fuzzy(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
     x = np.ascontiguousarray(np.array(pts))
     yb = np.empty((len(pts), 2))
     fl = np.empty(len(pts), dtype=np.int64)
-    eval_packed_batch(system.pack(), x, yb, fl)
-    walls = [_timed(lambda: eval_packed_batch(system.pack(), x, yb, fl))[0] for _ in range(5)]
+    blob = system.pack()
+    eval_packed_batch(blob, x, yb, fl)
+    walls = [_timed(lambda: eval_packed_batch(blob, x, yb, fl))[0] for _ in range(5)]
     out["arfic_kernel_batch_us_per_point"] = _median(walls) / len(pts) * 1e6
 
     progress("fuzzy: scikit-fuzzy")
@@ -692,7 +719,8 @@ def format_table(results: dict[str, Any]) -> str:
     add(f"closed loop: Fig 9 ARFIC, {cl['duration_s']:g} s, {cl['substeps']} RK4 substeps",
         f"{_g(cl['wall_s'] * 1e3)} ms")
     add("  real-time factor", _g(cl["realtime_factor"], ".0f"), *met("realtime_factor"))
-    add("  per control period", f"{_g(cl['us_per_period'])} us")
+    add("  per control period (simulate / compiled loop alone)",
+        f"{_g(cl['us_per_period'])} / {_g(cl.get('compiled_loop_us_per_period'))} us")
     if cl.get("extrapolated", True):
         add(f"  solve_ivp LSODA loop (timed over {cl['solve_ivp_horizon_s']:g} s, extrapolated)",
             f"{_g(cl['solve_ivp_wall_s_extrapolated'])} s")
