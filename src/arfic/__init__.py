@@ -15,8 +15,9 @@ def _numba_cache_dir() -> None:
 
     numba's ``cache=True`` checks only the file of each function, not the
     functions it inlines or calls, so an edit to a kernel could leave a stale
-    compiled simulation loop.  One cache folder per version of the source (and
-    of numba) rules that out; a user's own ``NUMBA_CACHE_DIR`` wins.
+    compiled simulation loop.  One cache folder per version of the compiled
+    source (every module that uses numba) and of numba rules that out; edits to
+    other modules keep the cache.  A user's own ``NUMBA_CACHE_DIR`` wins.
     """
     import hashlib
     import os
@@ -28,8 +29,10 @@ def _numba_cache_dir() -> None:
     h = hashlib.sha1()
     root = Path(__file__).resolve().parent
     for f in sorted(root.rglob("*.py")):
-        h.update(f.relative_to(root).as_posix().encode())
-        h.update(f.read_bytes())
+        src = f.read_bytes()
+        if b"numba" in src:
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(src)
     try:
         from importlib.metadata import version
 
