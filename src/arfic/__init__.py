@@ -16,7 +16,7 @@ def _numba_cache_dir() -> None:
     numba's ``cache=True`` checks only the file of each function, not the
     functions it inlines or calls, so an edit to a kernel could leave a stale
     compiled simulation loop.  One cache folder per version of the compiled
-    source (every module that uses numba) and of numba rules that out; edits to
+    source (every module that imports from numba) and of numba rules that out; edits to
     other modules keep the cache.  A user's own ``NUMBA_CACHE_DIR`` wins.
     """
     import hashlib
@@ -30,7 +30,7 @@ def _numba_cache_dir() -> None:
     root = Path(__file__).resolve().parent
     for f in sorted(root.rglob("*.py")):
         src = f.read_bytes()
-        if b"numba" in src:
+        if b"from numba import" in src:
             h.update(f.relative_to(root).as_posix().encode())
             h.update(src)
     try:
