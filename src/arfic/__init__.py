@@ -10,14 +10,17 @@ ARFIC and baselines), :mod:`arfic.simulation` (simulator, scenarios),
 from __future__ import annotations
 
 
+_NOT_COMPILED = {"experiments", "report", "cli.py", "bench.py"}
+
+
 def _numba_cache_dir() -> None:
     """Key numba's on-disk cache on the package source.
 
     numba's ``cache=True`` checks only the file of each function, not the
     functions it inlines or calls, so an edit to a kernel could leave a stale
     compiled simulation loop.  One cache folder per version of the compiled
-    source (every module that imports from numba) and of numba rules that out; edits to
-    other modules keep the cache.  A user's own ``NUMBA_CACHE_DIR`` wins.
+    source (kernels and the constants they capture: every module but the
+    front ends in ``_NOT_COMPILED``) and of numba rules that out.  A user's own ``NUMBA_CACHE_DIR`` wins.
     """
     import hashlib
     import os
@@ -29,10 +32,10 @@ def _numba_cache_dir() -> None:
     h = hashlib.sha1()
     root = Path(__file__).resolve().parent
     for f in sorted(root.rglob("*.py")):
-        src = f.read_bytes()
-        if b"from numba import" in src:
-            h.update(f.relative_to(root).as_posix().encode())
-            h.update(src)
+        rel = f.relative_to(root).as_posix()
+        if rel.split("/")[0] not in _NOT_COMPILED:
+            h.update(rel.encode())
+            h.update(f.read_bytes())
     try:
         from importlib.metadata import version
 
