@@ -78,8 +78,8 @@ from arfic.plant.params import PlantParams
  A_XMIN, A_XMAX) = range(P_FIRST, P_FIRST + 14)
 (A_K1, A_K2S1, A_K3S1, A_GAM1, A_GAM2, A_GAM3, A_W2, A_W3,
  A_TH1MIN, A_TH2MIN, A_TH3MIN, A_TH1MAX, A_TH2MAX, A_TH3MAX,
- A_TAUF, A_THDOT, A_H2, A_EPS2, A_H3, A_EPS3, A_DPMIN) = range(P_FIRST + 14, P_FIRST + 35)
-N_ARC_PARAMS = P_FIRST + 35
+ A_TAUF, A_THDOT, A_H2, A_EPS2, A_H3, A_EPS3, A_DPMIN, A_FLA) = range(P_FIRST + 14, P_FIRST + 36)
+N_ARC_PARAMS = P_FIRST + 36
 
 # State layout (after the fault flag).
 S_INT = S_FIRST                               # ∫z1 [m]
@@ -219,6 +219,7 @@ def pack_arc(params: np.ndarray, model: PlantParams, g: ARCParams) -> None:
     p[A_TH1MIN], p[A_TH2MIN], p[A_TH3MIN] = g.theta_min
     p[A_TH1MAX], p[A_TH2MAX], p[A_TH3MAX] = g.theta_max
     p[A_TAUF] = g.tau_FL_dot
+    p[A_FLA] = math.exp(-p[P_DT] / g.tau_FL_dot) if g.tau_FL_dot > 0 else 0.0   # Ḟ_L filter pole
     p[A_THDOT] = 1.0 if g.include_theta_dot else 0.0
     p[A_H2], p[A_EPS2], p[A_H3], p[A_EPS3] = g.h2, g.eps2, g.h3, g.eps3
     p[A_DPMIN] = g.dp_min if g.dp_min is not None else 1e-3 * (model.P_s - model.P_t)
@@ -274,9 +275,12 @@ def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
     f_fc = p[A_FFC0] * th_
     df_fc = p[A_FFC0] * p[A_ETA] * (1.0 - th_ * th_)       # d/dx2 of F_fc0 tanh(η x2)
     a2a = (p[A_B] * x2 + F_L - p[A_G] + f_fc + (x2eq - th2) / th1) / A1   # Eq 18, NOTES #2
-    tz = math.tanh(z2 / p[A_EPS2])
-    a2s = -p[A_K2S1] * z2 - p[A_H2] * tz                   # α2s1 + α2s2
-    da2s = -p[A_K2S1] - p[A_H2] / p[A_EPS2] * (1.0 - tz * tz)   # dα2s/dz2
+    a2s = -p[A_K2S1] * z2                                  # α2s1
+    da2s = -p[A_K2S1]                                      # dα2s/dz2
+    if p[A_H2] != 0.0:                                     # α2s2
+        tz = math.tanh(z2 / p[A_EPS2])
+        a2s -= p[A_H2] * tz
+        da2s -= p[A_H2] / p[A_EPS2] * (1.0 - tz * tz)
     d_x2 = (p[A_B] + df_fc - k1 / th1) / A1 + da2s
     d_fl = 1.0 / A1
     d_xs = k1 / (th1 * A1) - da2s
@@ -296,8 +300,7 @@ def load_rate_update(params, state, F_L):
         state[S_FDOT] = 0.0
         return 0.0
     T = params[P_DT]
-    tau = params[A_TAUF]
-    a = math.exp(-T / tau) if tau > 0.0 else 0.0
+    a = params[A_FLA]
     fd = a * state[S_FDOT] + (1.0 - a) * (F_L - state[S_FPREV]) / T
     state[S_FPREV] = F_L
     state[S_FDOT] = fd
@@ -348,7 +351,9 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     f2 = h1 + ar * h2
     q = -f1 * x2 - f2 * p[A_CT] * (P1 - P2)
     n_a = -q + (a2c_dot - w2 / w3 * th1 * A1 * z2 + a2_th_dot) / th3             # k_qx f3 u_a, Eq 26
-    n_s = -p[A_K3S1] * z3 - p[A_H3] * math.tanh(z3 / p[A_EPS3])                  # k_qx f3 u_s
+    n_s = -p[A_K3S1] * z3                                                        # k_qx f3 u_s
+    if p[A_H3] != 0.0:
+        n_s -= p[A_H3] * math.tanh(z3 / p[A_EPS3])
     n = n_a + n_s
     tau3 = w3 * (q + n_a) * z3                                                    # φ3[2] = k_qx f3 u_a + Q
     th3n = _project_step(th3, T * p[A_GAM3] * tau3, p[A_TH3MIN], p[A_TH3MAX])

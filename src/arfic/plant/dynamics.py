@@ -123,7 +123,7 @@ def rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.n
         dx[4] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray, h: float, n: int, p: np.ndarray,
                 load: np.ndarray, work: np.ndarray) -> int:
     """Advance ``x`` in place by ``n`` classical RK4 steps of ``h`` [s], ``u`` and ``exo`` held.

@@ -12,7 +12,7 @@ Two profiles:
     * velocity: *estimated from the measured position*, as on a rig without a
       velocity sensor: backward difference ``(x_k − x_{k−1})/T`` filtered by a
       second-order Butterworth low-pass (cut-off 150 Hz, bilinear transform,
-      ``scipy.signal.butter``), run as one biquad;
+      :func:`butterworth2`), run as one biquad;
     * chamber pressures P1, P2: Gaussian noise σ = 20 kPa (0.1 % of a 21 MPa
       full scale);
     * load force: computed from the load pressure sensor, ``A3·(P_L + noise)``
@@ -83,9 +83,7 @@ class SensorParams:
         if self.profile == "realistic" and not self.velocity_cutoff < nyquist:
             raise ConfigError("sensors.velocity_cutoff", self.velocity_cutoff, "Hz",
                               f"below the Nyquist frequency {nyquist:g} Hz of the control rate")
-        from scipy.signal import butter
-
-        b, a = butter(2, min(self.velocity_cutoff, 0.99 * nyquist), fs=1.0 / dt)
+        b, a = butterworth2(min(self.velocity_cutoff, 0.99 * nyquist), dt)
         realistic = 1.0 if self.profile == "realistic" else 0.0
         return np.array([realistic, self.position_resolution, self.position_noise,
                          self.pressure_noise, b[0], b[1], b[2], a[1], a[2], dt])
@@ -100,6 +98,19 @@ class SensorParams:
         return {"profile": self.profile, "position_resolution": self.position_resolution,
                 "position_noise": self.position_noise, "pressure_noise": self.pressure_noise,
                 "velocity_cutoff": self.velocity_cutoff}
+
+
+def butterworth2(cutoff: float, dt: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Second-order Butterworth low-pass, bilinear transform with pre-warping.
+
+    Returns ``(b, a)`` with ``a[0] = 1``: the coefficients ``scipy.signal.butter(2,
+    cutoff, fs=1/dt)`` gives (checked in the tests), in closed form so that a
+    simulation does not import scipy.signal.
+    """
+    k = math.tan(math.pi * cutoff * dt)
+    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+    b0 = k * k * norm
+    return (b0, 2.0 * b0, b0), (1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm)
 
 
 @njit(cache=True, inline="always")

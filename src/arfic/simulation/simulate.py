@@ -44,52 +44,53 @@ N_COLUMNS = len(COLUMNS)
 EVENTS = {0: "completed", 1: "stroke_end", 2: "diverged"}
 
 
+@njit(cache=True)
+def _open_loop_inputs(ref, load, dist, n, dt, R, E):
+    """Reference ``R[k] = [ẋ_d, ẍ_d, x⃛_d]`` and exogenous inputs ``E[k]`` at each period start.
+
+    They depend on time only, so both loops sample them up front, once per period.
+    """
+    for k in range(n):
+        t = k * dt
+        reference_eval(ref, t, R[k])
+        exogenous(t, load, dist, E[k])
+
+
 @njit(cache=True, inline="always")
-def _sample(t, x, p, load, dist, ref, sp, noise_row, sstate, exo, meas, r):
-    """Exogenous inputs, sensors and reference at the start of a period; returns the true F_L [N]."""
-    exogenous(t, load, dist, exo)
-    FL = load_force(x, exo, p, load)
-    sense(t, x, FL, p[I_A3], int(load[0]) == LOAD_CYLINDER, sp, noise_row, sstate, meas)
-    reference_eval(ref, t, r)
+def _sense(t, x, p, load, exo, sp, noise_row, sstate, meas):
+    """Sensors at the start of a period; returns the true F_L [N]."""
+    cylinder = load[0] == LOAD_CYLINDER
+    FL = p[I_A3] * x[4] if cylinder else load_force(x, exo, p, load)
+    sense(t, x, FL, p[I_A3], cylinder, sp, noise_row, sstate, meas)
     return FL
 
 
 @njit(cache=True, inline="always")
-def load_command(exo, load):
-    """The recorded u_L [V]: NaN for loads without a valve."""
-    return exo[0] if int(load[0]) == LOAD_CYLINDER else np.nan
-
-
-@njit(cache=True, inline="always")
-def _record(row, t, x, FL, u, uL, meas, r, diag):
-    row[0] = t
+def _record(rec, k, x, FL, u, meas, diag):
+    """Store period ``k`` in the column-major record (t, reference, u_L are filled up front)."""
     for i in range(N_STATE):
-        row[_C_STATE + i] = x[i]
-    row[_C_FL], row[_C_U], row[_C_UL] = FL, u, uL
+        rec[_C_STATE + i, k] = x[i]
+    rec[_C_FL, k] = FL
+    rec[_C_U, k] = u
     for i in range(5):
-        row[_C_MEAS + i] = meas[1 + i]
-    for i in range(N_REF):
-        row[_C_REF + i] = r[i]
+        rec[_C_MEAS + i, k] = meas[1 + i]
     for i in range(N_DIAG):
-        row[_C_DIAG + i] = diag[i]
+        rec[_C_DIAG + i, k] = diag[i]
 
 
 @njit(cache=True)
-def _run_compiled(x, p, load, dist, ref, sp, noise, kind, cparams, cstate, fuzzy,
-                  n_steps, n_sub, dt, rec):
+def _run_compiled(x, p, load, R, E, sp, noise, kind, cparams, cstate, fuzzy, n_steps, n_sub, dt, rec):
     """The fast path: the whole closed loop in compiled code.  Returns (rows, event)."""
     work = np.zeros((5, N_STATE))
     meas = np.zeros(N_MEAS)
-    r = np.zeros(N_REF)
     diag = np.zeros(N_DIAG)
     sstate = np.zeros(N_SENSOR_STATE)
-    exo = np.zeros(N_EXO)
     for k in range(n_steps):
         t = k * dt
-        FL = _sample(t, x, p, load, dist, ref, sp, noise[k], sstate, exo, meas, r)
-        u = controller_step(kind, cparams, cstate, fuzzy, meas, r, diag)
-        _record(rec[k], t, x, FL, u, load_command(exo, load), meas, r, diag)
-        ev = rk4_advance(x, u, exo, dt / n_sub, n_sub, p, load, work)
+        FL = _sense(t, x, p, load, E[k], sp, noise[k], sstate, meas)
+        u = controller_step(kind, cparams, cstate, fuzzy, meas, R[k], diag)
+        _record(rec, k, x, FL, u, meas, diag)
+        ev = rk4_advance(x, u, E[k], dt / n_sub, n_sub, p, load, work)
         if ev != 0:
             return k + 1, ev
     return n_steps, 0
@@ -166,26 +167,29 @@ def simulate(
         raise ConfigError("controller.dt", c_dt, "s", f"equal to the simulation's control period {dt} s")
 
     p, load, dist = actuator.packed
-    ref = reference.pack()
     sp = sensors.pack(dt)
     noise = sensors.noise(n, seed)
     if noise.shape[0] < n:
         noise = np.broadcast_to(noise[:1], (n, noise.shape[1]))
+    noise = np.ascontiguousarray(noise)
+    R = np.empty((n, N_REF))
+    E = np.empty((n, N_EXO))
+    _open_loop_inputs(reference.pack(), load, dist, n, dt, R, E)
+    rec = np.empty((N_COLUMNS, n))  # every entry of rows < the run length is written
+    rec[0] = np.arange(n) * dt
+    rec[_C_REF:_C_REF + N_REF] = R.T
+    rec[_C_UL] = E[:, 0] if load[0] == LOAD_CYLINDER else np.nan
     x = actuator.initial_state()
-    rec = np.full((n, N_COLUMNS), np.nan)
     controller.reset()
     use_compiled = isinstance(controller, CompiledController) if compiled is None else compiled
     if use_compiled:
         if not isinstance(controller, CompiledController):
             raise TypeError("compiled=True needs a built-in (CompiledController) controller")
-        state = controller.state
-        rows, ev = _run_compiled(x, p, load, dist, ref, sp, np.ascontiguousarray(noise),
-                                 controller.kind, controller.params, state, controller.fuzzy,
-                                 n, int(substeps), dt, rec)
-        controller.diag[:] = rec[rows - 1, _C_DIAG:_C_DIAG + N_DIAG]
+        rows, ev = _run_compiled(x, p, load, R, E, sp, noise, controller.kind, controller.params,
+                                 controller.state, controller.fuzzy, n, int(substeps), dt, rec)
+        controller.diag[:] = rec[_C_DIAG:_C_DIAG + N_DIAG, rows - 1]
     else:
-        rows, ev = _run_python(controller, x, p, load, dist, ref, sp, noise, n, int(substeps), dt, rec)
-    rec = rec[:rows]
+        rows, ev = _run_python(controller, x, p, load, R, E, sp, noise, n, int(substeps), dt, rec)
     event = EVENTS[int(ev)]
     t_end = rows * dt
     message = ""
@@ -195,32 +199,31 @@ def simulate(
                    f"({p[I_XMIN]:.4g}, {p[I_XMAX]:.4g}) m) during the period ending at t = {t_end:.6g} s")
     elif event == "diverged":
         message = f"the plant state became non-finite during the period ending at t = {t_end:.6g} s"
-    signals = {name: rec[:, i].copy() for i, name in enumerate(COLUMNS)}
+    signals = {name: rec[i, :rows] for i, name in enumerate(COLUMNS)}
     return SimulationResult(signals=signals, dt=dt, event=event, event_time=t_end if ev else None,
                             message=message, seed=seed, metadata=dict(metadata or {}))
 
 
-def _run_python(controller, x, p, load, dist, ref, sp, noise, n, n_sub, dt, rec):
+def _run_python(controller, x, p, load, R, E, sp, noise, n, n_sub, dt, rec):
     """The same loop as :func:`_run_compiled`, calling a Python controller."""
     work = np.zeros((5, N_STATE))
     meas = np.zeros(N_MEAS)
-    r = np.zeros(N_REF)
     sstate = np.zeros(N_SENSOR_STATE)
-    exo = np.zeros(N_EXO)
     diag_own = getattr(controller, "diag", None)
+    own = isinstance(diag_own, np.ndarray) and diag_own.shape == (N_DIAG,)
     for k in range(n):
         t = k * dt
-        FL = _sample(t, x, p, load, dist, ref, sp, noise[k], sstate, exo, meas, r)
-        u = float(controller.step(meas.copy(), r.copy()))
+        FL = _sense(t, x, p, load, E[k], sp, noise[k], sstate, meas)
+        u = float(controller.step(meas.copy(), R[k].copy()))
         if not math.isfinite(u):
             raise ValueError(f"controller {type(controller).__name__} returned u = {u} at t = {t:.6g} s")
-        if isinstance(diag_own, np.ndarray) and diag_own.shape == (N_DIAG,):
+        if own:
             diag = diag_own
-        else:
+        else:  # a user's controller: it tracks ẋ_d, no estimates
             diag = np.full(N_DIAG, np.nan)
-            diag[D_XS], diag[D_XS_D1], diag[D_XS_D2] = r[0], r[1], r[2]
-        _record(rec[k], t, x, FL, u, load_command(exo, load), meas, r, diag)
-        ev = rk4_advance(x, u, exo, dt / n_sub, n_sub, p, load, work)
+            diag[D_XS], diag[D_XS_D1], diag[D_XS_D2] = R[k]
+        _record(rec, k, x, FL, u, meas, diag)
+        ev = rk4_advance(x, u, E[k], dt / n_sub, n_sub, p, load, work)
         if ev != 0:
             return k + 1, ev
     return n, 0
