@@ -43,22 +43,16 @@ import os
 import platform
 import statistics
 import time
+import tomllib
 import warnings
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-#: The Fig 9 ARFIC scenario (mirrors ``scenarios/fig09_arfic.toml``).
-FIG09: dict[str, Any] = {
-    "name": "fig09_arfic",
-    "description": "ARFIC, 0.02 m/s, u_L = -1 V -> -0.7 V -> -1 V (paper Fig 9)",
-    "duration": 20.0,
-    "reference": {"kind": "constant", "value": 0.02},
-    "load": {"kind": "cylinder", "u_L": {"times": [0.0, 6.0, 13.0], "values": [-1.0, -0.7, -1.0]}},
-    "controller": {"kind": "arfic", "impedance": {"F_Ln": "calibrate", "band": 0.10}},
-    "calibration": {"start_at_nominal_force": True},
-    "metrics": {"settle_time": 1.0},
-}
+#: The Fig 9 ARFIC scenario, as shipped.
+FIG09_PATH = Path(__file__).resolve().parent / "experiments" / "scenarios" / "fig09_arfic.toml"
+FIG09: dict[str, Any] = tomllib.loads(FIG09_PATH.read_text(encoding="utf-8"))
 
 #: Per size: closed-loop duration and repeats, scipy horizon, controller calls,
 #: fuzzy grid, fuzzy latency calls, sweep grid.

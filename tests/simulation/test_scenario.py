@@ -13,7 +13,8 @@ from arfic.errors import ConfigError
 from arfic.simulation.scenario import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIOS = sorted((ROOT / "scenarios").rglob("*.toml"))
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml")) + sorted(
+    (ROOT / "src" / "arfic" / "experiments" / "scenarios").glob("*.toml"))
 
 
 def test_examples_are_shipped():

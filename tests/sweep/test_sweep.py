@@ -15,7 +15,7 @@ from arfic.errors import ConfigError
 from arfic.simulation.sweep import expand_grid, parse_vary, run_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
-FIG09 = ROOT / "scenarios" / "fig09_arfic.toml"
+FIG09 = ROOT / "scenarios" / "paper" / "fig09_arfic.toml"
 
 
 def tiny_base() -> dict:

@@ -73,8 +73,8 @@ UNITS = {
 
 
 def default_scenario_dir() -> Path:
-    """``scenarios/paper`` of the source tree (the package is installed editable)."""
-    return Path(__file__).resolve().parents[3] / "scenarios" / "paper"
+    """The shipped paper scenarios (package data; ``scenarios/paper`` in the repository links here)."""
+    return Path(__file__).resolve().parent / "scenarios"
 
 
 @dataclass
