@@ -41,6 +41,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from arfic.simulation.result import SimulationResult
+from arfic.report.files import format_cell
 from arfic.simulation.scenario import Scenario, parse_scenario
 
 SENSOR_PROFILES = ("ideal", "realistic")
@@ -270,15 +271,6 @@ def metrics_rows(runs: list[Run]) -> list[dict]:
     return [{c: r.metrics.get(c) for c in COLUMNS} for r in runs]
 
 
-def _fmt(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return "nan" if not math.isfinite(v) else f"{v:.6g}"
-    return str(v)
-
 
 def rows_to_csv(rows: list[dict]) -> str:
     import csv
@@ -288,7 +280,7 @@ def rows_to_csv(rows: list[dict]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(COLUMNS)
     for r in rows:
-        w.writerow([_fmt(r[c]) for c in COLUMNS])
+        w.writerow([format_cell(r[c]) for c in COLUMNS])
     return buf.getvalue()
 
 
@@ -305,7 +297,7 @@ def rows_to_markdown(rows: list[dict], columns: list[str] = COLUMNS) -> str:
     def cell(v):
         if isinstance(v, float) and math.isfinite(v):
             return f"{v:.4g}"
-        return _fmt(v)
+        return format_cell(v)
 
     lines = ["| " + " | ".join(_head(c) for c in columns) + " |",
              "|" + "|".join("---" for _ in columns) + "|"]

@@ -9,11 +9,9 @@ so noise still shows); the metrics always use every sample.
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Callable, Sequence
 
 import matplotlib
 
@@ -23,34 +21,13 @@ import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from arfic.report.files import atomic_write_bytes  # noqa: E402
+
 MAX_POINTS = 4000
 DPI = 110
 COLORS = {"arfic": "tab:red", "arc": "tab:blue", "xd": "black"}
 VARIANT_STYLE = {("ideal", "nominal"): ("tab:blue", "-"), ("ideal", "perturbed"): ("tab:orange", "-"),
                  ("realistic", "nominal"): ("tab:green", "-"), ("realistic", "perturbed"): ("tab:purple", "-")}
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to a temporary file beside ``path``, then :func:`os.replace` it into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
 
 
 def _thin(*arrays: np.ndarray) -> list[np.ndarray]:

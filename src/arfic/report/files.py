@@ -20,8 +20,8 @@ import numpy as np
 from arfic.simulation.result import SIGNAL_UNITS, SimulationResult
 
 
-def atomic_write(path: str | Path, write: Callable[[io.TextIOBase], None]) -> Path:
-    """Call ``write(f)`` on a temporary text file, then move it to ``path``."""
+def atomic_write(path: str | Path, write: Callable[[io.IOBase], None], binary: bool = False) -> Path:
+    """Call ``write(f)`` on a temporary file beside ``path``, then move it to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -29,7 +29,7 @@ def atomic_write(path: str | Path, write: Callable[[io.TextIOBase], None]) -> Pa
     os.umask(umask)
     try:
         os.chmod(tmp, 0o666 & ~umask)
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+        with (os.fdopen(fd, "wb") if binary else os.fdopen(fd, "w", encoding="utf-8", newline="")) as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
@@ -41,6 +41,21 @@ def atomic_write(path: str | Path, write: Callable[[io.TextIOBase], None]) -> Pa
             pass
         raise
     return path
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    return atomic_write(path, lambda f: f.write(data), binary=True)
+
+
+def format_cell(v: Any, float_format: str = "{:.6g}", nonfinite: str = "nan") -> str:
+    """One table cell: ``None`` empty, booleans lower-case, floats with ``float_format``."""
+    if v is None:
+        return ""
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, (float, np.floating)):
+        return float_format.format(float(v)) if math.isfinite(v) else nonfinite
+    return str(v)
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

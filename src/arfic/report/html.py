@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import base64
 import html
-import math
 import platform
 from datetime import datetime, timezone
 from typing import Any
+
+from arfic.report.files import format_cell
 
 CSS = """
 body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; padding: 0 1em; color: #222; }
@@ -28,13 +29,7 @@ def _cls(verdict: str) -> str:
 
 
 def _cell(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return "nan" if not math.isfinite(v) else f"{v:.4g}"
-    return html.escape(str(v))
+    return html.escape(format_cell(v, "{:.4g}"))
 
 
 def _table(rows: list[dict], columns: list[str], units: dict[str, str]) -> str:

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from arfic.errors import ConfigError
+from arfic.report.files import format_cell
 
 _KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _INT = re.compile(r"^[+-]?\d+$")
@@ -268,15 +269,8 @@ def run_sweep(scenarios: Iterable[Mapping[str, Any] | tuple[Mapping[str, Any], M
 
 
 def _cell(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else ""
-    if isinstance(v, (dict, list)):
-        return repr(v)
-    return str(v)
+    """A CSV cell: floats at full precision, non-finite and missing values empty."""
+    return repr(v) if isinstance(v, (dict, list)) else format_cell(v, "{!r}", nonfinite="")
 
 
 def rows_to_csv(rows: Sequence[Mapping[str, Any]], first: Sequence[str] = ()) -> str:
