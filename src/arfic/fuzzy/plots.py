@@ -85,10 +85,13 @@ def write_fuzzy_plots(out_dir: str | Path, system: MamdaniSystem | None = None,
                       formats: Sequence[str] = ("png", "svg")) -> list[Path]:
     """Write fig02_input_membership, fig03_output_membership and fuzzy_surfaces in each format.
 
-    Returns the paths written.
+    Each file is written whole or not at all.  Returns the paths written.
     """
+    import io
+
+    from arfic.report.files import atomic_write_bytes
+
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     figs = {
         "fig02_input_membership": plot_membership_functions(system, "inputs"),
         "fig03_output_membership": plot_membership_functions(system, "outputs"),
@@ -97,7 +100,7 @@ def write_fuzzy_plots(out_dir: str | Path, system: MamdaniSystem | None = None,
     paths = []
     for stem, fig in figs.items():
         for fmt in formats:
-            p = out / f"{stem}.{fmt}"
-            fig.savefig(p, dpi=150)
-            paths.append(p)
+            buf = io.BytesIO()
+            fig.savefig(buf, format=fmt, dpi=150)
+            paths.append(atomic_write_bytes(out / f"{stem}.{fmt}", buf.getvalue()))
     return paths
