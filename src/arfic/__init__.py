@@ -46,11 +46,25 @@ def _numba_cache_dir() -> None:
     path = base / h.hexdigest()[:16]
     try:
         path.mkdir(parents=True, exist_ok=True)
+        os.utime(path)
     except OSError:
         return  # unwritable home: numba falls back to __pycache__
+    _prune(base, keep=4)
     os.environ["NUMBA_CACHE_DIR"] = str(path)
     if "numba" in sys.modules:
         sys.modules["numba"].config.CACHE_DIR = str(path)
+
+
+def _prune(base, keep: int) -> None:
+    """Remove all but the ``keep`` most recently used cache folders (older sources)."""
+    import shutil
+
+    try:
+        dirs = sorted((d for d in base.iterdir() if d.is_dir()), key=lambda d: d.stat().st_mtime, reverse=True)
+    except OSError:
+        return
+    for d in dirs[keep:]:
+        shutil.rmtree(d, ignore_errors=True)
 
 
 _numba_cache_dir()
