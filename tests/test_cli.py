@@ -72,3 +72,17 @@ def test_fuzzy_plot_command(tmp_path):
     r = CliRunner().invoke(main, ["fuzzy", "plot", "--out", str(tmp_path)])
     assert r.exit_code == 0, r.output
     assert {p.suffix for p in tmp_path.iterdir()} >= {".png", ".svg"}
+
+
+@pytest.mark.parametrize("suffix", [".fll", ".fis"])
+def test_fuzzy_export_and_eval_round_trip(tmp_path, suffix):
+    from arfic.fuzzy import paper_impedance_system
+
+    path = tmp_path / f"paper{suffix}"
+    assert CliRunner().invoke(main, ["fuzzy", "export", str(path)]).exit_code == 0
+    r = CliRunner().invoke(main, ["fuzzy", "eval", str(path), "0.3", "0.6"])
+    assert r.exit_code == 0, r.output
+    got = [float(line.split("=")[1]) for line in r.output.splitlines() if "=" in line and "flags" not in line]
+    assert got == list(paper_impedance_system().evaluate(0.3, 0.6))  # exact, via 17-digit text
+    bad = CliRunner().invoke(main, ["fuzzy", "eval", str(path), "0.3"])
+    assert bad.exit_code == 2

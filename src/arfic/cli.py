@@ -109,3 +109,34 @@ def fuzzy_plot(out: Path) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+@fuzzy.command("export")
+@click.argument("path", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--implication", type=click.Choice(["min", "prod"]), default="min", show_default=True)
+def fuzzy_export(path: Path, implication: str) -> None:
+    """Write the paper's fuzzy system to PATH: fuzzylite FLL (.fll) or MATLAB FIS (.fis)."""
+    from arfic.fuzzy import paper_impedance_system, save
+
+    try:
+        click.echo(str(save(paper_impedance_system(implication=implication), path)))
+    except ConfigError as e:
+        _fail(str(e))
+
+
+@fuzzy.command("eval")
+@click.argument("system_file", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("inputs", nargs=-1, type=float, required=True)
+def fuzzy_eval(system_file: Path, inputs: tuple[float, ...]) -> None:
+    """Evaluate a FLL/FIS system at INPUTS (exact centroid); prints one output per line."""
+    from arfic.fuzzy import load
+
+    try:
+        system = load(system_file)
+        outs, flags = system.evaluate(*inputs, return_flags=True)
+    except (ConfigError, ValueError) as e:
+        _fail(f"{system_file}: {e}")
+    for var, y in zip(system.outputs, outs):
+        click.echo(f"{var.name} = {float(y)!r}")
+    if flags:
+        click.echo(f"flags = {int(flags)} (1: input clamped, 2: no rule fired, fallback used)", err=True)
