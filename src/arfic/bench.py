@@ -73,6 +73,9 @@ TARGETS = {
     "arfic_step_p99_us": 30.0,
     "fuzzy_speedup_vs_skfuzzy": 1000.0,
     "fuzzy_max_error": 1e-12,
+    "fuzzy_njit_us": 2.0,
+    "fuzzy_python_us": 20.0,
+    "fuzzy_batch_10k_ms": 10.0,
 }
 
 
@@ -537,6 +540,31 @@ def _max_error(evaluate, grid, exact) -> float:
     return worst
 
 
+def _njit_eval_loop(blob, x, out):
+    """Evaluate every row of ``x`` with the kernel from compiled code (no Python between calls)."""
+    from numba import njit
+
+    from arfic.fuzzy import eval_packed_work
+
+    global _NJIT_LOOP
+    if _NJIT_LOOP is None:
+        @njit
+        def loop(blob, x, out):
+            xi = np.empty(2)
+            oi = np.empty(2)
+            work = np.empty(int(blob[7]))  # the scratch the ARFIC controller keeps in its state
+            for k in range(x.shape[0]):
+                xi[0], xi[1] = x[k, 0], x[k, 1]
+                eval_packed_work(blob, xi, oi, work)
+                out[0, 0] += oi[0]
+        _NJIT_LOOP = loop
+    out[0, 0] = 0.0
+    _NJIT_LOOP(blob, x, out)
+
+
+_NJIT_LOOP = None
+
+
 def bench_fuzzy(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
     from arfic.fuzzy import eval_packed_batch, paper_impedance_system
 
@@ -571,6 +599,13 @@ def bench_fuzzy(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
     eval_packed_batch(blob, x, yb, fl)
     walls = [_timed(lambda: eval_packed_batch(blob, x, yb, fl))[0] for _ in range(5)]
     out["arfic_kernel_batch_us_per_point"] = _median(walls) / len(pts) * 1e6
+    # one evaluation inside compiled code (as in the 1 kHz loop), and a 10 000-point batch from Python
+    _njit_eval_loop(blob, x[:2], yb[:1])
+    walls = [_timed(lambda: _njit_eval_loop(blob, x, yb))[0] for _ in range(5)]
+    out["arfic_njit_us"] = _median(walls) / len(pts) * 1e6
+    v10, f10 = rng.random(10_000), rng.random(10_000)
+    system.evaluate(v10, f10)
+    out["arfic_batch_10k_ms"] = _median([_timed(lambda: system.evaluate(v10, f10))[0] for _ in range(5)]) * 1e3
 
     progress("fuzzy: scikit-fuzzy")
     try:
@@ -684,6 +719,12 @@ def targets_met(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
                                      "met": fz["speedup_vs_skfuzzy"] >= T["fuzzy_speedup_vs_skfuzzy"]},
         "fuzzy_max_error": {"target": f"<= {T['fuzzy_max_error']:g}", "value": fz["arfic_max_error"],
                             "met": fz["arfic_max_error"] <= T["fuzzy_max_error"]},
+        "fuzzy_njit_us": {"target": f"<= {T['fuzzy_njit_us']:g} us", "value": fz["arfic_njit_us"],
+                          "met": fz["arfic_njit_us"] <= T["fuzzy_njit_us"]},
+        "fuzzy_python_us": {"target": f"<= {T['fuzzy_python_us']:g} us", "value": fz["arfic_us"],
+                            "met": fz["arfic_us"] <= T["fuzzy_python_us"]},
+        "fuzzy_batch_10k_ms": {"target": f"<= {T['fuzzy_batch_10k_ms']:g} ms", "value": fz["arfic_batch_10k_ms"],
+                               "met": fz["arfic_batch_10k_ms"] <= T["fuzzy_batch_10k_ms"]},
     }
 
 
@@ -735,7 +776,10 @@ def format_table(results: dict[str, Any]) -> str:
                 f"p50 {'yes' if tg['arfic_step_p50_us']['met'] else 'NO'}, "
                 f"p99 {'yes' if tg['arfic_step_p99_us']['met'] else 'NO'}")
         add(f"  {label}", f"{_g(s['p50'])} / {_g(s['p99'])} / {_g(s['p999'])} us", tgt, ok)
-    add("fuzzy, one point from Python: arfic", f"{_g(fz['arfic_us'])} us")
+    add("fuzzy, one point inside compiled code: arfic", f"{_g(fz['arfic_njit_us'])} us", *met("fuzzy_njit_us"))
+    add("fuzzy, 10 000-point batch from Python: arfic", f"{_g(fz['arfic_batch_10k_ms'])} ms",
+        *met("fuzzy_batch_10k_ms"))
+    add("fuzzy, one point from Python: arfic", f"{_g(fz['arfic_us'])} us", *met("fuzzy_python_us"))
     add("                              scikit-fuzzy (1001 pts)", f"{_g(fz['skfuzzy_us'])} us")
     if fz.get("simpful_us") is not None:
         add("                              simpful (1000 subdiv.)", f"{_g(fz['simpful_us'])} us")
