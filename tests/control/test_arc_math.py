@@ -10,7 +10,6 @@ from arfic.control.arc import (
     N_ARC_STATE, S_INT, S_TH1, S_TH2, load_rate_update,
 )
 from arfic.control.base import M_FL, M_P1, M_P2, M_V, N_DIAG, R_A, R_J, R_V
-from arfic.plant.params import PlantParams
 from arfic.simulation import Sine, simulate
 
 # Partials vs central differences with step h = 1e-5·max(|arg|, typical size): truncation

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from arfic.control.base import CompiledController, K_OPEN_LOOP
+from arfic.control.base import CompiledController
 from arfic.errors import ConfigError
 from arfic.plant.dynamics import Actuator, rhs, valve_flows
 from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
