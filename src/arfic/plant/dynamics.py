@@ -1,11 +1,11 @@
 """The actuator's equations of motion (paper Eqs 1–6) as pure compiled functions.
 
 State ``x = [x_p, ẋ_p, P1, P2, P_L]`` (m, m/s, Pa, Pa, Pa); input ``u`` is the
-drive-valve voltage, V.  :func:`rhs_into` is the single implementation used by
-the fixed-step integrator, by the fast simulation loop and (through
-:func:`rhs`) by scipy's ``solve_ivp`` or python-control.  Time enters only
-through the exogenous inputs (load command or force, disturbance), which the
-simulator samples once per control period and holds.
+drive-valve voltage, V.  :func:`derivatives` is the single implementation used
+by the fixed-step integrator, by the fast simulation loop and (through
+:func:`rhs_into` and :func:`rhs`) by scipy's ``solve_ivp`` or python-control.
+Time enters only through the exogenous inputs (load command or force,
+disturbance), which the simulator samples once per control period and holds.
 """
 
 from __future__ import annotations
@@ -47,18 +47,24 @@ def ssqrt(d: float, d_tr: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def valve_flows(u: float, P1: float, P2: float, p: np.ndarray) -> tuple[float, float]:
+def orifice_flows(u: float, P1: float, P2: float, k_qx: float, P_s: float, P_t: float,
+                  dp_tr: float) -> tuple[float, float]:
     """Drive valve flows Q1 (into chamber 1) and Q2 (out of chamber 2), m³/s (Eqs 3–4).
 
     ``x_v = k_x·u``; for u >= 0 chamber 1 connects to supply and chamber 2 to tank,
     for u < 0 the reverse.  The signed square root keeps mass conservation when a
     chamber pressure crosses the supply or tank pressure.
     """
-    kq = p[I_KQX] * u
-    tr = p[I_DPTR]
+    kq = k_qx * u
     if u >= 0.0:
-        return kq * ssqrt(p[I_PS] - P1, tr), kq * ssqrt(P2 - p[I_PT], tr)
-    return kq * ssqrt(P1 - p[I_PT], tr), kq * ssqrt(p[I_PS] - P2, tr)
+        return kq * ssqrt(P_s - P1, dp_tr), kq * ssqrt(P2 - P_t, dp_tr)
+    return kq * ssqrt(P1 - P_t, dp_tr), kq * ssqrt(P_s - P2, dp_tr)
+
+
+@njit(cache=True, inline="always")
+def valve_flows(u: float, P1: float, P2: float, p: np.ndarray) -> tuple[float, float]:
+    """:func:`orifice_flows` with the valve numbers of ``p = PlantParams.pack()``."""
+    return orifice_flows(u, P1, P2, p[I_KQX], p[I_PS], p[I_PT], p[I_DPTR])
 
 
 N_EXO = 2  # exogenous inputs: load input (u_L [V] or prescribed F_L [N]), disturbance f [N]
@@ -77,82 +83,112 @@ def exogenous(t: float, load: np.ndarray, dist: np.ndarray, exo: np.ndarray) -> 
 
 
 @njit(cache=True, inline="always")
-def load_force(x: np.ndarray, exo: np.ndarray, p: np.ndarray, load: np.ndarray) -> float:
-    """Load force F_L on the mass, N (positive opposes +x motion, Eq 1)."""
-    kind = load[0]
+def contact_force(kind: float, xp: float, v: float, PL: float, F_in: float, A3: float,
+                  spring: tuple[float, float, float]) -> float:
+    """Load force F_L on the mass, N (positive opposes +x motion, Eq 1).
+
+    ``kind`` is the load's code, ``F_in`` the exogenous load input (the
+    prescribed force for ``LOAD_FORCE``), ``spring`` = ``load[1:4]`` (stiffness,
+    damping, contact position for ``LOAD_SPRING_DAMPER``; ignored otherwise).
+    """
     if kind == LOAD_CYLINDER:
-        return p[I_A3] * x[X_PL]
+        return A3 * PL
     if kind == LOAD_SPRING_DAMPER:
-        pen = x[X_P] - load[3]
+        k, c, x0 = spring
+        pen = xp - x0
         if pen <= 0.0:
             return 0.0
-        return max(0.0, load[1] * pen + load[2] * x[X_V])
-    return exo[0]
+        return max(0.0, k * pen + c * v)
+    return F_in
+
+
+@njit(cache=True, inline="always")
+def load_force(x: np.ndarray, exo: np.ndarray, p: np.ndarray, load: np.ndarray) -> float:
+    """Load force F_L on the mass, N: :func:`contact_force` for state ``x`` and packed ``load``."""
+    return contact_force(load[0], x[X_P], x[X_V], x[X_PL], exo[0], p[I_A3], (load[1], load[2], load[3]))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def derivatives(s: tuple, u: float, exo: np.ndarray, p: np.ndarray, load: np.ndarray) -> tuple:
+    """ẋ as a tuple for the state tuple ``s = (x_p, ẋ_p, P1, P2, P_L)`` with valve voltage ``u`` [V].
+
+    ``exo`` are the exogenous inputs (see :func:`exogenous`), ``p`` is
+    ``PlantParams.pack()`` and ``load`` a packed load model.
+
+    The arrays are read first, with only scalars after: an array still in use
+    across a branch costs numba two atomic reference-count updates per call,
+    which were most of the fast loop's time.
+    """
+    xp, v, P1, P2, PL = s
+    A1, A2, A3 = p[I_A1], p[I_A2], p[I_A3]
+    b, G, F_fc0, eta, inv_m = p[I_B], p[I_G], p[I_FFC0], p[I_ETA], p[I_INVM]
+    V01, V02, VL0, beta, C_t, k_qxL = p[I_V01], p[I_V02], p[I_VL0], p[I_BETA], p[I_CT], p[I_KQXL]
+    k_qx, P_s, P_t, dp_tr = p[I_KQX], p[I_PS], p[I_PT], p[I_DPTR]
+    kind, u_L, f = load[0], exo[0], exo[1]
+    spring = (load[1], load[2], load[3])
+    cylinder = kind == LOAD_CYLINDER
+    FL = contact_force(kind, xp, v, PL, u_L, A3, spring)
+    Ffc = F_fc0 * math.tanh(eta * v)
+    # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
+    acc = (A1 * P1 - A2 * P2 - b * v - FL + G - Ffc + f) * inv_m
+    # Eqs 2–3: chamber pressures; β_e/V of the chambers from one division.
+    V1 = V01 + A1 * xp
+    V2 = V02 - A2 * xp
+    VL = VL0 - A3 * xp if cylinder else 1.0
+    r = beta / (V1 * V2 * VL)
+    Q1, Q2 = orifice_flows(u, P1, P2, k_qx, P_s, P_t, dp_tr)
+    leak = C_t * (P1 - P2)
+    dP1 = r * V2 * VL * (Q1 - A1 * v - leak)
+    dP2 = r * V1 * VL * (-Q2 + A2 * v + leak)
+    # Load chamber (NOTES.md, "The load cylinder"); other loads hold P_L.
+    dPL = r * V1 * V2 * (A3 * v - k_qxL * abs(u_L) * ssqrt(PL - P_t, dp_tr)) if cylinder else 0.0
+    return v, acc, dP1, dP2, dPL
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.ndarray,
              dx: np.ndarray) -> None:
-    """Write ẋ into ``dx`` for state ``x`` with valve voltage ``u`` [V].
+    """Write ẋ (:func:`derivatives`) into ``dx`` for the state array ``x``."""
+    dx[0], dx[1], dx[2], dx[3], dx[4] = derivatives((x[0], x[1], x[2], x[3], x[4]), u, exo, p, load)
 
-    ``exo`` are the exogenous inputs (see :func:`exogenous`), ``p`` is
-    ``PlantParams.pack()`` and ``load`` a packed load model.
-    """
-    xp, v, P1, P2, PL = x[0], x[1], x[2], x[3], x[4]
-    A1, A2, A3 = p[I_A1], p[I_A2], p[I_A3]
-    cylinder = load[0] == LOAD_CYLINDER
-    FL = A3 * PL if cylinder else load_force(x, exo, p, load)
-    Ffc = p[I_FFC0] * math.tanh(p[I_ETA] * v)
-    # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
-    dx[0] = v
-    dx[1] = (A1 * P1 - A2 * P2 - p[I_B] * v - FL + p[I_G] - Ffc + exo[1]) * p[I_INVM]
-    # Eqs 2–3: chamber pressures; β_e/V of the chambers from one division.
-    V1 = p[I_V01] + A1 * xp
-    V2 = p[I_V02] - A2 * xp
-    VL = p[I_VL0] - A3 * xp if cylinder else 1.0
-    r = p[I_BETA] / (V1 * V2 * VL)
-    Q1, Q2 = valve_flows(u, P1, P2, p)
-    leak = p[I_CT] * (P1 - P2)
-    dx[2] = r * V2 * VL * (Q1 - A1 * v - leak)
-    dx[3] = r * V1 * VL * (-Q2 + A2 * v + leak)
-    # Load chamber (NOTES.md, "The load cylinder"); other loads hold P_L.
-    if cylinder:
-        qL = p[I_KQXL] * abs(exo[0]) * ssqrt(PL - p[I_PT], p[I_DPTR])
-        dx[4] = r * V1 * V2 * (A3 * v - qL)
-    else:
-        dx[4] = 0.0
+
+@njit(cache=True, inline="always")
+def _add(s: tuple, a: float, k: tuple) -> tuple:
+    """``s + a·k`` for 5-tuples."""
+    return s[0] + a * k[0], s[1] + a * k[1], s[2] + a * k[2], s[3] + a * k[3], s[4] + a * k[4]
 
 
 @njit(cache=True, inline="always")
 def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray, h: float, n: int, p: np.ndarray,
-                load: np.ndarray, work: np.ndarray) -> int:
+                load: np.ndarray) -> int:
     """Advance ``x`` in place by ``n`` classical RK4 steps of ``h`` [s], ``u`` and ``exo`` held.
 
-    ``work`` is scratch of shape (5, N_STATE).  Returns 0 on success, 1 if the
-    piston reached an end of the stroke, 2 if the state became non-finite; on
-    an event ``x`` holds the state at the end of the step that crossed it.
+    Returns 0 on success, 1 if the piston reached an end of the stroke, 2 if
+    the state became non-finite; on an event ``x`` holds the state at the end
+    of the step that crossed it.  The state lives in scalars and the loop has
+    one exit, so numba's reference counting stays out of it.
     """
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    ns = N_STATE
-    for _ in range(n):
-        rhs_into(x, u, exo, p, load, k1)
-        for i in range(ns):
-            xs[i] = x[i] + 0.5 * h * k1[i]
-        rhs_into(xs, u, exo, p, load, k2)
-        for i in range(ns):
-            xs[i] = x[i] + 0.5 * h * k2[i]
-        rhs_into(xs, u, exo, p, load, k3)
-        for i in range(ns):
-            xs[i] = x[i] + h * k3[i]
-        rhs_into(xs, u, exo, p, load, k4)
-        for i in range(ns):
-            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        for i in range(ns):
-            if not np.isfinite(x[i]):
-                return 2
-        if x[X_P] <= p[I_XMIN] or x[X_P] >= p[I_XMAX]:
-            return 1
-    return 0
+    s = (x[0], x[1], x[2], x[3], x[4])
+    event, step = 0, 0
+    while event == 0 and step < n:
+        step += 1
+        k1 = derivatives(s, u, exo, p, load)
+        k2 = derivatives(_add(s, 0.5 * h, k1), u, exo, p, load)
+        k3 = derivatives(_add(s, 0.5 * h, k2), u, exo, p, load)
+        k4 = derivatives(_add(s, h, k3), u, exo, p, load)
+        w = h / 6.0
+        s = (s[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+             s[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+             s[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+             s[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+             s[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]))
+        for i in range(N_STATE):
+            if not math.isfinite(s[i]):
+                event = 2
+        if event == 0 and (s[X_P] <= p[I_XMIN] or s[X_P] >= p[I_XMAX]):
+            event = 1
+    x[0], x[1], x[2], x[3], x[4] = s
+    return event
 
 
 _ZERO = Schedule.constant(0.0, name="disturbance")

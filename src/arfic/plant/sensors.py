@@ -119,30 +119,31 @@ def sense(t: float, x: np.ndarray, F_L: float, A3: float, has_pressure: bool,
     """Fill ``meas`` (layout of :mod:`arfic.control.base`) from the true state.
 
     ``sstate`` (length N_SENSOR_STATE, zeros at start) carries the velocity
-    estimator between samples.
+    estimator between samples.  The arrays are read first and written last
+    (see :func:`arfic.plant.dynamics.derivatives` for why).
     """
-    meas[M_T] = t
-    if sp[0] == 0.0:
-        meas[M_X], meas[M_V], meas[M_P1], meas[M_P2], meas[M_FL] = x[0], x[1], x[2], x[3], F_L
-        return
-    q, sx, sp_ = sp[1], sp[2], sp[3]
-    xm = x[0] + sx * noise_row[0]
-    if q > 0.0:
-        xm = q * np.round(xm / q)
-    if sstate[3] == 0.0:  # first sample: no difference yet, the actuator starts at rest
-        sstate[0] = xm
-        sstate[3] = 1.0
-    raw = (xm - sstate[0]) / sp[9]
-    sstate[0] = xm
-    # Biquad, transposed direct form II.
-    vf = sp[4] * raw + sstate[1]
-    sstate[1] = sp[5] * raw - sp[7] * vf + sstate[2]
-    sstate[2] = sp[6] * raw - sp[8] * vf
-    meas[M_X] = xm
-    meas[M_V] = vf
-    meas[M_P1] = x[2] + sp_ * noise_row[1]
-    meas[M_P2] = x[3] + sp_ * noise_row[2]
-    if has_pressure:
-        meas[M_FL] = A3 * (x[4] + sp_ * noise_row[3])
+    xp, v, P1, P2, PL = x[0], x[1], x[2], x[3], x[4]
+    realistic = sp[0] != 0.0
+    q, sx, sp_, b0, b1, b2, a1, a2, T = sp[1], sp[2], sp[3], sp[4], sp[5], sp[6], sp[7], sp[8], sp[9]
+    nx, n1, n2, nL = noise_row[0], noise_row[1], noise_row[2], noise_row[3]
+    x_prev, s1, s2, seeded = sstate[0], sstate[1], sstate[2], sstate[3]
+    if realistic:
+        xm = xp + sx * nx
+        if q > 0.0:
+            xm = q * np.round(xm / q)
+        if seeded == 0.0:  # first sample: no difference yet, the actuator starts at rest
+            x_prev = xm
+            seeded = 1.0
+        raw = (xm - x_prev) / T
+        x_prev = xm
+        # Biquad, transposed direct form II.
+        vm = b0 * raw + s1
+        s1 = b1 * raw - a1 * vm + s2
+        s2 = b2 * raw - a2 * vm
+        P1m = P1 + sp_ * n1
+        P2m = P2 + sp_ * n2
+        FLm = A3 * (PL + sp_ * nL) if has_pressure else F_L + A3 * sp_ * nL
     else:
-        meas[M_FL] = F_L + A3 * sp_ * noise_row[3]
+        xm, vm, P1m, P2m, FLm = xp, v, P1, P2, F_L
+    meas[M_T], meas[M_X], meas[M_V], meas[M_P1], meas[M_P2], meas[M_FL] = t, xm, vm, P1m, P2m, FLm
+    sstate[0], sstate[1], sstate[2], sstate[3] = x_prev, s1, s2, seeded

@@ -59,9 +59,8 @@ def _open_loop_inputs(ref, load, dist, n, dt, R, E):
 @njit(cache=True, inline="always")
 def _sense(t, x, p, load, exo, sp, noise_row, sstate, meas):
     """Sensors at the start of a period; returns the true F_L [N]."""
-    cylinder = load[0] == LOAD_CYLINDER
-    FL = p[I_A3] * x[4] if cylinder else load_force(x, exo, p, load)
-    sense(t, x, FL, p[I_A3], cylinder, sp, noise_row, sstate, meas)
+    FL = load_force(x, exo, p, load)
+    sense(t, x, FL, p[I_A3], load[0] == LOAD_CYLINDER, sp, noise_row, sstate, meas)
     return FL
 
 
@@ -81,7 +80,6 @@ def _record(rec, k, x, FL, u, meas, diag):
 @njit(cache=True)
 def _run_compiled(x, p, load, R, E, sp, noise, kind, cparams, cstate, fuzzy, n_steps, n_sub, dt, rec):
     """The fast path: the whole closed loop in compiled code.  Returns (rows, event)."""
-    work = np.zeros((5, N_STATE))
     meas = np.zeros(N_MEAS)
     diag = np.zeros(N_DIAG)
     sstate = np.zeros(N_SENSOR_STATE)
@@ -90,7 +88,7 @@ def _run_compiled(x, p, load, R, E, sp, noise, kind, cparams, cstate, fuzzy, n_s
         FL = _sense(t, x, p, load, E[k], sp, noise[k], sstate, meas)
         u = controller_step(kind, cparams, cstate, fuzzy, meas, R[k], diag)
         _record(rec, k, x, FL, u, meas, diag)
-        ev = rk4_advance(x, u, E[k], dt / n_sub, n_sub, p, load, work)
+        ev = rk4_advance(x, u, E[k], dt / n_sub, n_sub, p, load)
         if ev != 0:
             return k + 1, ev
     return n_steps, 0
@@ -206,7 +204,6 @@ def simulate(
 
 def _run_python(controller, x, p, load, R, E, sp, noise, n, n_sub, dt, rec):
     """The same loop as :func:`_run_compiled`, calling a Python controller."""
-    work = np.zeros((5, N_STATE))
     meas = np.zeros(N_MEAS)
     sstate = np.zeros(N_SENSOR_STATE)
     diag_own = getattr(controller, "diag", None)
@@ -223,7 +220,7 @@ def _run_python(controller, x, p, load, R, E, sp, noise, n, n_sub, dt, rec):
             diag = np.full(N_DIAG, np.nan)
             diag[D_XS], diag[D_XS_D1], diag[D_XS_D2] = R[k]
         _record(rec, k, x, FL, u, meas, diag)
-        ev = rk4_advance(x, u, E[k], dt / n_sub, n_sub, p, load, work)
+        ev = rk4_advance(x, u, E[k], dt / n_sub, n_sub, p, load)
         if ev != 0:
             return k + 1, ev
     return n, 0
