@@ -267,21 +267,22 @@ def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
         ∂α2/∂ẍ_s [Pa·s²/m], ∂α2/∂∫z1 [Pa/m], ∂α2/∂θ̂1 [Pa·kg], ∂α2/∂θ̂2 [Pa·s²/m],
         ẋ2eq [m/s²], z2 [m/s]).  ∂α2/∂x1 = ∂α2/∂θ̂3 = 0.
     """
-    A1, k1 = p[A_A1], p[A_K1]
+    A1, k1, b, G, F_fc0, eta = p[A_A1], p[A_K1], p[A_B], p[A_G], p[A_FFC0], p[A_ETA]
+    k2s1, h2, eps2 = p[A_K2S1], p[A_H2], p[A_EPS2]         # (read before any branch: see plant.dynamics.derivatives)
     z1 = x2 - xs
     z2 = z1 + k1 * integ                                   # Eq 16
     x2eq = xs_d1 - k1 * z1                                 # ẋ2eq, Eq 17
-    th_ = math.tanh(p[A_ETA] * x2)
-    f_fc = p[A_FFC0] * th_
-    df_fc = p[A_FFC0] * p[A_ETA] * (1.0 - th_ * th_)       # d/dx2 of F_fc0 tanh(η x2)
-    a2a = (p[A_B] * x2 + F_L - p[A_G] + f_fc + (x2eq - th2) / th1) / A1   # Eq 18, NOTES #2
-    a2s = -p[A_K2S1] * z2                                  # α2s1
-    da2s = -p[A_K2S1]                                      # dα2s/dz2
-    if p[A_H2] != 0.0:                                     # α2s2
-        tz = math.tanh(z2 / p[A_EPS2])
-        a2s -= p[A_H2] * tz
-        da2s -= p[A_H2] / p[A_EPS2] * (1.0 - tz * tz)
-    d_x2 = (p[A_B] + df_fc - k1 / th1) / A1 + da2s
+    th_ = math.tanh(eta * x2)
+    f_fc = F_fc0 * th_
+    df_fc = F_fc0 * eta * (1.0 - th_ * th_)                # d/dx2 of F_fc0 tanh(η x2)
+    a2a = (b * x2 + F_L - G + f_fc + (x2eq - th2) / th1) / A1   # Eq 18, NOTES #2
+    a2s = -k2s1 * z2                                       # α2s1
+    da2s = -k2s1                                           # dα2s/dz2
+    if h2 != 0.0:                                          # α2s2
+        tz = math.tanh(z2 / eps2)
+        a2s -= h2 * tz
+        da2s -= h2 / eps2 * (1.0 - tz * tz)
+    d_x2 = (b + df_fc - k1 / th1) / A1 + da2s
     d_fl = 1.0 / A1
     d_xs = k1 / (th1 * A1) - da2s
     d_xs1 = 1.0 / (th1 * A1)
@@ -294,16 +295,10 @@ def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
 @njit(cache=True, inline="always")
 def load_rate_update(params, state, F_L):
     """Ḟ_L estimate [N/s]: low-pass filtered backward difference (NOTES #6); 0 on the first sample."""
-    if state[S_FSEEDED] == 0.0:
-        state[S_FSEEDED] = 1.0
-        state[S_FPREV] = F_L
-        state[S_FDOT] = 0.0
-        return 0.0
-    T = params[P_DT]
-    a = params[A_FLA]
-    fd = a * state[S_FDOT] + (1.0 - a) * (F_L - state[S_FPREV]) / T
-    state[S_FPREV] = F_L
-    state[S_FDOT] = fd
+    T, a = params[P_DT], params[A_FLA]
+    seeded, f_prev, fd_prev = state[S_FSEEDED], state[S_FPREV], state[S_FDOT]
+    fd = a * fd_prev + (1.0 - a) * (F_L - f_prev) / T if seeded != 0.0 else 0.0
+    state[S_FSEEDED], state[S_FPREV], state[S_FDOT] = 1.0, F_L, fd
     return fd
 
 
@@ -372,8 +367,8 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
 
     umax = p[P_UMAX]
     if not ((u > umax and z1 < 0.0) or (u < -umax and z1 > 0.0)):   # conditional integration
-        state[S_INT] = integ + T * z1
-    state[S_TH1], state[S_TH2], state[S_TH3] = th1n, th2n, th3n
+        integ = integ + T * z1
+    state[S_INT], state[S_TH1], state[S_TH2], state[S_TH3] = integ, th1n, th2n, th3n
 
     diag[D_XS], diag[D_XS_D1], diag[D_XS_D2] = xs, xs_d1, xs_d2
     diag[D_TH1], diag[D_TH2], diag[D_TH3] = th1n, th2n, th3n

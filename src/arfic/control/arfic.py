@@ -41,20 +41,33 @@ S_FZ_IN, S_FZ_OUT = N_ARC_STATE + 5, N_ARC_STATE + 7
 S_FZ_WORK = N_ARC_STATE + 9
 
 
+@njit(cache=True)
+def _fuzzy_gains(params, state, fuzzy, xd):
+    """The fuzzy system at (V_c(ẋ_d), F_c(F_Ln)) (Eq 10): (m_c [kg], b_c [N·s/m]); I/O and scratch in ``state``."""
+    state[S_FZ_IN] = normalise(xd, params[I_VMIN], params[I_VMAX])
+    state[S_FZ_IN + 1] = normalise(params[I_FLN], params[I_FMIN], params[I_FMAX])
+    eval_packed_work(fuzzy, state[S_FZ_IN:S_FZ_IN + 2], state[S_FZ_OUT:S_FZ_OUT + 2], state[S_FZ_WORK:])
+    return (denormalise(state[S_FZ_OUT], params[I_MCMIN], params[I_MCMAX]),
+            denormalise(state[S_FZ_OUT + 1], params[I_BCMIN], params[I_BCMAX]))
+
+
 @njit(cache=True, inline="always")
 def _impedance_gains(params, state, fuzzy, xd):
-    """(m_c [kg], b_c [N·s/m]): fixed, or the fuzzy system at (V_c(ẋ_d), F_c(F_Ln)) (Eq 10)."""
-    if params[I_MODE] != IMP_FUZZY:
-        return params[I_MC], params[I_BC]
-    if state[S_FZ_VALID] == 0.0 or xd != state[S_FZ_VD]:
-        state[S_FZ_IN] = normalise(xd, params[I_VMIN], params[I_VMAX])
-        state[S_FZ_IN + 1] = normalise(params[I_FLN], params[I_FMIN], params[I_FMAX])
-        eval_packed_work(fuzzy, state[S_FZ_IN:S_FZ_IN + 2], state[S_FZ_OUT:S_FZ_OUT + 2], state[S_FZ_WORK:])
-        state[S_MC] = denormalise(state[S_FZ_OUT], params[I_MCMIN], params[I_MCMAX])
-        state[S_BC] = denormalise(state[S_FZ_OUT + 1], params[I_BCMIN], params[I_BCMAX])
-        state[S_FZ_VD] = xd
-        state[S_FZ_VALID] = 1.0
-    return state[S_MC], state[S_BC]
+    """(m_c [kg], b_c [N·s/m]): fixed, or the fuzzy system's, re-evaluated only when ẋ_d changes.
+
+    The cache update is written after the branch (so numba's reference counting
+    stays out of this per-period path, see :func:`arfic.plant.dynamics.derivatives`).
+    """
+    fuzzy_mode = params[I_MODE] == IMP_FUZZY
+    m_c, b_c = params[I_MC], params[I_BC]
+    valid, vd = state[S_FZ_VALID], state[S_FZ_VD]
+    if fuzzy_mode:
+        m_c, b_c = state[S_MC], state[S_BC]
+        if valid == 0.0 or xd != vd:
+            m_c, b_c = _fuzzy_gains(params, state, fuzzy, xd)
+            valid, vd = 1.0, xd
+        state[S_MC], state[S_BC], state[S_FZ_VD], state[S_FZ_VALID] = m_c, b_c, vd, valid
+    return m_c, b_c
 
 
 @njit(cache=True, inline="always")

@@ -27,40 +27,44 @@ def _open_loop_step(params, state, meas, ref, diag):
     return schedule_eval(params[P_FIRST:], meas[M_T])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _all_finite(a):
-    for v in a:
-        if not np.isfinite(v):
-            return False
-    return True
+    n_bad = 0
+    for i in range(len(a)):
+        if not np.isfinite(a[i]):
+            n_bad += 1
+    return n_bad == 0
 
 
 @njit(cache=True)
 def controller_step(kind, params, state, fuzzy, meas, ref, diag):
-    """One control period of controller ``kind``; returns the limited voltage [V]."""
-    if state[S_FAULT] == 0.0 and not (_all_finite(meas) and _all_finite(ref)):
+    """One control period of controller ``kind``; returns the limited voltage [V].
+
+    One exit, and the read-only inputs passed on as tuples, keep most of numba's
+    reference counting out of the fast loop (see :func:`arfic.plant.dynamics.derivatives`).
+    """
+    m = (meas[0], meas[1], meas[2], meas[3], meas[4], meas[5])  # N_MEAS entries
+    r = (ref[0], ref[1], ref[2])  # N_REF entries
+    if state[S_FAULT] == 0.0 and not (_all_finite(m) and _all_finite(r)):
         state[S_FAULT] = 1.0
-    if state[S_FAULT] != 0.0:
+    if state[S_FAULT] != 0.0:  # latched: the safe output, no estimates
         for i in range(N_DIAG):
             diag[i] = np.nan
-        diag[D_FAULT] = 1.0
-        diag[D_U_RAW] = params[P_USAFE]
-        return params[P_USAFE]
-    if kind == K_OPEN_LOOP:
-        u = _open_loop_step(params, state, meas, ref, diag)
+        u = params[P_USAFE]
+    elif kind == K_OPEN_LOOP:
+        u = _open_loop_step(params, state, m, r, diag)
     elif kind == K_PI:
-        u = _pi_step(params, state, meas, ref, diag)
+        u = _pi_step(params, state, m, r, diag)
     elif kind == K_ARC:
-        u = _arc_step(params, state, meas, ref, diag)
+        u = _arc_step(params, state, m, r, diag)
     elif kind == K_ARFIC:
-        u = _arfic_step(params, state, fuzzy, meas, ref, diag)
+        u = _arfic_step(params, state, fuzzy, m, r, diag)
     else:
         u = np.nan
     diag[D_U_RAW] = u
     if not np.isfinite(u):
         state[S_FAULT] = 1.0
-        diag[D_FAULT] = 1.0
-        return params[P_USAFE]
-    diag[D_FAULT] = 0.0
+    fault = state[S_FAULT]
+    diag[D_FAULT] = fault
     umax = params[P_UMAX]
-    return min(max(u, -umax), umax)
+    return params[P_USAFE] if fault != 0.0 else min(max(u, -umax), umax)

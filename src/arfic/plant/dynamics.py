@@ -109,10 +109,10 @@ def load_force(x: np.ndarray, exo: np.ndarray, p: np.ndarray, load: np.ndarray) 
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def derivatives(s: tuple, u: float, exo: np.ndarray, p: np.ndarray, load: np.ndarray) -> tuple:
+def derivatives(s: tuple, u: float, exo: np.ndarray | tuple, p: np.ndarray, load: np.ndarray) -> tuple:
     """ẋ as a tuple for the state tuple ``s = (x_p, ẋ_p, P1, P2, P_L)`` with valve voltage ``u`` [V].
 
-    ``exo`` are the exogenous inputs (see :func:`exogenous`), ``p`` is
+    ``exo`` are the exogenous inputs (see :func:`exogenous`; array or tuple), ``p`` is
     ``PlantParams.pack()`` and ``load`` a packed load model.
 
     The arrays are read first, with only scalars after: an array still in use
@@ -159,7 +159,7 @@ def _add(s: tuple, a: float, k: tuple) -> tuple:
 
 
 @njit(cache=True, inline="always")
-def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray, h: float, n: int, p: np.ndarray,
+def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: int, p: np.ndarray,
                 load: np.ndarray) -> int:
     """Advance ``x`` in place by ``n`` classical RK4 steps of ``h`` [s], ``u`` and ``exo`` held.
 

@@ -85,10 +85,11 @@ def _run_compiled(x, p, load, R, E, sp, noise, kind, cparams, cstate, fuzzy, n_s
     sstate = np.zeros(N_SENSOR_STATE)
     for k in range(n_steps):
         t = k * dt
-        FL = _sense(t, x, p, load, E[k], sp, noise[k], sstate, meas)
+        exo = (E[k, 0], E[k, 1])  # N_EXO scalars, not a view of E: no reference counting
+        FL = _sense(t, x, p, load, exo, sp, noise[k], sstate, meas)
         u = controller_step(kind, cparams, cstate, fuzzy, meas, R[k], diag)
         _record(rec, k, x, FL, u, meas, diag)
-        ev = rk4_advance(x, u, E[k], dt / n_sub, n_sub, p, load)
+        ev = rk4_advance(x, u, exo, dt / n_sub, n_sub, p, load)
         if ev != 0:
             return k + 1, ev
     return n_steps, 0
