@@ -11,6 +11,7 @@ disturbance), which the simulator samples once per control period and holds.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -108,40 +109,51 @@ def load_force(x: np.ndarray, exo: np.ndarray, p: np.ndarray, load: np.ndarray) 
     return contact_force(load[0], x[X_P], x[X_V], x[X_PL], exo[0], p[I_A3], (load[1], load[2], load[3]))
 
 
+PlantNumbers = namedtuple(
+    "PlantNumbers",
+    "A1 A2 A3 b G F_fc0 eta inv_m V01 V02 VL0 beta C_t k_qxL k_qx P_s P_t dp_tr kind spring u_L f",
+)
+PlantNumbers.__doc__ = "What :func:`derivatives` reads from ``p``, ``load`` and ``exo``, held over a control period."
+
+
+@njit(cache=True, inline="always")
+def plant_numbers(exo: np.ndarray | tuple, p: np.ndarray, load: np.ndarray) -> PlantNumbers:
+    """The :class:`PlantNumbers` of ``p = PlantParams.pack()``, a packed ``load`` and the inputs ``exo``."""
+    return PlantNumbers(
+        A1=p[I_A1], A2=p[I_A2], A3=p[I_A3], b=p[I_B], G=p[I_G], F_fc0=p[I_FFC0], eta=p[I_ETA],
+        inv_m=p[I_INVM], V01=p[I_V01], V02=p[I_V02], VL0=p[I_VL0], beta=p[I_BETA], C_t=p[I_CT],
+        k_qxL=p[I_KQXL], k_qx=p[I_KQX], P_s=p[I_PS], P_t=p[I_PT], dp_tr=p[I_DPTR],
+        kind=load[0], spring=(load[1], load[2], load[3]), u_L=exo[0], f=exo[1],
+    )
+
+
 @njit(cache=True, inline="always", error_model="numpy")
-def derivatives(s: tuple, u: float, exo: np.ndarray | tuple, p: np.ndarray, load: np.ndarray) -> tuple:
+def derivatives(s: tuple, u: float, c: PlantNumbers) -> tuple:
     """ẋ as a tuple for the state tuple ``s = (x_p, ẋ_p, P1, P2, P_L)`` with valve voltage ``u`` [V].
 
-    ``exo`` are the exogenous inputs (see :func:`exogenous`; array or tuple), ``p`` is
-    ``PlantParams.pack()`` and ``load`` a packed load model.
-
-    The arrays are read first, with only scalars after: an array still in use
-    across a branch costs numba two atomic reference-count updates per call,
-    which were most of the fast loop's time.
+    ``c`` holds the plant, load and exogenous inputs (:func:`plant_numbers`).
+    Only scalars, no arrays: an array in use across a branch costs numba two
+    atomic reference-count updates per call, which were most of the fast
+    loop's time.
     """
     xp, v, P1, P2, PL = s
-    A1, A2, A3 = p[I_A1], p[I_A2], p[I_A3]
-    b, G, F_fc0, eta, inv_m = p[I_B], p[I_G], p[I_FFC0], p[I_ETA], p[I_INVM]
-    V01, V02, VL0, beta, C_t, k_qxL = p[I_V01], p[I_V02], p[I_VL0], p[I_BETA], p[I_CT], p[I_KQXL]
-    k_qx, P_s, P_t, dp_tr = p[I_KQX], p[I_PS], p[I_PT], p[I_DPTR]
-    kind, u_L, f = load[0], exo[0], exo[1]
-    spring = (load[1], load[2], load[3])
-    cylinder = kind == LOAD_CYLINDER
-    FL = contact_force(kind, xp, v, PL, u_L, A3, spring)
-    Ffc = F_fc0 * math.tanh(eta * v)
+    A1, A2, A3 = c.A1, c.A2, c.A3
+    cylinder = c.kind == LOAD_CYLINDER
+    FL = contact_force(c.kind, xp, v, PL, c.u_L, A3, c.spring)
+    Ffc = c.F_fc0 * math.tanh(c.eta * v)
     # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
-    acc = (A1 * P1 - A2 * P2 - b * v - FL + G - Ffc + f) * inv_m
+    acc = (A1 * P1 - A2 * P2 - c.b * v - FL + c.G - Ffc + c.f) * c.inv_m
     # Eqs 2–3: chamber pressures; β_e/V of the chambers from one division.
-    V1 = V01 + A1 * xp
-    V2 = V02 - A2 * xp
-    VL = VL0 - A3 * xp if cylinder else 1.0
-    r = beta / (V1 * V2 * VL)
-    Q1, Q2 = orifice_flows(u, P1, P2, k_qx, P_s, P_t, dp_tr)
-    leak = C_t * (P1 - P2)
+    V1 = c.V01 + A1 * xp
+    V2 = c.V02 - A2 * xp
+    VL = c.VL0 - A3 * xp if cylinder else 1.0
+    r = c.beta / (V1 * V2 * VL)
+    Q1, Q2 = orifice_flows(u, P1, P2, c.k_qx, c.P_s, c.P_t, c.dp_tr)
+    leak = c.C_t * (P1 - P2)
     dP1 = r * V2 * VL * (Q1 - A1 * v - leak)
     dP2 = r * V1 * VL * (-Q2 + A2 * v + leak)
     # Load chamber (NOTES.md, "The load cylinder"); other loads hold P_L.
-    dPL = r * V1 * V2 * (A3 * v - k_qxL * abs(u_L) * ssqrt(PL - P_t, dp_tr)) if cylinder else 0.0
+    dPL = r * V1 * V2 * (A3 * v - c.k_qxL * abs(c.u_L) * ssqrt(PL - c.P_t, c.dp_tr)) if cylinder else 0.0
     return v, acc, dP1, dP2, dPL
 
 
@@ -149,7 +161,7 @@ def derivatives(s: tuple, u: float, exo: np.ndarray | tuple, p: np.ndarray, load
 def rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.ndarray,
              dx: np.ndarray) -> None:
     """Write ẋ (:func:`derivatives`) into ``dx`` for the state array ``x``."""
-    dx[0], dx[1], dx[2], dx[3], dx[4] = derivatives((x[0], x[1], x[2], x[3], x[4]), u, exo, p, load)
+    dx[0], dx[1], dx[2], dx[3], dx[4] = derivatives((x[0], x[1], x[2], x[3], x[4]), u, plant_numbers(exo, p, load))
 
 
 @njit(cache=True, inline="always")
@@ -169,13 +181,15 @@ def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: i
     one exit, so numba's reference counting stays out of it.
     """
     s = (x[0], x[1], x[2], x[3], x[4])
+    c = plant_numbers(exo, p, load)
+    x_min, x_max = p[I_XMIN], p[I_XMAX]
     event, step = 0, 0
     while event == 0 and step < n:
         step += 1
-        k1 = derivatives(s, u, exo, p, load)
-        k2 = derivatives(_add(s, 0.5 * h, k1), u, exo, p, load)
-        k3 = derivatives(_add(s, 0.5 * h, k2), u, exo, p, load)
-        k4 = derivatives(_add(s, h, k3), u, exo, p, load)
+        k1 = derivatives(s, u, c)
+        k2 = derivatives(_add(s, 0.5 * h, k1), u, c)
+        k3 = derivatives(_add(s, 0.5 * h, k2), u, c)
+        k4 = derivatives(_add(s, h, k3), u, c)
         w = h / 6.0
         s = (s[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
              s[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
@@ -185,7 +199,7 @@ def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: i
         for i in range(N_STATE):
             if not math.isfinite(s[i]):
                 event = 2
-        if event == 0 and (s[X_P] <= p[I_XMIN] or s[X_P] >= p[I_XMAX]):
+        if event == 0 and (s[X_P] <= x_min or s[X_P] >= x_max):
             event = 1
     x[0], x[1], x[2], x[3], x[4] = s
     return event
