@@ -176,25 +176,19 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
     if not res.completed:
         raise RuntimeError(f"the Fig 9 run ended early: {res.message}")
     # the compiled loop alone (no packing, allocation or copying of the signals): splits the wrapper cost
-    from arfic.simulation.simulate import N_COLUMNS, _run_compiled
+    from arfic.simulation.simulate import _run_compiled, prepare_run
 
     n_all = int(round(sc.duration / sc.dt))
-    p_, load_, dist_ = act.packed
-    ref_, sp_ = sc.reference.pack(), sc.sensors.pack(sc.dt)
-    noise_ = np.ascontiguousarray(sc.sensors.noise(n_all, sc.seed))
-    rec_ = np.empty((n_all, N_COLUMNS))
+    args = prepare_run(sc.reference, act, sc.sensors, n_all, sc.dt, sc.seed)
 
     def run_core():
         ctrl.reset()
-        _run_compiled(act.initial_state(), p_, load_, dist_, ref_, sp_, noise_, ctrl.kind, ctrl.params,
+        p_, load_, R_, E_, sp_, noise_, rec_ = args
+        _run_compiled(act.initial_state(), p_, load_, R_, E_, sp_, noise_, ctrl.kind, ctrl.params,
                       ctrl.state, ctrl.fuzzy, n_all, int(sc.substeps), sc.dt, rec_)
 
-    core_walls = []
-    try:
-        run_core()
-        core_walls = [_timed(run_core)[0] for _ in range(cfg["repeats"])]
-    except Exception:  # private API moved: the extra figure is optional
-        pass
+    run_core()
+    core_walls = [_timed(run_core)[0] for _ in range(cfg["repeats"])]
     horizon = min(cfg["horizon"], sc.duration)
     n_h = int(round(horizon / sc.dt))
 
@@ -227,8 +221,8 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
         "wall_s": wall,
         "wall_s_all": walls,
         "controller_construction_s": ctrl_build_s,
-        "compiled_loop_wall_s": _median(core_walls) if core_walls else None,
-        "compiled_loop_us_per_period": (_median(core_walls) / n_all * 1e6) if core_walls else None,
+        "compiled_loop_wall_s": _median(core_walls),
+        "compiled_loop_us_per_period": _median(core_walls) / n_all * 1e6,
         "realtime_factor": sc.duration / wall,
         "us_per_period": wall / (sc.duration / sc.dt) * 1e6,
         "solve_ivp_method": "LSODA (default rtol 1e-3, atol 1e-6)",

@@ -95,6 +95,30 @@ def _run_compiled(x, p, load, R, E, sp, noise, kind, cparams, cstate, fuzzy, n_s
     return n_steps, 0
 
 
+def prepare_run(reference: Reference, actuator: Actuator, sensors: SensorParams, n: int, dt: float,
+                seed: int) -> tuple[np.ndarray, ...]:
+    """The arrays of one run of ``n`` periods: ``(p, load, R, E, sp, noise, rec)``.
+
+    ``R`` and ``E`` are the reference and exogenous inputs sampled at every
+    period start; ``rec`` is the column-major record with the time, reference
+    and u_L columns already filled.  Used by :func:`simulate` and the benchmark.
+    """
+    p, load, dist = actuator.packed
+    sp = sensors.pack(dt)
+    noise = sensors.noise(n, seed)
+    if noise.shape[0] < n:
+        noise = np.broadcast_to(noise[:1], (n, noise.shape[1]))
+    noise = np.ascontiguousarray(noise)
+    R = np.empty((n, N_REF))
+    E = np.empty((n, N_EXO))
+    _open_loop_inputs(reference.pack(), load, dist, n, dt, R, E)
+    rec = np.empty((N_COLUMNS, n))  # every entry of rows < the run length is written
+    rec[0] = np.arange(n) * dt
+    rec[_C_REF:_C_REF + N_REF] = R.T
+    rec[_C_UL] = E[:, 0] if load[0] == LOAD_CYLINDER else np.nan
+    return p, load, R, E, sp, noise, rec
+
+
 def _check_run(duration: float, dt: float, substeps: int) -> int:
     if not (math.isfinite(dt) and dt > 0):
         raise ConfigError("dt", dt, "s", "a finite control period > 0")
@@ -165,19 +189,7 @@ def simulate(
     if not math.isclose(c_dt, dt, rel_tol=1e-12):
         raise ConfigError("controller.dt", c_dt, "s", f"equal to the simulation's control period {dt} s")
 
-    p, load, dist = actuator.packed
-    sp = sensors.pack(dt)
-    noise = sensors.noise(n, seed)
-    if noise.shape[0] < n:
-        noise = np.broadcast_to(noise[:1], (n, noise.shape[1]))
-    noise = np.ascontiguousarray(noise)
-    R = np.empty((n, N_REF))
-    E = np.empty((n, N_EXO))
-    _open_loop_inputs(reference.pack(), load, dist, n, dt, R, E)
-    rec = np.empty((N_COLUMNS, n))  # every entry of rows < the run length is written
-    rec[0] = np.arange(n) * dt
-    rec[_C_REF:_C_REF + N_REF] = R.T
-    rec[_C_UL] = E[:, 0] if load[0] == LOAD_CYLINDER else np.nan
+    p, load, R, E, sp, noise, rec = prepare_run(reference, actuator, sensors, n, dt, seed)
     x = actuator.initial_state()
     controller.reset()
     use_compiled = isinstance(controller, CompiledController) if compiled is None else compiled
