@@ -61,8 +61,13 @@ def aggregate(system: MamdaniSystem, k: int, act: np.ndarray):
     return f
 
 
-def exact_integrals(f, lo: float, hi: float) -> tuple[float, float]:
-    """(∫f, ∫x f) over [lo, hi] for a piecewise-linear f, by adaptive exact cells."""
+def exact_integrals(f, lo: float, hi: float, scale: float = 1.0) -> tuple[float, float]:
+    """(∫f, ∫x f) over [lo, hi] for a piecewise-linear f of height ``scale``, by adaptive exact cells.
+
+    A cell counts as linear when f deviates from its chord by at most LIN_TOL·scale:
+    relative to the aggregate's height, so that tiny firing strengths (1e-17) are
+    resolved as well as full ones.
+    """
     area = moment = 0.0
     x0 = np.linspace(lo, hi, N_TOP + 1)[:-1]
     x1 = np.append(x0[1:], hi)
@@ -71,7 +76,7 @@ def exact_integrals(f, lo: float, hi: float) -> tuple[float, float]:
         w = x1 - x0
         lin = np.ones(x0.size, dtype=bool)
         for s in (0.25, 0.5, 0.75):
-            lin &= np.abs(f(x0 + s * w) - ((1 - s) * y0 + s * y1)) <= LIN_TOL
+            lin &= np.abs(f(x0 + s * w) - ((1 - s) * y0 + s * y1)) <= LIN_TOL * scale
         lin |= w <= MIN_WIDTH * (hi - lo)
         a, b, ya, yb = x0[lin], x1[lin], y0[lin], y1[lin]
         area += np.sum(0.5 * (b - a) * (ya + yb))
@@ -85,7 +90,7 @@ def exact_integrals(f, lo: float, hi: float) -> tuple[float, float]:
 def oracle(system: MamdaniSystem, xs: tuple[float, ...]) -> list[float]:
     res = []
     for k, (out, act) in enumerate(zip(system.outputs, activations(system, xs))):
-        area, moment = exact_integrals(aggregate(system, k, act), *out.universe)
+        area, moment = exact_integrals(aggregate(system, k, act), *out.universe, scale=float(np.max(act)))
         res.append(moment / area if area > 0 else out.fallback_value)
     return res
 
@@ -132,13 +137,19 @@ def test_plain_dense_trapezoid_agrees_to_its_own_error() -> None:
 
 @st.composite
 def random_system(draw) -> MamdaniSystem:
-    """One input, one output, 2-4 random (possibly degenerate-edged) trapezoids each, random rules."""
+    """One input, one output, 2-4 random (possibly degenerate-edged) trapezoids each, random rules.
+
+    Vertices lie on a 1e-6 grid of the universe: a vertex 1e-89 from another gives
+    firing strengths of 1e-89, where the dense-grid oracle (not the kernel) loses
+    its accuracy.
+    """
     def var(name: str, lo: float, hi: float, n: int) -> FuzzyVariable:
         terms = {}
+        grid = st.integers(0, 1_000_000).map(lambda i: lo + (hi - lo) * i / 1_000_000)
         for k in range(n):
-            v = sorted(draw(st.lists(st.floats(lo, hi), min_size=4, max_size=4)))
-            if v[3] - v[0] < 1e-3 * (hi - lo):
-                v[3] = v[0] + 0.2 * (hi - lo)
+            v = sorted(draw(st.lists(grid, min_size=4, max_size=4)))
+            if v[3] - v[0] < 1e-3 * (hi - lo):  # keep a support: widen inside the universe
+                v[0], v[3] = max(lo, v[0] - 0.1 * (hi - lo)), min(hi, v[3] + 0.1 * (hi - lo))
             terms[f"t{k}"] = Trapezoid(*v)
         return FuzzyVariable(name, (lo, hi), terms)
     x = var("x", -1.0, 1.0, draw(st.integers(2, 4)))
