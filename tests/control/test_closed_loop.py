@@ -71,3 +71,23 @@ def test_arfic_limits_the_force_deviation_of_a_load_step(load_step):
     assert dev["fixed"] < 0.5 * dev["arc"]
     xs = runs["arfic"]["xs_dot"]
     assert xs.min() < 0.018 and xs.max() <= 0.02 + 1e-9      # slowed down, never sped up here
+
+
+@pytest.mark.parametrize("make", [
+    lambda: ARC(),
+    lambda: ARFIC(impedance=ImpedanceParams(F_Ln=17950.0)),
+    lambda: PIVelocity(),
+], ids=["arc", "arfic", "pi"])
+def test_realistic_sensors_stable_and_bounded(make):
+    """Quantised, noisy position and velocity estimated from it: stable, bounded, no fault."""
+    from arfic.plant.sensors import SensorParams
+
+    act = Actuator(plant=PlantParams(P_L_init=17950.0 / PlantParams().A3),
+                   load=ThrottlingCylinder(Schedule.steps([0.0, 3.0, 6.0], [-1.0, -0.7, -1.0])))
+    res = simulate(make(), Constant(0.02), actuator=act, duration=8.0, sensors=SensorParams("realistic"), seed=4)
+    assert res.completed and not np.any(res["fault"] > 0)
+    assert np.max(np.abs(res["u"])) < 5.0
+    rms = _rms_after(res)
+    # Set by the velocity estimate (1 µm steps, 150 Hz filter): about 5e-4 m/s, 2.5 % of 0.02 m/s.
+    assert 1e-5 < rms < 1.5e-3, rms
+    assert abs(np.mean(res["v"][res.t >= 1.0] - res["xs_dot"][res.t >= 1.0])) < 1e-4  # no bias
