@@ -51,7 +51,7 @@ def run(scenario: Path, out: Path) -> None:
               show_default=True, help="Folder for the figures, metrics and report.html.")
 @click.option("--quick", is_flag=True, help="Shorter runs: a smoke test of the whole pipeline, not the paper's numbers.")
 def reproduce(out: Path, quick: bool) -> None:
-    """Rerun the paper's experiments (Sec. 6) and write figures, metrics and a report."""
+    """Rerun the paper's experiments (its Section 6): figures, metrics and an HTML report."""
     from arfic.experiments.paper import reproduce as run_all
 
     run_all(out, quick=quick, progress=True)
