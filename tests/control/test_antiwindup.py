@@ -32,3 +32,26 @@ def test_pi_integral_frozen_in_saturation():
     c = PIVelocity()
     c.step(MEAS, [0.001, 0.0, 0.0])
     assert c.state[S_PI_INT] > 0.0
+
+
+def test_estimates_do_not_wind_up_while_the_valve_saturates():
+    """A 0.4 m/s command saturates the valve for 1.5 s; θ̂ must not run to its bounds meanwhile."""
+    import numpy as np
+
+    from arfic.control import ARC, ARCParams
+    from arfic.plant.dynamics import Actuator
+    from arfic.plant.loads import ThrottlingCylinder
+    from arfic.schedule import Schedule
+    from arfic.simulation import Steps, simulate
+
+    act = Actuator(load=ThrottlingCylinder(Schedule.constant(-2.0)))
+    ref = Steps([0.0, 1.0, 2.5], [0.02, 0.40, 0.02])
+    frozen = simulate(ARC(), ref, actuator=act, duration=4.0)
+    sat = (frozen.t > 1.0) & (frozen.t < 2.5)
+    assert np.mean(np.abs(frozen["u"][sat]) >= 10.0) > 0.5  # the valve really saturates
+    assert np.all(frozen["theta3"] > 5e8) and np.all(np.abs(frozen["theta2"]) < 1.0)
+    late = frozen.t >= 3.5
+    assert np.max(np.abs(frozen["z1"][late])) < 1e-5
+    # The paper-literal law (adapting through saturation) winds θ̂3 down to its bound.
+    literal = simulate(ARC(params=ARCParams(adapt_when_saturated=True)), ref, actuator=act, duration=4.0)
+    assert np.min(literal["theta3"]) < 1e8

@@ -44,6 +44,11 @@ Discretisation at the control period T (all explicit, one step per call):
   stays there while Γτ pushes outward, and every estimate is in bounds after
   every step for any finite (or even infinite) τ; a NaN increment is dropped.
   The θ̂̇ fed forward in N_a is the realised (θ̂_{k+1} − θ̂_k)/T.
+  While the valve saturates (|u| beyond u_max without the θ̂̇ term) the
+  estimates are frozen (``adapt_when_saturated = False``, the default): the
+  model-based τ means nothing when u is not applied, and adapting then drives
+  θ̂ to its bounds (measured: θ̂3 at 7e7 Pa after a 1.5 s saturation, with
+  recovery 20× slower than without adaptation).
 * ∫z1: forward rectangle with conditional integration (anti-windup).  ∫z1
   enters u with a negative sign (∂u/∂∫z1 = −k3s1 k2s1 k1/(k_qx f3) − … < 0),
   so integration is skipped while the unsaturated u is above +u_max and z1 < 0
@@ -78,8 +83,8 @@ from arfic.plant.params import PlantParams
  A_XMIN, A_XMAX) = range(P_FIRST, P_FIRST + 14)
 (A_K1, A_K2S1, A_K3S1, A_GAM1, A_GAM2, A_GAM3, A_W2, A_W3,
  A_TH1MIN, A_TH2MIN, A_TH3MIN, A_TH1MAX, A_TH2MAX, A_TH3MAX,
- A_TAUF, A_THDOT, A_H2, A_EPS2, A_H3, A_EPS3, A_DPMIN, A_FLA) = range(P_FIRST + 14, P_FIRST + 36)
-N_ARC_PARAMS = P_FIRST + 36
+ A_TAUF, A_THDOT, A_H2, A_EPS2, A_H3, A_EPS3, A_DPMIN, A_FLA, A_ADSAT) = range(P_FIRST + 14, P_FIRST + 37)
+N_ARC_PARAMS = P_FIRST + 37
 
 # State layout (after the fault flag).
 S_INT = S_FIRST                               # ∫z1 [m]
@@ -129,6 +134,8 @@ class ARCParams:
         Time constant of the Ḟ_L filter (NOTES #6), s; 0 = raw backward difference.
     include_theta_dot : bool
         Feed the + (1/θ̂3) ∂α2/∂θ̂·θ̂̇ term forward in u_a (NOTES #3).
+    adapt_when_saturated : bool
+        Keep adapting while the valve saturates (False: freeze θ̂, anti-windup).
     h2, eps2 : float
         Smooth robust term α2s2 = −h2 tanh(z2/eps2): h2 in Pa (0 = off), eps2 in m/s.
     h3, eps3 : float
@@ -149,6 +156,7 @@ class ARCParams:
     theta0: tuple[float, float, float] | None = None
     tau_FL_dot: float = 2.0e-3
     include_theta_dot: bool = True
+    adapt_when_saturated: bool = False
     h2: float = 0.0
     eps2: float = 1.0e-3
     h3: float = 0.0
@@ -187,8 +195,9 @@ class ARCParams:
                     raise ConfigError(f"{n}.theta0[{i}]", self.theta0[i], units[i],
                                       f"in [theta_min, theta_max] = [{self.theta_min[i]}, {self.theta_max[i]}]")
         _nonneg(f"{n}.tau_FL_dot", self.tau_FL_dot, "s")
-        if not isinstance(self.include_theta_dot, (bool, np.bool_)):
-            raise ConfigError(f"{n}.include_theta_dot", self.include_theta_dot, "", "true or false")
+        for key in ("include_theta_dot", "adapt_when_saturated"):
+            if not isinstance(getattr(self, key), (bool, np.bool_)):
+                raise ConfigError(f"{n}.{key}", getattr(self, key), "", "true or false")
         _nonneg(f"{n}.h2", self.h2, "Pa")
         _pos(f"{n}.eps2", self.eps2, "m/s")
         _nonneg(f"{n}.h3", self.h3, "1/s")
@@ -221,6 +230,7 @@ def pack_arc(params: np.ndarray, model: PlantParams, g: ARCParams) -> None:
     p[A_TAUF] = g.tau_FL_dot
     p[A_FLA] = math.exp(-p[P_DT] / g.tau_FL_dot) if g.tau_FL_dot > 0 else 0.0   # Ḟ_L filter pole
     p[A_THDOT] = 1.0 if g.include_theta_dot else 0.0
+    p[A_ADSAT] = 1.0 if g.adapt_when_saturated else 0.0
     p[A_H2], p[A_EPS2], p[A_H3], p[A_EPS3] = g.h2, g.eps2, g.h3, g.eps3
     p[A_DPMIN] = g.dp_min if g.dp_min is not None else 1e-3 * (model.P_s - model.P_t)
 
@@ -312,6 +322,23 @@ def _project_step(th, inc, lo, hi):
 
 
 @njit(cache=True, inline="always")
+def _valve_input(n, valve):
+    """u = N / (k_qx f3(sign N)) [V] (Eq 26, NOTES #9: k_qx f3 > 0, so sign(u) = sign(N)).
+
+    ``valve = (P1, P2, h1, h2, A2/A1, P_s, P_t, dp_min, k_qx)``; the pressure drops
+    under the roots are floored at dp_min so f3 stays positive.
+    """
+    P1, P2, h1, h2, ar, ps, pt, dpm, kqx = valve
+    if n >= 0.0:
+        g1 = math.sqrt(max(ps - P1, dpm))
+        g2 = math.sqrt(max(P2 - pt, dpm))
+    else:
+        g1 = math.sqrt(max(P1 - pt, dpm))
+        g2 = math.sqrt(max(ps - P2, dpm))
+    return n / (kqx * (h1 * g1 + ar * h2 * g2))
+
+
+@njit(cache=True, inline="always")
 def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     """ARC law (Eqs 16–27, NOTES #2–#10) tracking ẋ_s; updates ∫z1 and θ̂; returns u [V] unlimited."""
     p = params
@@ -333,39 +360,36 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     x2hat_dot = th1 * phi + th2                                                  # Eq 25
     a2c_dot = d_x2 * x2hat_dot + d_fl * fl_dot + d_xs * xs_d1 + d_xs1 * xs_d2 + d_int * z1  # NOTES #5
 
-    # Adaptation of θ̂1, θ̂2 (τ = w2 φ2 z2 + w3 φ3 z3, Eqs 19, 27, 14).
-    tau1 = w2 * (x2eq - th2) / th1 * z2 + (w2 * A1 * z2 - w3 * d_x2 * phi) * z3
-    tau2 = w2 * z2 - w3 * d_x2 * z3
-    th1n = _project_step(th1, T * p[A_GAM1] * tau1, p[A_TH1MIN], p[A_TH1MAX])
-    th2n = _project_step(th2, T * p[A_GAM2] * tau2, p[A_TH2MIN], p[A_TH2MAX])
-    a2_th_dot = p[A_THDOT] * (d_th1 * (th1n - th1) + d_th2 * (th2n - th2)) / T   # ∂α2/∂θ̂·θ̂̇
-
     h1 = 1.0 / (p[A_V01] + A1 * x1)
     h2 = 1.0 / (p[A_V02] - A2 * x1)
     f1 = h1 * A1 + ar * h2 * A2                                                   # Eq 8
     f2 = h1 + ar * h2
     q = -f1 * x2 - f2 * p[A_CT] * (P1 - P2)
-    n_a = -q + (a2c_dot - w2 / w3 * th1 * A1 * z2 + a2_th_dot) / th3             # k_qx f3 u_a, Eq 26
+    n_a0 = -q + (a2c_dot - w2 / w3 * th1 * A1 * z2) / th3                        # k_qx f3 u_a, Eq 26 …
     n_s = -p[A_K3S1] * z3                                                        # k_qx f3 u_s
     if p[A_H3] != 0.0:
         n_s -= p[A_H3] * math.tanh(z3 / p[A_EPS3])
-    n = n_a + n_s
-    tau3 = w3 * (q + n_a) * z3                                                    # φ3[2] = k_qx f3 u_a + Q
-    th3n = _project_step(th3, T * p[A_GAM3] * tau3, p[A_TH3MIN], p[A_TH3MAX])
-
-    # sign(u) = sign(N) (NOTES #9); floored pressure drops keep f3 > 0.
-    dpm = p[A_DPMIN]
-    ps, pt = p[A_PS], p[A_PT]
-    if n >= 0.0:
-        g1 = math.sqrt(max(ps - P1, dpm))
-        g2 = math.sqrt(max(P2 - pt, dpm))
-    else:
-        g1 = math.sqrt(max(P1 - pt, dpm))
-        g2 = math.sqrt(max(ps - P2, dpm))
-    f3 = h1 * g1 + ar * h2 * g2
-    u = n / (p[A_KQX] * f3)
-
+    valve = (P1, P2, h1, h2, ar, p[A_PS], p[A_PT], p[A_DPMIN], p[A_KQX])
     umax = p[P_UMAX]
+    gam1, gam2, gam3 = p[A_GAM1], p[A_GAM2], p[A_GAM3]
+    bounds = (p[A_TH1MIN], p[A_TH2MIN], p[A_TH3MIN], p[A_TH1MAX], p[A_TH2MAX], p[A_TH3MAX])
+    thdot_on, adapt_sat = p[A_THDOT], p[A_ADSAT]
+
+    u0 = _valve_input(n_a0 + n_s, valve)
+    if adapt_sat == 0.0 and (u0 > umax or u0 < -umax):
+        th1n, th2n, th3n, u = th1, th2, th3, u0    # saturated: θ̂ frozen (anti-windup)
+    else:
+        # Adaptation of θ̂1, θ̂2 (τ = w2 φ2 z2 + w3 φ3 z3, Eqs 19, 27, 14).
+        tau1 = w2 * (x2eq - th2) / th1 * z2 + (w2 * A1 * z2 - w3 * d_x2 * phi) * z3
+        tau2 = w2 * z2 - w3 * d_x2 * z3
+        th1n = _project_step(th1, T * gam1 * tau1, bounds[0], bounds[3])
+        th2n = _project_step(th2, T * gam2 * tau2, bounds[1], bounds[4])
+        a2_th_dot = thdot_on * (d_th1 * (th1n - th1) + d_th2 * (th2n - th2)) / T  # ∂α2/∂θ̂·θ̂̇
+        n_a = n_a0 + a2_th_dot / th3                                              # … with its θ̂̇ term
+        tau3 = w3 * (q + n_a) * z3                                                # φ3[2] = k_qx f3 u_a + Q
+        th3n = _project_step(th3, T * gam3 * tau3, bounds[2], bounds[5])
+        u = _valve_input(n_a + n_s, valve)
+
     if not ((u > umax and z1 < 0.0) or (u < -umax and z1 > 0.0)):   # conditional integration
         integ = integ + T * z1
     state[S_INT], state[S_TH1], state[S_TH2], state[S_TH3] = integ, th1n, th2n, th3n
