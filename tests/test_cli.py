@@ -86,3 +86,43 @@ def test_fuzzy_export_and_eval_round_trip(tmp_path, suffix):
     assert got == list(paper_impedance_system().evaluate(0.3, 0.6))  # exact, via 17-digit text
     bad = CliRunner().invoke(main, ["fuzzy", "eval", str(path), "0.3"])
     assert bad.exit_code == 2
+
+
+@pytest.mark.parametrize("content,needle", [
+    (b"\xad\xff\x00binary", "UTF-8"),
+    (b"duration = 1e300\n", "at most 1e+07 control periods"),
+    (b"duration = 2.0\n[metrics]\nsettle_time = 100.0\n", "metrics.settle_time = 100.0 s"),
+    (b"control_rate = 10.0\n", "calibration = "),
+    (b"[calibration]\nduration = 0.0001\nwindow = 0.0001\n", "calibration.duration = 0.0001 s"),
+])
+def test_more_bad_input_exits_2_with_one_line(tmp_path, content, needle):
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(content)
+    r = CliRunner().invoke(main, ["run", str(bad), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2, r.output
+    assert needle in r.output and len(r.output.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_unwritable_out_fails_before_any_work(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    r = CliRunner().invoke(main, ["run", str(FIG9), "--out", str(tmp_path / "afile" / "sub")])
+    assert r.exit_code == 2 and "cannot create the folder" in r.output
+
+
+def test_empty_disturbance_table_means_none(tmp_path):
+    sc = tmp_path / "s.toml"
+    sc.write_text('duration = 2.0\n[disturbance]\n[controller]\nkind = "arc"\n')
+    r = CliRunner().invoke(main, ["run", str(sc), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+
+
+def test_sweep_with_a_failing_point_exits_1_and_says_so(tmp_path):
+    sc = tmp_path / "s.toml"
+    sc.write_text('duration = 20.0\n[reference]\nkind = "constant"\nvalue = 0.02\n'
+                  '[load]\nkind = "none"\n[controller]\nkind = "arc"\n')
+    r = CliRunner().invoke(main, ["sweep", str(sc), "--vary", "reference.value=0.02,0.2",
+                                  "--jobs", "1", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 1, r.output
+    assert "1 of 2 runs did not complete (stroke_end)" in r.output
+    assert (tmp_path / "o" / "sweep.csv").exists()

@@ -54,6 +54,13 @@ import numpy as np
 FIG09_PATH = Path(__file__).resolve().parent / "experiments" / "scenarios" / "fig09_arfic.toml"
 FIG09: dict[str, Any] = tomllib.loads(FIG09_PATH.read_text(encoding="utf-8"))
 
+def _fig09(duration: float) -> dict[str, Any]:
+    """The Fig 9 scenario shortened to ``duration`` s (its metrics window kept inside the run)."""
+    metrics = dict(FIG09.get("metrics", {}))
+    metrics["settle_time"] = min(metrics.get("settle_time", 1.0), 0.5 * duration)
+    return dict(FIG09, duration=duration, metrics=metrics)
+
+
 #: Per size: closed-loop duration and repeats, scipy horizon, controller calls,
 #: fuzzy grid, fuzzy latency calls, sweep grid.
 SIZES: dict[str, dict[str, Any]] = {
@@ -153,7 +160,7 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
     from arfic.simulation.scenario import parse_scenario
     from arfic.simulation.simulate import simulate
 
-    base = dict(FIG09, duration=cfg["duration"])
+    base = _fig09(cfg["duration"])
     progress("closed loop: calibrating F_Ln (ARC run, not timed)")
     sc = parse_scenario(base, name="fig09_arfic").resolve()
     act = sc.actuator()
@@ -632,7 +639,7 @@ def bench_fuzzy(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
 def bench_sweep(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
     from arfic.simulation.sweep import expand_grid, run_sweep
 
-    base = dict(FIG09, duration=cfg["sweep_duration"])
+    base = _fig09(cfg["sweep_duration"])
     if cfg["sweep_duration"] < 2.0:
         base = {**base, "calibration": {"start_at_nominal_force": True, "duration": 0.3, "window": 0.1},
                 "metrics": {"settle_time": 0.1}}

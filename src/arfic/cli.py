@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
 from pathlib import Path
 
@@ -16,10 +18,26 @@ def _fail(msg: str) -> None:
     sys.exit(2)
 
 
+def _prepare_out(out: Path) -> None:
+    """Create --out before any work, so an unwritable folder fails first, in one line."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        _fail(f"--out {out}: cannot create the folder ({e.strerror})")
+    if not os.access(out, os.W_OK):
+        _fail(f"--out {out}: the folder is not writable")
+
+
+def _terminate(signum, frame) -> None:
+    # SIGTERM as an exception, so half-written temporary files are removed on the way out.
+    raise SystemExit(128 + signum)
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="arfic")
 def main() -> None:
     """Adaptive robust fuzzy impedance control of an electro-hydraulic actuator."""
+    signal.signal(signal.SIGTERM, _terminate)
 
 
 @main.command()
@@ -33,6 +51,10 @@ def run(scenario: Path, out: Path) -> None:
 
     try:
         sc = load_scenario(scenario)
+    except ConfigError as e:
+        _fail(f"{scenario}: {e}")
+    _prepare_out(out)
+    try:
         res, metrics = sc.run()
     except ConfigError as e:
         _fail(f"{scenario}: {e}")
@@ -40,9 +62,18 @@ def run(scenario: Path, out: Path) -> None:
     write_json(out / "metrics.json", metrics)
     atomic_write_text(out / "scenario.toml", tomli_w.dumps(res.metadata))
     status = "completed" if res.completed else f"ended early: {res.message}"
-    click.echo(f"{sc.name}: {status}; rms velocity error {metrics['rms_velocity_error']:.3g} m/s; "
-               f"results in {out}")
-    if not res.completed:
+    rms = metrics["rms_velocity_error"]
+    rms_txt = f"{rms:.3g} m/s" if rms is not None else "n/a (non-finite)"
+    click.echo(f"{sc.name}: {status}; rms velocity error {rms_txt}; results in {out}")
+    warnings = []
+    if metrics["fault"]:
+        warnings.append("the controller latched a fault (non-finite input or output): its output went to u_safe")
+    sat = metrics.get("u_saturated_s") or 0.0
+    if sat > 0.1 * metrics["simulated_time"]:
+        warnings.append(f"the valve was saturated for {sat:.3g} s of {metrics['simulated_time']:.3g} s")
+    for w in warnings:
+        click.echo(f"arfic: warning: {w}", err=True)
+    if not res.completed or metrics["fault"]:
         sys.exit(1)
 
 
@@ -54,6 +85,7 @@ def reproduce(out: Path, quick: bool) -> None:
     """Rerun the paper's experiments (its Section 6): figures, metrics and an HTML report."""
     from arfic.experiments.paper import reproduce as run_all
 
+    _prepare_out(out)
     run_all(out, quick=quick, progress=True)
 
 
@@ -86,10 +118,23 @@ def sweep(scenario: Path, vary: tuple[str, ...], jobs: int | None, out: Path) ->
 
     try:
         grid = parse_vary(vary)
+    except ConfigError as e:
+        _fail(f"{scenario}: {e}")
+    _prepare_out(out)
+    try:
         path = run_sweep_file(scenario, grid, out, jobs=jobs, progress=True)
     except ConfigError as e:
         _fail(f"{scenario}: {e}")
+    import csv
+
+    with open(path, newline="", encoding="utf-8") as f:
+        events = [row.get("event", "") for row in csv.DictReader(f)]
+    bad = [e for e in events if e != "completed"]
     click.echo(str(path))
+    if bad:
+        click.echo(f"arfic: warning: {len(bad)} of {len(events)} runs did not complete "
+                   f"({', '.join(sorted(set(bad)))}); see the event column", err=True)
+        sys.exit(1)
 
 
 @main.group()
@@ -107,8 +152,6 @@ def fuzzy_plot(out: Path) -> None:
         click.echo(str(p))
 
 
-if __name__ == "__main__":
-    main()
 
 
 @fuzzy.command("export")
@@ -140,3 +183,7 @@ def fuzzy_eval(system_file: Path, inputs: tuple[float, ...]) -> None:
         click.echo(f"{var.name} = {float(y)!r}")
     if flags:
         click.echo(f"flags = {int(flags)} (1: input clamped, 2: no rule fired, fallback used)", err=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -14,7 +14,7 @@ def _finite_or_none(v: float) -> float | None:
 
 
 def compute_metrics(res: SimulationResult, *, settle_time: float = 1.0, force_reference: float | None = None,
-                    band: float = 0.10) -> dict[str, float | str | None]:
+                    band: float = 0.10, u_limit: float = 10.0) -> dict[str, float | str | None]:
     """Tracking, force and effort metrics of ``res``, over ``t >= settle_time``.
 
     Parameters
@@ -26,6 +26,8 @@ def compute_metrics(res: SimulationResult, *, settle_time: float = 1.0, force_re
         Nominal load force F_Ln, N, for the force deviation and the band.
     band : float
         Regular force band as a fraction of ``force_reference`` (paper: 10 %).
+    u_limit : float
+        Valve-voltage limit, V, for ``u_saturated_s`` (time at the limit).
 
     Returns
     -------
@@ -40,8 +42,9 @@ def compute_metrics(res: SimulationResult, *, settle_time: float = 1.0, force_re
     """
     t = res.t
     w = t >= settle_time - 1e-12
-    if not np.any(w):
+    if not np.any(w):  # the run ended before settle_time: evaluate all of it, and say so
         w = np.ones_like(t, dtype=bool)
+        settle_time = 0.0
     v = res["v"][w]
     xs = res["xs_dot"][w]
     xd = res["xd_dot"][w]
@@ -63,6 +66,7 @@ def compute_metrics(res: SimulationResult, *, settle_time: float = 1.0, force_re
         "u_min": float(np.min(u)),
         "u_max": float(np.max(u)),
         "u_rms": float(np.sqrt(np.mean(u**2))),
+        "u_saturated_s": float(np.count_nonzero(np.abs(u) >= u_limit * (1 - 1e-9)) * res.dt),
         "theta1_final": _finite_or_none(res["theta1"][-1]),
         "theta2_final": _finite_or_none(res["theta2"][-1]),
         "theta3_final": _finite_or_none(res["theta3"][-1]),

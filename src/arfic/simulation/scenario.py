@@ -76,7 +76,7 @@ from arfic.simulation.config import build, to_plain
 from arfic.simulation.metrics import compute_metrics
 from arfic.simulation.references import Constant, Sine, Steps, Table, Trapezoid
 from arfic.simulation.result import SimulationResult
-from arfic.simulation.simulate import simulate
+from arfic.simulation.simulate import MAX_PERIODS, simulate
 
 TOP_KEYS = {"name", "description", "duration", "control_rate", "substeps", "seed", "plant",
             "plant_scale", "reference", "load", "disturbance", "controller", "calibration",
@@ -241,11 +241,16 @@ class Scenario:
         args = {k: v for k, v in self.controller_args.items() if k in ("model", "u_max", "u_safe")}
         params = self.controller_args.get("params")
         ctrl = ARC(params=params if isinstance(params, ARCParams) else ARCParams(), dt=self.dt, **args)
-        res = simulate(ctrl, self.reference, actuator=self.actuator(load=load), duration=self.calibration.duration,
-                       dt=self.dt, substeps=self.substeps, sensors=self.sensors, seed=self.seed)
+        try:
+            res = simulate(ctrl, self.reference, actuator=self.actuator(load=load),
+                           duration=self.calibration.duration, dt=self.dt, substeps=self.substeps,
+                           sensors=self.sensors, seed=self.seed)
+        except ConfigError as e:
+            raise ConfigError(f"calibration.{e.field}", e.value, e.unit, e.allowed) from None
         if not res.completed:
-            raise ConfigError("calibration.duration", self.calibration.duration, "s",
-                              f"a calibration run that completes; it ended early: {res.message}")
+            raise ConfigError("calibration", "ARC run at the reference, first load command", "",
+                              "a calibration of the nominal load force F_Ln that completes, but it ended early: "
+                              f"{res.message}; check the plant, load and reference, or give F_Ln in newtons")
         n = max(1, int(round(self.calibration.window / self.dt)))
         return float(res["meas_F_L"][-n:].mean())
 
@@ -288,7 +293,8 @@ class Scenario:
                        metadata=sc.resolved())
         fr = sc.metrics.force_reference
         metrics = compute_metrics(res, settle_time=sc.metrics.settle_time, band=sc.metrics.band,
-                                  force_reference=None if fr == "none" else float(fr))
+                                  force_reference=None if fr == "none" else float(fr),
+                                  u_limit=float(sc.controller_args.get("u_max", 10.0)))
         metrics = {"scenario": sc.name, "controller": sc.controller_kind, "sensors": sc.sensors.profile, **metrics}
         return res, metrics
 
@@ -337,6 +343,9 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     dt = 1.0 / rate
     if duration < dt:
         raise ConfigError("duration", duration, "s", f"at least one control period (1/control_rate = {dt} s)")
+    if duration * rate > MAX_PERIODS:
+        raise ConfigError("duration", duration, "s", f"at most {MAX_PERIODS:.0e} control periods "
+                          f"(duration × control_rate; here {duration * rate:.3g})")
 
     plant = build(PlantParams, data.get("plant"), "plant", PLANT_UNITS)
     scale_tbl = data.get("plant_scale", {})
@@ -352,7 +361,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     reference = _reference(data.get("reference", {}))
     load = _load(data.get("load", {}))
     dist_tbl = data.get("disturbance")
-    if dist_tbl is None:
+    if dist_tbl is None or dist_tbl == {}:
         disturbance = Schedule.constant(0.0, name="disturbance")
     elif isinstance(dist_tbl, Mapping) and "value" in dist_tbl:
         _check_keys("disturbance", dist_tbl, {"value"})
@@ -397,6 +406,8 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     sensors.pack(dt)  # validates the velocity filter against the control rate
     cal = build(Calibration, data.get("calibration"), "calibration")
     metrics = build(MetricsSpec, data.get("metrics"), "metrics")
+    if metrics.settle_time >= duration:
+        raise ConfigError("metrics.settle_time", metrics.settle_time, "s", f"shorter than duration = {duration} s")
     sc = Scenario(name=str(data.get("name", name)), description=str(data.get("description", "")),
                   duration=duration, dt=dt, substeps=substeps, seed=seed, plant=plant, true_plant=true_plant,
                   plant_scale=scale, reference=reference, load=load, disturbance=disturbance,
@@ -414,6 +425,8 @@ def load_scenario(path: str | Path) -> Scenario:
         text = p.read_text(encoding="utf-8")
     except OSError as e:
         raise ConfigError("scenario", str(p), "", f"a readable file ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise ConfigError("scenario", str(p), "", "a UTF-8 text file (TOML)") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

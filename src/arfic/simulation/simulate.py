@@ -43,6 +43,9 @@ N_COLUMNS = len(COLUMNS)
 
 EVENTS = {0: "completed", 1: "stroke_end", 2: "diverged"}
 
+#: Longest run in control periods (the record takes about 0.3 kB per period).
+MAX_PERIODS = 10_000_000
+
 
 @njit(cache=True)
 def _open_loop_inputs(ref, load, dist, n, dt, R, E):
@@ -129,6 +132,8 @@ def _check_run(duration: float, dt: float, substeps: int) -> int:
     n = int(round(duration / dt))
     if n < 1:
         raise ConfigError("duration", duration, "s", f"at least one control period ({dt} s)")
+    if n > MAX_PERIODS:
+        raise ConfigError("duration", duration, "s", f"at most {MAX_PERIODS:.0e} control periods of {dt} s")
     return n
 
 
@@ -180,6 +185,8 @@ def simulate(
         the run completed or ended early at a stroke end or by divergence.
     """
     n = _check_run(duration, dt, substeps)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError("seed", seed, "", "an integer >= 0")
     reference = Sine() if reference is None else reference
     actuator = Actuator() if actuator is None else actuator
     sensors = SensorParams() if sensors is None else sensors
