@@ -9,7 +9,9 @@ controller_step`) that the fast simulation loop inlines: one source of truth.
 Layouts (all SI):
 
 * measurement, ``float64[N_MEAS]``: ``t`` [s], ``x_p`` [m], ``v`` [m/s],
-  ``P1`` [Pa], ``P2`` [Pa], ``F_L`` [N].  A missing value is NaN.
+  ``P1`` [Pa], ``P2`` [Pa], ``F_L`` [N].  A missing value is NaN; the built-in
+  controllers then latch their fault (safe output until ``reset()``), whichever
+  channel it is, since a rig with a dead sensor must stop.
 * reference, ``float64[N_REF]``: desired velocity ẋ_d [m/s] and its first and
   second derivatives ẍ_d [m/s²], x⃛_d [m/s³].
 * diagnostics, ``float64[N_DIAG]``: written by each step (see ``D_*``).

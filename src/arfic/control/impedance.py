@@ -61,7 +61,11 @@ class ImpedanceParams:
     band : float
         Relative deadzone half-width β of the force deviation (NOTES #14), in [0, 1).
     t_enable : float
-        Time from which the layer acts, s.
+        Time from which the layer acts, s.  With the default 0 and a load that
+        starts far from F_Ln (an empty load chamber: e_F ≈ −F_Ln) the layer
+        first speeds the command up hard (ẍ_s ≈ F_Ln/m_c); start at the
+        nominal force (scenario ``[calibration] start_at_nominal_force``) or
+        enable it once the load has built up.
     scaling : ImpedanceScaling
         Ranges of Eq 10 (Table 6): V_c from ẋ_d, F_c from F_Ln, m_c and b_c from M, B.
     """
