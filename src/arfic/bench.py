@@ -50,6 +50,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from arfic.fuzzy.reference import membership, rule_activations
+
 #: The Fig 9 ARFIC scenario, as shipped.
 FIG09_PATH = Path(__file__).resolve().parent / "experiments" / "scenarios" / "fig09_arfic.toml"
 FIG09: dict[str, Any] = tomllib.loads(FIG09_PATH.read_text(encoding="utf-8"))
@@ -329,31 +331,6 @@ def bench_controller_step(cfg: dict, res, sc, progress: Callable[[str], None]) -
 
 
 # --------------------------------------------------------------------------- fuzzy
-def _mf(x, abcd):
-    a, b, c, d = abcd
-    x = np.asarray(x, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        up = np.where(x >= b, 1.0, (x - a) / (b - a)) if b > a else np.ones_like(x)
-        down = np.where(x <= c, 1.0, (d - x) / (d - c)) if d > c else np.ones_like(x)
-    mu = np.clip(np.minimum(up, down), 0.0, 1.0)
-    return np.where((x < a) | (x > d), 0.0, mu)
-
-
-def _activations(system, xs):
-    mus = []
-    for v, x in zip(system.inputs, xs):
-        xc = min(max(float(x), v.universe[0]), v.universe[1])
-        mus.append({t: float(_mf(xc, mf.vertices)) for t, mf in v.terms.items()})
-    acts = [np.zeros(len(o.terms)) for o in system.outputs]
-    for r in system.rules:
-        fire = min([mus[i][t] for i, t in enumerate(r.if_) if t is not None], default=1.0) * r.weight
-        for k, t in enumerate(r.then):
-            if t is not None:
-                j = system.outputs[k].term_names.index(t)
-                acts[k][j] = max(acts[k][j], fire)
-    return acts
-
-
 def exact_centroid(system, xs) -> list[float]:
     """Exact centroids of a min/max Mamdani system with trapezoidal terms (min implication).
 
@@ -365,7 +342,7 @@ def exact_centroid(system, xs) -> list[float]:
     if system.implication != "min":
         raise NotImplementedError("exact_centroid: min implication only")
     res = []
-    for k, (out, act) in enumerate(zip(system.outputs, _activations(system, xs))):
+    for k, (out, act) in enumerate(zip(system.outputs, rule_activations(system, xs))):
         lo, hi = out.universe
         shapes = [mf.vertices for mf in out.terms.values()]
         pts = [lo, hi]
@@ -394,7 +371,7 @@ def exact_centroid(system, xs) -> list[float]:
             y = np.zeros_like(x)
             for h, abcd in zip(act, shapes):
                 if h > 0:
-                    y = np.maximum(y, np.minimum(h, _mf(x, abcd)))
+                    y = np.maximum(y, np.minimum(h, membership(x, abcd)))
             return y
 
         a, b = p[:-1], p[1:]

@@ -17,34 +17,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from arfic.fuzzy import FLAG_CLAMPED, FuzzyVariable, MamdaniSystem, Rule, Trapezoid, paper_impedance_system
+from arfic.fuzzy.reference import membership, rule_activations
 
 N_TOP = 2**15         # top-level cells per universe
 LIN_TOL = 1e-15       # a cell is linear if its interior samples sit on the chord to this
 MIN_WIDTH = 1e-13     # relative cell width below which the cell is taken as linear
-
-
-def np_mf(x: np.ndarray, abcd: tuple[float, float, float, float]) -> np.ndarray:
-    a, b, c, d = abcd
-    with np.errstate(divide="ignore", invalid="ignore"):
-        up = np.ones_like(x) if b == a else (x - a) / (b - a)
-        down = np.ones_like(x) if d == c else (d - x) / (d - c)
-    mu = np.clip(np.minimum(up, down), 0.0, 1.0)
-    return np.where((x < a) | (x > d), 0.0, mu)
-
-
-def activations(system: MamdaniSystem, xs: tuple[float, ...]) -> list[np.ndarray]:
-    mus = []
-    for v, x in zip(system.inputs, xs):
-        xc = min(max(x, v.universe[0]), v.universe[1])
-        mus.append({t: float(np_mf(np.array([xc]), mf.vertices)[0]) for t, mf in v.terms.items()})
-    acts = [np.zeros(len(o.terms)) for o in system.outputs]
-    for r in system.rules:
-        fire = min([mus[i][t] for i, t in enumerate(r.if_) if t is not None], default=1.0) * r.weight
-        for k, t in enumerate(r.then):
-            if t is not None:
-                j = system.outputs[k].term_names.index(t)
-                acts[k][j] = max(acts[k][j], fire)
-    return acts
 
 
 def aggregate(system: MamdaniSystem, k: int, act: np.ndarray):
@@ -55,7 +32,7 @@ def aggregate(system: MamdaniSystem, k: int, act: np.ndarray):
         y = np.zeros_like(x)
         for h, abcd in zip(act, shapes):
             if h > 0:
-                mu = np_mf(x, abcd)
+                mu = membership(x, abcd)
                 y = np.maximum(y, np.minimum(h, mu) if system.implication == "min" else h * mu)
         return y
     return f
@@ -89,7 +66,7 @@ def exact_integrals(f, lo: float, hi: float, scale: float = 1.0) -> tuple[float,
 
 def oracle(system: MamdaniSystem, xs: tuple[float, ...]) -> list[float]:
     res = []
-    for k, (out, act) in enumerate(zip(system.outputs, activations(system, xs))):
+    for k, (out, act) in enumerate(zip(system.outputs, rule_activations(system, xs))):
         area, moment = exact_integrals(aggregate(system, k, act), *out.universe, scale=float(np.max(act)))
         res.append(moment / area if area > 0 else out.fallback_value)
     return res
@@ -128,7 +105,7 @@ def test_plain_dense_trapezoid_agrees_to_its_own_error() -> None:
     s = paper_impedance_system()
     x = np.linspace(0.0, 1.0, 4_000_001)
     for p in [(0.13, 0.71), (0.62, 0.38), (0.9, 0.05)]:
-        acts = activations(s, p)
+        acts = rule_activations(s, p)
         for k in range(2):
             y = aggregate(s, k, acts[k])(x)
             want = np.trapezoid(x * y, x) / np.trapezoid(y, x)
