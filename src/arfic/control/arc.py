@@ -71,7 +71,7 @@ import numpy as np
 from numba import njit
 
 from arfic.control.base import (
-    CompiledController, D_FL_DOT, D_TH1, D_TH2, D_TH3, D_U_RAW, D_XS, D_XS_D1, D_XS_D2, D_Z1,
+    CompiledController, D_FL_DOT, D_TH1, D_TH2, D_TH3, D_XS, D_XS_D1, D_XS_D2, D_Z1,
     K_ARC, M_FL, M_P1, M_P2, M_V, M_X, P_DT, P_FIRST, P_UMAX, P_USAFE, R_A, R_J, R_V,
     S_FIRST,
 )

@@ -19,10 +19,10 @@ import numpy as np
 from numba import njit
 
 from arfic.plant.loads import (
-    LOAD_CYLINDER, LOAD_FORCE, LOAD_SPRING_DAMPER, LoadModel, ThrottlingCylinder,
+    LOAD_CYLINDER, LOAD_SPRING_DAMPER, LoadModel, ThrottlingCylinder,
 )
 from arfic.plant.params import (
-    I_A1, I_A2, I_A3, I_B, I_INVM, I_BETA, I_CT, I_ETA, I_FFC0, I_G, I_KQX, I_KQXL, I_M,
+    I_A1, I_A2, I_A3, I_B, I_INVM, I_BETA, I_CT, I_ETA, I_FFC0, I_G, I_KQX, I_KQXL,
     I_DPTR, I_PS, I_PT, I_V01, I_V02, I_VL0, I_XMAX, I_XMIN, PlantParams,
 )
 from arfic.schedule import Schedule, schedule_eval

@@ -60,8 +60,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-import tomli_w
-
 from arfic.control import ARCParams, ImpedanceParams, PIParams, make_controller
 from arfic.control.arc import ARC
 from arfic.control.base import CompiledController
@@ -324,9 +322,6 @@ class Scenario:
         if isinstance(self.load, PrescribedForce) and self.source.get("load", {}).get("kind") == "none":
             out["load"] = {"kind": "none"}
         return out
-
-    def to_toml(self) -> str:
-        return tomli_w.dumps(self.resolved())
 
 
 def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
