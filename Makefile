@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 OUT    ?= results
 
-.PHONY: reproduce test bench clean
+.PHONY: reproduce test bench golden clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,6 +17,10 @@ reproduce: $(VENV)/.installed
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q
+
+# Regenerate tests/golden (only in a commit that changes results on purpose; say why in its message).
+golden: $(VENV)/.installed
+	$(PY) tests/golden/golden.py
 
 bench: $(VENV)/.installed
 	$(VENV)/bin/arfic bench --json $(OUT)/bench.json
