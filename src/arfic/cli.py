@@ -33,7 +33,38 @@ def _terminate(signum, frame) -> None:
     raise SystemExit(128 + signum)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _Group(click.Group):
+    """One line on stderr, never a traceback, for what a user meets while a command writes.
+
+    Bad input (:class:`ConfigError`, :class:`~arfic.io.FolderError`) exits 2;
+    SIGINT 130, SIGTERM 143 (as ``SystemExit(143)`` from :func:`_terminate`);
+    an ``OSError`` while working (full disk, permissions) exits 1.  A one-shot
+    command's :class:`~arfic.io.ResultFolder` has already left ``--out`` as it was.
+    """
+
+    def invoke(self, ctx):
+        from arfic.io.folders import FolderError, describe_error
+
+        try:
+            return super().invoke(ctx)
+        except (ConfigError, FolderError) as e:
+            click.echo(f"arfic: error: {e}", err=True)
+            sys.exit(2)
+        except KeyboardInterrupt:
+            click.echo("arfic: error: interrupted (SIGINT); finished results kept, unfinished ones removed",
+                       err=True)
+            sys.exit(130)
+        except SystemExit as e:
+            if e.code == 128 + signal.SIGTERM:
+                click.echo("arfic: error: terminated (SIGTERM); finished results kept, unfinished ones removed",
+                           err=True)
+            raise
+        except OSError as e:
+            click.echo(f"arfic: error: {describe_error(e)}", err=True)
+            sys.exit(1)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="arfic")
 def main() -> None:
     """Adaptive robust fuzzy impedance control of an electro-hydraulic actuator."""
