@@ -14,6 +14,7 @@ import math
 from collections import namedtuple
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Mapping
 
 import numpy as np
 from numba import njit
@@ -232,8 +233,32 @@ class Actuator:
         return rhs(t, x, u, self)
 
 
-def rhs(t: float, x: np.ndarray, u: float | np.ndarray, params: Actuator | None = None) -> np.ndarray:
+_DEFAULT_ACTUATOR: list[Actuator] = []
+
+
+def _actuator(params: "Actuator | Mapping | None") -> Actuator:
+    """The plant of ``params``: an :class:`Actuator`, a mapping with key ``"actuator"`` or nothing."""
+    if isinstance(params, Actuator):
+        return params
+    if isinstance(params, Mapping) and params.get("actuator") is not None:
+        act = params["actuator"]
+        if not isinstance(act, Actuator):
+            raise TypeError(f"params['actuator'] must be an arfic.plant.Actuator, got {type(act).__name__}")
+        return act
+    if params is not None and not isinstance(params, Mapping):
+        raise TypeError(f"params must be an Actuator, a dict or None, got {type(params).__name__}")
+    if not _DEFAULT_ACTUATOR:
+        _DEFAULT_ACTUATOR.append(Actuator())
+    return _DEFAULT_ACTUATOR[0]
+
+
+def rhs(t: float, x: np.ndarray, u: float | np.ndarray, params: "Actuator | Mapping | None" = None) -> np.ndarray:
     """Plain ``f(t, x, u, params)`` form of the dynamics, for ``solve_ivp`` or python-control.
+
+    ``control.nlsys(arfic.plant.rhs, None, states=5, inputs=1)`` works as it
+    stands: python-control passes its parameters as a dict, read here for the
+    key ``"actuator"`` (the paper's plant when absent).  For named signals, the
+    load input and the disturbance as inputs, see :func:`arfic.plant.nlsys`.
 
     Parameters
     ----------
@@ -243,16 +268,16 @@ def rhs(t: float, x: np.ndarray, u: float | np.ndarray, params: Actuator | None 
         ``[x_p, ẋ_p, P1, P2, P_L]`` in m, m/s, Pa, Pa, Pa.
     u : float or array_like of one element
         Drive-valve voltage, V.
-    params : Actuator, optional
-        Plant, load and disturbance; the paper's defaults if omitted.
+    params : Actuator or dict, optional
+        Plant, load and disturbance, or a dict holding one under ``"actuator"``
+        (python-control's parameters); the paper's defaults if omitted.
 
     Returns
     -------
     ndarray, shape (5,)
         dx/dt.
     """
-    act = Actuator() if params is None else params
-    p, load, dist = act.packed
+    p, load, dist = _actuator(params).packed
     exo = np.empty(N_EXO)
     exogenous(float(t), load, dist, exo)
     dx = np.empty(N_STATE)
