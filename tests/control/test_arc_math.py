@@ -6,10 +6,8 @@ import numpy as np
 import pytest
 
 from arfic.control import ARC, ARCParams, alpha2_terms
-from arfic.control.arc import (
-    N_ARC_STATE, S_INT, S_TH1, S_TH2, load_rate_update,
-)
-from arfic.control.base import M_FL, M_P1, M_P2, M_V, N_DIAG, R_A, R_J, R_V
+from arfic.control.arc import ARC_S, N_ARC_STATE, load_rate_update
+from arfic.control.base import MEAS, N_DIAG, REF
 from arfic.simulation import Sine, simulate
 
 # Partials vs central differences with step h = 1e-5·max(|arg|, typical size): truncation
@@ -62,18 +60,18 @@ class _Recorder:
 
     def step(self, meas, ref):
         s, p = self.c.state, self.c.params
-        integ, th1, th2 = s[S_INT], s[S_TH1], s[S_TH2]
+        integ, th1, th2 = s[ARC_S.integ], s[ARC_S.theta1], s[ARC_S.theta2]
         u = self.c.step(meas, ref)
         a2, d_x2, d_fl, d_xs, d_xs1, d_int, d_th1, d_th2, _, _ = alpha2_terms(
-            p, meas[M_V], meas[M_FL], ref[R_V], ref[R_A], integ, th1, th2)
+            p, meas[MEAS.v], meas[MEAS.F_L], ref[REF.xd_dot], ref[REF.xd_ddot], integ, th1, th2)
         A1, A2 = self.c.model.A1, self.c.model.A2
         m = self.c.model
-        phi = (A1 * (meas[M_P1] - A2 / A1 * meas[M_P2]) - m.b * meas[M_V] - meas[M_FL] + m.G
-               - m.F_fc0 * np.tanh(m.eta * meas[M_V]))
+        phi = (A1 * (meas[MEAS.P1] - A2 / A1 * meas[MEAS.P2]) - m.b * meas[MEAS.v] - meas[MEAS.F_L] + m.G
+               - m.F_fc0 * np.tanh(m.eta * meas[MEAS.v]))
         x2hat_dot = th1 * phi + th2
-        z1 = meas[M_V] - ref[R_V]
-        a2c = (d_x2 * x2hat_dot + d_fl * self.diag[8] + d_xs * ref[R_A] + d_xs1 * ref[R_J] + d_int * z1)
-        a2th = (d_th1 * (s[S_TH1] - th1) + d_th2 * (s[S_TH2] - th2)) / self.dt
+        z1 = meas[MEAS.v] - ref[REF.xd_dot]
+        a2c = (d_x2 * x2hat_dot + d_fl * self.diag[8] + d_xs * ref[REF.xd_ddot] + d_xs1 * ref[REF.xd_dddot] + d_int * z1)
+        a2th = (d_th1 * (s[ARC_S.theta1] - th1) + d_th2 * (s[ARC_S.theta2] - th2)) / self.dt
         self.rows.append((a2, a2c + a2th))
         return u
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from arfic.control import ARFIC, FixedImpedanceARC, ImpedanceParams
-from arfic.control.arfic import S_W
-from arfic.control.base import D_BC, D_MC, D_XS, D_XS_D1
+from arfic.control.arfic import ARFIC_S
+from arfic.control.base import DIAG
 from arfic.control.impedance import force_deviation, impedance_advance, impedance_outputs
 from arfic.errors import ConfigError
 from arfic.fuzzy import ImpedanceScaling, paper_impedance_system
@@ -64,7 +64,7 @@ def test_fuzzy_gains_match_the_fuzzy_package():
     for v in (0.012, 0.02, 0.031, 0.049):
         c.step([0.0, 0.0, v, 8e6, 6e6, F_LN], [v, 0.0, 0.0])
         m, b = ImpedanceScaling().impedance(v, F_LN, paper_impedance_system())
-        assert (c.diag[D_MC], c.diag[D_BC]) == pytest.approx((float(m), float(b)), rel=1e-12)
+        assert (c.diag[DIAG.m_c], c.diag[DIAG.b_c]) == pytest.approx((float(m), float(b)), rel=1e-12)
 
 
 def test_fixed_mode_and_enable_time():
@@ -72,17 +72,17 @@ def test_fixed_mode_and_enable_time():
     c = FixedImpedanceARC(impedance=imp)
     meas = [0.0, 0.0, 0.02, 8e6, 6e6, 1.5 * F_LN]
     c.step(meas, [0.02, 0.0, 0.0])
-    assert c.diag[D_XS] == 0.02 and c.state[S_W] == 0.0        # off before t_enable
-    assert (c.diag[D_MC], c.diag[D_BC]) == (500.0, 2e5)
+    assert c.diag[DIAG.xs_dot] == 0.02 and c.state[ARFIC_S.w] == 0.0        # off before t_enable
+    assert (c.diag[DIAG.m_c], c.diag[DIAG.b_c]) == (500.0, 2e5)
     meas[0] = 0.5
     c.step(meas, [0.02, 0.0, 0.0])
-    assert c.diag[D_XS] == 0.02                                # engages from w = 0 (bumpless)
+    assert c.diag[DIAG.xs_dot] == 0.02                                # engages from w = 0 (bumpless)
     e_f = 0.5 * F_LN - 0.1 * F_LN
-    assert c.diag[D_XS_D1] == pytest.approx(-e_f / 500.0)
-    assert c.state[S_W] > 0.0
+    assert c.diag[DIAG.xs_ddot] == pytest.approx(-e_f / 500.0)
+    assert c.state[ARFIC_S.w] > 0.0
     meas[0] = 0.501
     c.step(meas, [0.02, 0.0, 0.0])
-    assert c.diag[D_XS] < 0.02                                 # a larger force slows the command
+    assert c.diag[DIAG.xs_dot] < 0.02                                 # a larger force slows the command
 
 
 @pytest.mark.parametrize("kw", [dict(band=1.0), dict(band=-0.1), dict(m_c=0.0), dict(mode="soft"),

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from arfic.control import ARC, ARCParams, ARFIC, DRC, FixedImpedanceARC, OpenLoop, PIVelocity
-from arfic.control.arc import S_TH1, S_TH2, S_TH3
+from arfic.control.arc import ARC_S
 from arfic.schedule import Schedule
 
 MEAS = np.array([0.0, 0.01, 0.02, 8.0e6, 6.0e6, 1.8e4])
@@ -78,7 +78,7 @@ def test_pressure_at_or_over_supply_gives_finite_limited_output():
 def test_drc_keeps_the_nominal_estimates():
     c = DRC()
     _drive(c, 50)
-    assert (c.state[S_TH1], c.state[S_TH2], c.state[S_TH3]) == (1 / 175.0, 0.0, 7e8)
+    assert (c.state[ARC_S.theta1], c.state[ARC_S.theta2], c.state[ARC_S.theta3]) == (1 / 175.0, 0.0, 7e8)
 
 
 finite = st.floats(min_value=-1e12, max_value=1e12, allow_nan=False, allow_infinity=False)
@@ -96,5 +96,5 @@ def test_estimates_stay_in_bounds(meas, ref, gammas, k, n, frac):
     for j in range(n):
         u = c.step([j * 1e-3] + list(meas), ref)
         assert math.isfinite(u) and abs(u) <= 10.0
-        for i, s in enumerate((S_TH1, S_TH2, S_TH3)):
+        for i, s in enumerate((ARC_S.theta1, ARC_S.theta2, ARC_S.theta3)):
             assert lo[i] <= c.state[s] <= hi[i]

@@ -15,7 +15,7 @@ from arfic.fuzzy import (
     normalise, paper_impedance_system,
 )
 from arfic.fuzzy.kernel import H_WORK
-from arfic.fuzzy.paper import SC_BMAX, SC_BMIN, SC_FMAX, SC_FMIN, SC_MMAX, SC_MMIN, SC_VMAX, SC_VMIN
+from arfic.fuzzy.paper import SCALING
 
 G = np.linspace(0.0, 1.0, 101)
 VC, FC = np.meshgrid(G, G, indexing="xy")  # rows: F_c, columns: V_c
@@ -213,12 +213,12 @@ def test_scaling_eq10() -> None:
 
 @njit
 def _impedance_njit(packed, sc, v, f, x, out):
-    from_v = normalise(v, sc[SC_VMIN], sc[SC_VMAX])
-    from_f = normalise(f, sc[SC_FMIN], sc[SC_FMAX])
+    from_v = normalise(v, sc[SCALING.v_min], sc[SCALING.v_max])
+    from_f = normalise(f, sc[SCALING.f_min], sc[SCALING.f_max])
     x[0] = from_v
     x[1] = from_f
     fl = eval_packed(packed, x, out)
-    return denormalise(out[0], sc[SC_MMIN], sc[SC_MMAX]), denormalise(out[1], sc[SC_BMIN], sc[SC_BMAX]), fl
+    return denormalise(out[0], sc[SCALING.m_min], sc[SCALING.m_max]), denormalise(out[1], sc[SCALING.b_min], sc[SCALING.b_max]), fl
 
 
 def test_compiled_impedance_path_matches_python() -> None:

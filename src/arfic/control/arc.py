@@ -65,124 +65,54 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
 from numba import njit
 
-from arfic.control.base import (
-    CompiledController, D_FL_DOT, D_TH1, D_TH2, D_TH3, D_XS, D_XS_D1, D_XS_D2, D_Z1,
-    K_ARC, M_FL, M_P1, M_P2, M_V, M_X, P_DT, P_FIRST, P_UMAX, P_USAFE, R_A, R_J, R_V,
-    S_FIRST,
-)
+from arfic.control.base import CTRL_P, CTRL_S, DIAG, K_ARC, MEAS, REF, CompiledController
+from arfic.declare import declared, field_values, pack, param, slot_names, slots
 from arfic.errors import ConfigError
-from arfic.plant.params import PlantParams
+from arfic.plant.params import PLANT, PlantParams
 
-# Parameter layout (after the common prefix): the nominal model, then the gains.
-(A_A1, A_A2, A_B, A_FFC0, A_ETA, A_G, A_PS, A_PT, A_CT, A_KQX, A_V01, A_V02,
- A_XMIN, A_XMAX) = range(P_FIRST, P_FIRST + 14)
-(A_K1, A_K2S1, A_K3S1, A_GAM1, A_GAM2, A_GAM3, A_W2, A_W3,
- A_TH1MIN, A_TH2MIN, A_TH3MIN, A_TH1MAX, A_TH2MAX, A_TH3MAX,
- A_TAUF, A_THDOT, A_H2, A_EPS2, A_H3, A_EPS3, A_DPMIN, A_FLA, A_ADSAT) = range(P_FIRST + 14, P_FIRST + 37)
-N_ARC_PARAMS = P_FIRST + 37
-
-# State layout (after the fault flag).
-S_INT = S_FIRST                               # ∫z1 [m]
-S_TH1, S_TH2, S_TH3 = S_FIRST + 1, S_FIRST + 2, S_FIRST + 3
-S_FPREV, S_FDOT, S_FSEEDED = S_FIRST + 4, S_FIRST + 5, S_FIRST + 6
-N_ARC_STATE = S_FIRST + 7
-
-
-# ----------------------------------------------------------------------------- parameters
-def _finite(name: str, v: float, unit: str) -> None:
-    if not math.isfinite(v):
-        raise ConfigError(name, v, unit, "a finite number")
-
-
-def _pos(name: str, v: float, unit: str) -> None:
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(name, v, unit, "a finite number > 0")
-
-
-def _nonneg(name: str, v: float, unit: str) -> None:
-    if not (math.isfinite(v) and v >= 0):
-        raise ConfigError(name, v, unit, "a finite number >= 0")
-
-
-@dataclass(frozen=True)
+@declared()
 class ARCParams:
     """Gains of the adaptive robust velocity controller (paper Tables 4–5, NOTES #6–#8).
 
-    Attributes
-    ----------
-    k1 : float
-        Integral weight of the sliding surface z2 = z1 + k1∫z1 (Eq 16), 1/s.
-    k2s1 : float
-        Velocity-loop feedback gain in α2s1 = −k2s1 z2 (Eq 18), Pa·s/m.
-    k3s1 : float
-        Pressure-loop feedback gain in u_s1 = −k3s1 z3/(k_qx f3) (Eq 26), 1/(Pa·s).
-    gamma : tuple of 3 float
-        Adaptation rates Γ = diag(Γ1, Γ2, Γ3) (Eq 14), units of θ_i²/(τ_i·s).
-        All zeros gives the deterministic robust controller (DRC).
-    w2, w3 : float
-        Lyapunov weights (Eqs 21, 29); NOTES #8: w2 = w3 = 1.
-    theta_min, theta_max : tuple of 3 float
-        Bounds of θ = [1/m (1/kg), d_n (N/kg = m/s²), β_e (Pa)] (Table 4).
-    theta0 : tuple of 3 float or None
-        Initial estimates; ``None`` takes the nominal model: [1/m, 0, β_e].
-    tau_FL_dot : float
-        Time constant of the Ḟ_L filter (NOTES #6), s; 0 = raw backward difference.
-    include_theta_dot : bool
-        Feed the + (1/θ̂3) ∂α2/∂θ̂·θ̂̇ term forward in u_a (NOTES #3).
-    adapt_when_saturated : bool
-        Keep adapting while the valve saturates (False: freeze θ̂, anti-windup).
-    h2, eps2 : float
-        Smooth robust term α2s2 = −h2 tanh(z2/eps2): h2 in Pa (0 = off), eps2 in m/s.
-    h3, eps3 : float
-        Smooth robust term u_s2 = −h3 tanh(z3/eps3)/(k_qx f3): h3 in 1/s (0 = off), eps3 in Pa.
-    dp_min : float or None
-        Floor of the pressure drops under the valve square roots, Pa;
-        ``None`` = 1e-3·(P_s − P_t) of the nominal model.
+    ``gamma`` is in units of θ_i²/(τ_i·s); all zeros gives the deterministic robust controller
+    (DRC).  θ = [1/m (1/kg), d_n (N/kg = m/s²), β_e (Pa)].  Every field (unit, bound, equation,
+    meaning) is declared below; ``docs/parameters.md`` lists them.
     """
 
-    k1: float = 56.0
-    k2s1: float = 1.86e7
-    k3s1: float = 5.0e-7
-    gamma: tuple[float, float, float] = (1.0e-18, 5.0e-12, 1.0e4)
-    w2: float = 1.0
-    w3: float = 1.0
-    theta_min: tuple[float, float, float] = (5.0e-4, -30.0, 7.0e7)
-    theta_max: tuple[float, float, float] = (6.0e-2, 30.0, 7.0e9)
-    theta0: tuple[float, float, float] | None = None
-    tau_FL_dot: float = 2.0e-3
-    include_theta_dot: bool = True
-    adapt_when_saturated: bool = False
-    h2: float = 0.0
-    eps2: float = 1.0e-3
-    h3: float = 0.0
-    eps3: float = 1.0e5
-    dp_min: float | None = None
+    k1: float = param(56.0, "1/s", "positive", eq="Eq 16, Table 5", doc="Integral weight of the sliding surface z2 = z1 + k1∫z1")
+    k2s1: float = param(1.86e7, "Pa*s/m", "positive", eq="Eq 18, Table 5", doc="Velocity-loop feedback gain in α2s1 = −k2s1 z2")
+    k3s1: float = param(5.0e-7, "1/(Pa*s)", "positive", eq="Eq 26, Table 5", doc="Pressure-loop feedback gain in u_s1 = −k3s1 z3/(k_qx f3)")
+    gamma: tuple[float, float, float] = param((1.0e-18, 5.0e-12, 1.0e4), "", "nonneg", size=3, eq="Eq 14, Table 4",
+                                              doc="Adaptation rates Γ = diag(Γ1, Γ2, Γ3); zeros: DRC")
+    w2: float = param(1.0, "", "positive", eq="Eq 21 (NOTES #8)", doc="Lyapunov weight of the velocity loop")
+    w3: float = param(1.0, "", "positive", eq="Eq 29 (NOTES #8)", doc="Lyapunov weight of the pressure loop")
+    theta_min: tuple[float, float, float] = param((5.0e-4, -30.0, 7.0e7), ("1/kg", "N/kg", "Pa"), size=3,
+                                                  eq="Eq 13, Table 4", doc="Lower bounds of θ = [1/m, d_n, β_e]")
+    theta_max: tuple[float, float, float] = param((6.0e-2, 30.0, 7.0e9), ("1/kg", "N/kg", "Pa"), size=3,
+                                                  eq="Eq 13, Table 4", doc="Upper bounds of θ")
+    theta0: tuple[float, float, float] | None = param(None, ("1/kg", "N/kg", "Pa"), size=3, optional=True, packed=False,
+                                                      doc="Initial estimates; omitted: the nominal model [1/m, 0, β_e]")
+    tau_FL_dot: float = param(2.0e-3, "s", "nonneg", eq="NOTES #6", doc="Time constant of the Ḟ_L filter; 0 = raw backward difference")
+    include_theta_dot: bool = param(True, "", "bool", eq="Eq 26 (NOTES #3)", doc="Feed the + (1/θ̂3) ∂α2/∂θ̂·θ̂̇ term forward in u_a")
+    adapt_when_saturated: bool = param(False, "", "bool", doc="Keep adapting while the valve saturates (False: freeze θ̂, anti-windup)")
+    h2: float = param(0.0, "Pa", "nonneg", eq="Eq 18 (NOTES #7)", doc="Smooth robust term α2s2 = −h2 tanh(z2/eps2); 0 = off")
+    eps2: float = param(1.0e-3, "m/s", "positive", eq="Eq 18", doc="Width of the α2s2 term")
+    h3: float = param(0.0, "1/s", "nonneg", eq="Eq 26 (NOTES #7)", doc="Smooth robust term u_s2 = −h3 tanh(z3/eps3)/(k_qx f3); 0 = off")
+    eps3: float = param(1.0e5, "Pa", "positive", eq="Eq 26", doc="Width of the u_s2 term")
+    dp_min: float | None = param(None, "Pa", "positive", optional=True, packed=False,
+                                 doc="Floor of the pressure drops under the valve square roots; omitted: 1e-3·(P_s − P_t) of the model")
     name: str = field(default="arc", compare=False)
 
-    def __post_init__(self) -> None:
+    def _check(self) -> None:
         n = self.name
-        for key in ("gamma", "theta_min", "theta_max") + (("theta0",) if self.theta0 is not None else ()):
-            v = tuple(float(x) for x in getattr(self, key))
-            if len(v) != 3:
-                raise ConfigError(f"{n}.{key}", getattr(self, key), "", "a list of 3 numbers")
-            object.__setattr__(self, key, v)
-        _pos(f"{n}.k1", self.k1, "1/s")
-        _pos(f"{n}.k2s1", self.k2s1, "Pa*s/m")
-        _pos(f"{n}.k3s1", self.k3s1, "1/(Pa*s)")
-        for i, g in enumerate(self.gamma):
-            _nonneg(f"{n}.gamma[{i}]", g, "")
-        _pos(f"{n}.w2", self.w2, "")
-        _pos(f"{n}.w3", self.w3, "")
         units = ("1/kg", "N/kg", "Pa")
         for i in range(3):
             lo, hi = self.theta_min[i], self.theta_max[i]
-            _finite(f"{n}.theta_min[{i}]", lo, units[i])
-            _finite(f"{n}.theta_max[{i}]", hi, units[i])
             if not lo < hi:
                 raise ConfigError(f"{n}.theta_max[{i}]", hi, units[i], f"greater than theta_min[{i}] = {lo}")
         for i in (0, 2):
@@ -194,16 +124,6 @@ class ARCParams:
                 if not self.theta_min[i] <= self.theta0[i] <= self.theta_max[i]:
                     raise ConfigError(f"{n}.theta0[{i}]", self.theta0[i], units[i],
                                       f"in [theta_min, theta_max] = [{self.theta_min[i]}, {self.theta_max[i]}]")
-        _nonneg(f"{n}.tau_FL_dot", self.tau_FL_dot, "s")
-        for key in ("include_theta_dot", "adapt_when_saturated"):
-            if not isinstance(getattr(self, key), (bool, np.bool_)):
-                raise ConfigError(f"{n}.{key}", getattr(self, key), "", "true or false")
-        _nonneg(f"{n}.h2", self.h2, "Pa")
-        _pos(f"{n}.eps2", self.eps2, "m/s")
-        _nonneg(f"{n}.h3", self.h3, "1/s")
-        _pos(f"{n}.eps3", self.eps3, "Pa")
-        if self.dp_min is not None:
-            _pos(f"{n}.dp_min", self.dp_min, "Pa")
 
     def initial_theta(self, model: PlantParams) -> tuple[float, float, float]:
         """θ̂(0): ``theta0`` or the nominal model [1/m, 0, β_e], checked against the bounds."""
@@ -216,38 +136,38 @@ class ARCParams:
         return th0
 
 
-def pack_arc(params: np.ndarray, model: PlantParams, g: ARCParams) -> None:
-    """Write the nominal model and the gains ``g`` into ``params[P_FIRST:N_ARC_PARAMS]``."""
-    p = params
-    p[A_A1], p[A_A2], p[A_B], p[A_FFC0], p[A_ETA], p[A_G] = model.A1, model.A2, model.b, model.F_fc0, model.eta, model.G
-    p[A_PS], p[A_PT], p[A_CT], p[A_KQX] = model.P_s, model.P_t, model.C_t, model.k_qx
-    p[A_V01], p[A_V02], p[A_XMIN], p[A_XMAX] = model.V01, model.V02, model.x_min, model.x_max
-    p[A_K1], p[A_K2S1], p[A_K3S1] = g.k1, g.k2s1, g.k3s1
-    p[A_GAM1], p[A_GAM2], p[A_GAM3] = g.gamma
-    p[A_W2], p[A_W3] = g.w2, g.w3
-    p[A_TH1MIN], p[A_TH2MIN], p[A_TH3MIN] = g.theta_min
-    p[A_TH1MAX], p[A_TH2MAX], p[A_TH3MAX] = g.theta_max
-    p[A_TAUF] = g.tau_FL_dot
-    p[A_FLA] = math.exp(-p[P_DT] / g.tau_FL_dot) if g.tau_FL_dot > 0 else 0.0   # Ḟ_L filter pole
-    p[A_THDOT] = 1.0 if g.include_theta_dot else 0.0
-    p[A_ADSAT] = 1.0 if g.adapt_when_saturated else 0.0
-    p[A_H2], p[A_EPS2], p[A_H3], p[A_EPS3] = g.h2, g.eps2, g.h3, g.eps3
-    p[A_DPMIN] = g.dp_min if g.dp_min is not None else 1e-3 * (model.P_s - model.P_t)
+#: The nominal model's slots an ARC-based controller reads (values of :data:`arfic.plant.params.PLANT`).
+ARC_MODEL = ("A1", "A2", "b", "F_fc0", "eta", "G", "P_s", "P_t", "C_t", "k_qx", "V01", "V02", "x_min", "x_max")
+
+#: Parameter slots of ARC: the common prefix, the nominal model, the gains, and derived entries:
+#: the Ḟ_L filter pole ``FL_a`` = e^(−T/τ) and the pressure floor ``dp_min`` in use [Pa].
+ARC_P = slots("ARC_P", __name__, CTRL_P, ARC_MODEL, slot_names(ARCParams), "FL_a dp_min")
+#: State slots of ARC: ∫z1 [m], θ̂ (1/kg, N/kg, Pa), the Ḟ_L filter (previous F_L [N], Ḟ_L [N/s], seeded flag).
+ARC_S = slots("ARC_S", __name__, CTRL_S, "integ theta1 theta2 theta3 FL_prev FL_dot FL_seeded")
+N_ARC_PARAMS = len(ARC_P)
+N_ARC_STATE = len(ARC_S)
+
+
+def arc_values(model: PlantParams, g: ARCParams, dt: float) -> dict[str, float]:
+    """The nominal model's and the gains' entries of :data:`ARC_P` (all but the common prefix)."""
+    plant = dict(zip(PLANT._fields, model.pack()))
+    return {**{k: plant[k] for k in ARC_MODEL}, **field_values(g),
+            "FL_a": math.exp(-dt / g.tau_FL_dot) if g.tau_FL_dot > 0 else 0.0,   # Ḟ_L filter pole
+            "dp_min": g.dp_min if g.dp_min is not None else 1e-3 * (model.P_s - model.P_t)}
 
 
 def init_arc_state(state: np.ndarray, th0: tuple[float, float, float]) -> None:
-    state[S_TH1], state[S_TH2], state[S_TH3] = th0
+    state[ARC_S.theta1], state[ARC_S.theta2], state[ARC_S.theta3] = th0
 
 
-def common_params(n: int, dt: float, u_max: float, u_safe: float) -> np.ndarray:
-    """A parameter array of length ``n`` with the validated common prefix filled in."""
-    _pos("dt", dt, "s")
-    _pos("u_max", u_max, "V")
+def common_values(dt: float, u_max: float, u_safe: float) -> dict[str, float]:
+    """The validated entries of :data:`arfic.control.base.CTRL_P`."""
+    for key, v, unit in (("dt", dt, "s"), ("u_max", u_max, "V")):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (math.isfinite(v) and v > 0):
+            raise ConfigError(key, v, unit, "a finite number > 0")
     if not (math.isfinite(u_safe) and abs(u_safe) <= u_max):
         raise ConfigError("u_safe", u_safe, "V", f"a finite voltage within ±u_max = ±{u_max} V")
-    p = np.zeros(n)
-    p[P_DT], p[P_UMAX], p[P_USAFE] = dt, u_max, u_safe
-    return p
+    return {"dt": float(dt), "u_max": float(u_max), "u_safe": float(u_safe)}
 
 
 # ----------------------------------------------------------------------------- compiled maths
@@ -258,7 +178,7 @@ def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
     Parameters
     ----------
     p : ndarray
-        Controller parameter array (``A_*`` layout).
+        Controller parameter array (slots :data:`ARC_P`).
     x2 : float
         Velocity, m/s.
     F_L : float
@@ -277,8 +197,8 @@ def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
         ∂α2/∂ẍ_s [Pa·s²/m], ∂α2/∂∫z1 [Pa/m], ∂α2/∂θ̂1 [Pa·kg], ∂α2/∂θ̂2 [Pa·s²/m],
         ẋ2eq [m/s²], z2 [m/s]).  ∂α2/∂x1 = ∂α2/∂θ̂3 = 0.
     """
-    A1, k1, b, G, F_fc0, eta = p[A_A1], p[A_K1], p[A_B], p[A_G], p[A_FFC0], p[A_ETA]
-    k2s1, h2, eps2 = p[A_K2S1], p[A_H2], p[A_EPS2]         # (read before any branch: see plant.dynamics.derivatives)
+    A1, k1, b, G, F_fc0, eta = p[ARC_P.A1], p[ARC_P.k1], p[ARC_P.b], p[ARC_P.G], p[ARC_P.F_fc0], p[ARC_P.eta]
+    k2s1, h2, eps2 = p[ARC_P.k2s1], p[ARC_P.h2], p[ARC_P.eps2]         # (read before any branch: see plant.dynamics.derivatives)
     z1 = x2 - xs
     z2 = z1 + k1 * integ                                   # Eq 16
     x2eq = xs_d1 - k1 * z1                                 # ẋ2eq, Eq 17
@@ -305,10 +225,10 @@ def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
 @njit(cache=True, inline="always")
 def load_rate_update(params, state, F_L):
     """Ḟ_L estimate [N/s]: low-pass filtered backward difference (NOTES #6); 0 on the first sample."""
-    T, a = params[P_DT], params[A_FLA]
-    seeded, f_prev, fd_prev = state[S_FSEEDED], state[S_FPREV], state[S_FDOT]
+    T, a = params[ARC_P.dt], params[ARC_P.FL_a]
+    seeded, f_prev, fd_prev = state[ARC_S.FL_seeded], state[ARC_S.FL_prev], state[ARC_S.FL_dot]
     fd = a * fd_prev + (1.0 - a) * (F_L - f_prev) / T if seeded != 0.0 else 0.0
-    state[S_FSEEDED], state[S_FPREV], state[S_FDOT] = 1.0, F_L, fd
+    state[ARC_S.FL_seeded], state[ARC_S.FL_prev], state[ARC_S.FL_dot] = 1.0, F_L, fd
     return fd
 
 
@@ -342,38 +262,38 @@ def _valve_input(n, valve):
 def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     """ARC law (Eqs 16–27, NOTES #2–#10) tracking ẋ_s; updates ∫z1 and θ̂; returns u [V] unlimited."""
     p = params
-    T = p[P_DT]
-    A1, A2 = p[A_A1], p[A_A2]
+    T = p[ARC_P.dt]
+    A1, A2 = p[ARC_P.A1], p[ARC_P.A2]
     ar = A2 / A1
-    x1 = min(max(meas[M_X], p[A_XMIN]), p[A_XMAX])
-    x2, P1, P2, F_L = meas[M_V], meas[M_P1], meas[M_P2], meas[M_FL]
-    th1, th2, th3 = state[S_TH1], state[S_TH2], state[S_TH3]
-    integ = state[S_INT]
-    w2, w3 = p[A_W2], p[A_W3]
+    x1 = min(max(meas[MEAS.x_p], p[ARC_P.x_min]), p[ARC_P.x_max])
+    x2, P1, P2, F_L = meas[MEAS.v], meas[MEAS.P1], meas[MEAS.P2], meas[MEAS.F_L]
+    th1, th2, th3 = state[ARC_S.theta1], state[ARC_S.theta2], state[ARC_S.theta3]
+    integ = state[ARC_S.integ]
+    w2, w3 = p[ARC_P.w2], p[ARC_P.w3]
 
     a2, d_x2, d_fl, d_xs, d_xs1, d_int, d_th1, d_th2, x2eq, z2 = alpha2_terms(
         p, x2, F_L, xs, xs_d1, integ, th1, th2)
     z1 = x2 - xs
     x3b = P1 - ar * P2
     z3 = x3b - a2
-    phi = A1 * x3b - p[A_B] * x2 - F_L + p[A_G] - p[A_FFC0] * math.tanh(p[A_ETA] * x2)
+    phi = A1 * x3b - p[ARC_P.b] * x2 - F_L + p[ARC_P.G] - p[ARC_P.F_fc0] * math.tanh(p[ARC_P.eta] * x2)
     x2hat_dot = th1 * phi + th2                                                  # Eq 25
     a2c_dot = d_x2 * x2hat_dot + d_fl * fl_dot + d_xs * xs_d1 + d_xs1 * xs_d2 + d_int * z1  # NOTES #5
 
-    h1 = 1.0 / (p[A_V01] + A1 * x1)
-    h2 = 1.0 / (p[A_V02] - A2 * x1)
+    h1 = 1.0 / (p[ARC_P.V01] + A1 * x1)
+    h2 = 1.0 / (p[ARC_P.V02] - A2 * x1)
     f1 = h1 * A1 + ar * h2 * A2                                                   # Eq 8
     f2 = h1 + ar * h2
-    q = -f1 * x2 - f2 * p[A_CT] * (P1 - P2)
+    q = -f1 * x2 - f2 * p[ARC_P.C_t] * (P1 - P2)
     n_a0 = -q + (a2c_dot - w2 / w3 * th1 * A1 * z2) / th3                        # k_qx f3 u_a, Eq 26 …
-    n_s = -p[A_K3S1] * z3                                                        # k_qx f3 u_s
-    if p[A_H3] != 0.0:
-        n_s -= p[A_H3] * math.tanh(z3 / p[A_EPS3])
-    valve = (P1, P2, h1, h2, ar, p[A_PS], p[A_PT], p[A_DPMIN], p[A_KQX])
-    umax = p[P_UMAX]
-    gam1, gam2, gam3 = p[A_GAM1], p[A_GAM2], p[A_GAM3]
-    bounds = (p[A_TH1MIN], p[A_TH2MIN], p[A_TH3MIN], p[A_TH1MAX], p[A_TH2MAX], p[A_TH3MAX])
-    thdot_on, adapt_sat = p[A_THDOT], p[A_ADSAT]
+    n_s = -p[ARC_P.k3s1] * z3                                                        # k_qx f3 u_s
+    if p[ARC_P.h3] != 0.0:
+        n_s -= p[ARC_P.h3] * math.tanh(z3 / p[ARC_P.eps3])
+    valve = (P1, P2, h1, h2, ar, p[ARC_P.P_s], p[ARC_P.P_t], p[ARC_P.dp_min], p[ARC_P.k_qx])
+    umax = p[ARC_P.u_max]
+    gam1, gam2, gam3 = p[ARC_P.gamma_0], p[ARC_P.gamma_1], p[ARC_P.gamma_2]
+    bounds = (p[ARC_P.theta_min_0], p[ARC_P.theta_min_1], p[ARC_P.theta_min_2], p[ARC_P.theta_max_0], p[ARC_P.theta_max_1], p[ARC_P.theta_max_2])
+    thdot_on, adapt_sat = p[ARC_P.include_theta_dot], p[ARC_P.adapt_when_saturated]
 
     u0 = _valve_input(n_a0 + n_s, valve)
     if adapt_sat == 0.0 and (u0 > umax or u0 < -umax):
@@ -392,20 +312,20 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
 
     if not ((u > umax and z1 < 0.0) or (u < -umax and z1 > 0.0)):   # conditional integration
         integ = integ + T * z1
-    state[S_INT], state[S_TH1], state[S_TH2], state[S_TH3] = integ, th1n, th2n, th3n
+    state[ARC_S.integ], state[ARC_S.theta1], state[ARC_S.theta2], state[ARC_S.theta3] = integ, th1n, th2n, th3n
 
-    diag[D_XS], diag[D_XS_D1], diag[D_XS_D2] = xs, xs_d1, xs_d2
-    diag[D_TH1], diag[D_TH2], diag[D_TH3] = th1n, th2n, th3n
-    diag[D_FL_DOT] = fl_dot
-    diag[D_Z1] = z1
+    diag[DIAG.xs_dot], diag[DIAG.xs_ddot], diag[DIAG.xs_dddot] = xs, xs_d1, xs_d2
+    diag[DIAG.theta1], diag[DIAG.theta2], diag[DIAG.theta3] = th1n, th2n, th3n
+    diag[DIAG.FL_dot] = fl_dot
+    diag[DIAG.z1] = z1
     return u
 
 
 @njit(cache=True, inline="always")
 def _arc_step(params, state, meas, ref, diag):
     """ARC alone: ẋ_s = ẋ_d."""
-    fl_dot = load_rate_update(params, state, meas[M_FL])
-    return arc_core(params, state, meas, ref[R_V], ref[R_A], ref[R_J], fl_dot, diag)
+    fl_dot = load_rate_update(params, state, meas[MEAS.F_L])
+    return arc_core(params, state, meas, ref[REF.xd_dot], ref[REF.xd_ddot], ref[REF.xd_dddot], fl_dot, diag)
 
 
 # ----------------------------------------------------------------------------- classes
@@ -432,8 +352,7 @@ class ARC(CompiledController):
                  dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0) -> None:
         self.model = model
         self.arc_params = params
-        p = common_params(N_ARC_PARAMS, dt, u_max, u_safe)
-        pack_arc(p, model, params)
+        p = pack(ARC_P, {**common_values(dt, u_max, u_safe), **arc_values(model, params, dt)})
         s = np.zeros(N_ARC_STATE)
         init_arc_state(s, params.initial_theta(model))
         super().__init__(p, s)

@@ -16,39 +16,36 @@ import numpy as np
 from numba import njit
 
 from arfic.control.arc import (
-    N_ARC_PARAMS, N_ARC_STATE, ARCParams, arc_core, common_params, init_arc_state,
-    load_rate_update, pack_arc,
+    ARC_P, ARC_S, ARCParams, arc_core, arc_values, common_values, init_arc_state, load_rate_update,
 )
-from arfic.control.base import CompiledController, D_BC, D_MC, K_ARFIC, M_FL, M_T, P_DT, R_A, R_J, R_V
+from arfic.control.base import DIAG, K_ARFIC, MEAS, REF, CompiledController
 from arfic.control.impedance import (
-    IMP_FUZZY, ImpedanceParams, force_deviation, impedance_advance, impedance_outputs,
+    IMP_FUZZY, IMPEDANCE_SLOTS, ImpedanceParams, force_deviation, impedance_advance, impedance_outputs,
 )
+from arfic.declare import pack, slots
 from arfic.errors import ConfigError
 from arfic.fuzzy.engine import MamdaniSystem
 from arfic.fuzzy.kernel import H_NIN, H_NOUT, H_WORK, eval_packed_work
 from arfic.fuzzy.scaling import denormalise, normalise
 from arfic.plant.params import PlantParams
 
-# Impedance parameters after the ARC block (order of ImpedanceParams.values()).
-(I_MODE, I_FLN, I_MC, I_BC, I_BAND, I_TEN, I_VMIN, I_VMAX, I_FMIN, I_FMAX,
- I_MCMIN, I_MCMAX, I_BCMIN, I_BCMAX) = range(N_ARC_PARAMS, N_ARC_PARAMS + 14)
-N_ARFIC_PARAMS = N_ARC_PARAMS + 14
-
-# State after the ARC block: w = ė_x [m/s], the cached fuzzy evaluation, fuzzy I/O and scratch.
-S_W = N_ARC_STATE
-S_FZ_VALID, S_FZ_VD, S_MC, S_BC = N_ARC_STATE + 1, N_ARC_STATE + 2, N_ARC_STATE + 3, N_ARC_STATE + 4
-S_FZ_IN, S_FZ_OUT = N_ARC_STATE + 5, N_ARC_STATE + 7
-S_FZ_WORK = N_ARC_STATE + 9
+#: Parameter slots of ARFIC: ARC's, then the impedance layer's.
+ARFIC_P = slots("ARFIC_P", __name__, ARC_P, IMPEDANCE_SLOTS)
+#: State slots of ARFIC: ARC's, then w = ė_x [m/s], the cached fuzzy evaluation (valid flag, the ẋ_d
+#: it was made for, m_c, b_c) and the fuzzy system's inputs and outputs; its scratch follows.
+ARFIC_S = slots("ARFIC_S", __name__, ARC_S, "w fz_valid fz_vd m_c b_c fz_in_0 fz_in_1 fz_out_0 fz_out_1")
+S_FZ_WORK = len(ARFIC_S)
+_FZ_IN, _FZ_OUT = ARFIC_S.fz_in_0, ARFIC_S.fz_out_0
 
 
 @njit(cache=True)
 def _fuzzy_gains(params, state, fuzzy, xd):
     """The fuzzy system at (V_c(ẋ_d), F_c(F_Ln)) (Eq 10): (m_c [kg], b_c [N·s/m]); I/O and scratch in ``state``."""
-    state[S_FZ_IN] = normalise(xd, params[I_VMIN], params[I_VMAX])
-    state[S_FZ_IN + 1] = normalise(params[I_FLN], params[I_FMIN], params[I_FMAX])
-    eval_packed_work(fuzzy, state[S_FZ_IN:S_FZ_IN + 2], state[S_FZ_OUT:S_FZ_OUT + 2], state[S_FZ_WORK:])
-    return (denormalise(state[S_FZ_OUT], params[I_MCMIN], params[I_MCMAX]),
-            denormalise(state[S_FZ_OUT + 1], params[I_BCMIN], params[I_BCMAX]))
+    state[_FZ_IN] = normalise(xd, params[ARFIC_P.v_min], params[ARFIC_P.v_max])
+    state[_FZ_IN + 1] = normalise(params[ARFIC_P.F_Ln], params[ARFIC_P.f_min], params[ARFIC_P.f_max])
+    eval_packed_work(fuzzy, state[_FZ_IN:_FZ_IN + 2], state[_FZ_OUT:_FZ_OUT + 2], state[S_FZ_WORK:])
+    return (denormalise(state[_FZ_OUT], params[ARFIC_P.m_min], params[ARFIC_P.m_max]),
+            denormalise(state[_FZ_OUT + 1], params[ARFIC_P.b_min], params[ARFIC_P.b_max]))
 
 
 @njit(cache=True, inline="always")
@@ -58,32 +55,32 @@ def _impedance_gains(params, state, fuzzy, xd):
     The cache update is written after the branch (so numba's reference counting
     stays out of this per-period path, see :func:`arfic.plant.dynamics.derivatives`).
     """
-    fuzzy_mode = params[I_MODE] == IMP_FUZZY
-    m_c, b_c = params[I_MC], params[I_BC]
-    valid, vd = state[S_FZ_VALID], state[S_FZ_VD]
+    fuzzy_mode = params[ARFIC_P.mode] == IMP_FUZZY
+    m_c, b_c = params[ARFIC_P.m_c], params[ARFIC_P.b_c]
+    valid, vd = state[ARFIC_S.fz_valid], state[ARFIC_S.fz_vd]
     if fuzzy_mode:
-        m_c, b_c = state[S_MC], state[S_BC]
+        m_c, b_c = state[ARFIC_S.m_c], state[ARFIC_S.b_c]
         if valid == 0.0 or xd != vd:
             m_c, b_c = _fuzzy_gains(params, state, fuzzy, xd)
             valid, vd = 1.0, xd
-        state[S_MC], state[S_BC], state[S_FZ_VD], state[S_FZ_VALID] = m_c, b_c, vd, valid
+        state[ARFIC_S.m_c], state[ARFIC_S.b_c], state[ARFIC_S.fz_vd], state[ARFIC_S.fz_valid] = m_c, b_c, vd, valid
     return m_c, b_c
 
 
 @njit(cache=True, inline="always")
 def _arfic_step(params, state, fuzzy, meas, ref, diag):
     """Impedance layer (Eq 9, NOTES #13–#15) feeding the ARC law."""
-    fl_dot = load_rate_update(params, state, meas[M_FL])
-    xd, xd1, xd2 = ref[R_V], ref[R_A], ref[R_J]
+    fl_dot = load_rate_update(params, state, meas[MEAS.F_L])
+    xd, xd1, xd2 = ref[REF.xd_dot], ref[REF.xd_ddot], ref[REF.xd_dddot]
     m_c, b_c = _impedance_gains(params, state, fuzzy, xd)
-    if meas[M_T] >= params[I_TEN]:
-        e_f, e_f_dot = force_deviation(meas[M_FL], fl_dot, params[I_FLN], params[I_BAND])
-        w = state[S_W]
+    if meas[MEAS.t] >= params[ARFIC_P.t_enable]:
+        e_f, e_f_dot = force_deviation(meas[MEAS.F_L], fl_dot, params[ARFIC_P.F_Ln], params[ARFIC_P.band])
+        w = state[ARFIC_S.w]
         xs, xs1, xs2 = impedance_outputs(w, e_f, e_f_dot, m_c, b_c, xd, xd1, xd2)
-        state[S_W] = impedance_advance(w, e_f, m_c, b_c, params[P_DT])
+        state[ARFIC_S.w] = impedance_advance(w, e_f, m_c, b_c, params[ARFIC_P.dt])
     else:
         xs, xs1, xs2 = xd, xd1, xd2
-    diag[D_MC], diag[D_BC] = m_c, b_c
+    diag[DIAG.m_c], diag[DIAG.b_c] = m_c, b_c
     return arc_core(params, state, meas, xs, xs1, xs2, fl_dot, diag)
 
 
@@ -124,9 +121,7 @@ class ARFIC(CompiledController):
             raise ConfigError("fuzzy_system", fuzzy_system, "",
                               "a Mamdani system with 2 inputs (V_c, F_c) and 2 outputs (M, B)")
         self.model, self.arc_params, self.impedance = model, params, impedance
-        p = common_params(N_ARFIC_PARAMS, dt, u_max, u_safe)
-        pack_arc(p, model, params)
-        p[N_ARC_PARAMS:N_ARFIC_PARAMS] = impedance.values()
+        p = pack(ARFIC_P, {**common_values(dt, u_max, u_safe), **arc_values(model, params, dt), **impedance.values()})
         s = np.zeros(S_FZ_WORK + int(packed[H_WORK]))
         init_arc_state(s, params.initial_theta(model))
         super().__init__(p, s, packed)

@@ -8,18 +8,16 @@ controller_step`) that the fast simulation loop inlines: one source of truth.
 
 Layouts (all SI):
 
-* measurement, ``float64[N_MEAS]``: ``t`` [s], ``x_p`` [m], ``v`` [m/s],
+* measurement, ``float64[N_MEAS]`` (slots :data:`MEAS`): ``t`` [s], ``x_p`` [m], ``v`` [m/s],
   ``P1`` [Pa], ``P2`` [Pa], ``F_L`` [N].  A missing value is NaN; the built-in
   controllers then latch their fault (safe output until ``reset()``), whichever
   channel it is, since a rig with a dead sensor must stop.
-* reference, ``float64[N_REF]``: desired velocity ẋ_d [m/s] and its first and
+* reference, ``float64[N_REF]`` (:data:`REF`): desired velocity ẋ_d [m/s] and its first and
   second derivatives ẍ_d [m/s²], x⃛_d [m/s³].
-* diagnostics, ``float64[N_DIAG]``: written by each step (see ``D_*``).
-* parameters: ``params[P_DT]`` control period [s], ``params[P_UMAX]`` valve
-  voltage limit [V], ``params[P_USAFE]`` safe output [V]; controller-specific
-  entries follow from ``P_FIRST``.
-* state: ``state[S_FAULT]`` latched fault flag (1.0 = faulted); controller
-  specific entries follow from ``S_FIRST``.
+* diagnostics, ``float64[N_DIAG]`` (:data:`DIAG`): written by each step.
+* parameters: the slots of :data:`CTRL_P` (``dt`` [s], ``u_max`` [V], ``u_safe`` [V]), then
+  the controller's own (each controller's layout starts with ``CTRL_P``).
+* state: :data:`CTRL_S` (``fault``, 1.0 = faulted), then the controller's own.
 """
 
 from __future__ import annotations
@@ -28,29 +26,30 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-M_T, M_X, M_V, M_P1, M_P2, M_FL = range(6)
-N_MEAS = 6
-MEASUREMENT_NAMES = ("t", "x_p", "v", "P1", "P2", "F_L")
+from arfic.declare import slots
 
-R_V, R_A, R_J = range(3)
-N_REF = 3
+#: Measurement channels (``float64[N_MEAS]``, SI); a missing value is NaN.
+MEAS = slots("MEAS", __name__, "t x_p v P1 P2 F_L")
+N_MEAS = len(MEAS)
+MEASUREMENT_NAMES = MEAS._fields
 
-# Diagnostics written by every step.
-D_XS, D_XS_D1, D_XS_D2 = 0, 1, 2        # regulated command ẋ_s [m/s], ẍ_s, x⃛_s
-D_TH1, D_TH2, D_TH3 = 3, 4, 5           # parameter estimates θ̂1 [1/kg], θ̂2 [N/kg], θ̂3 [Pa]
-D_FAULT = 6                             # 1.0 once a fault has latched
-D_U_RAW = 7                             # output before saturation [V]
-D_FL_DOT = 8                            # estimated load-force rate Ḟ_L [N/s]
-D_MC, D_BC = 9, 10                      # impedance mass [kg] and damping [N·s/m] in use
-D_Z1 = 11                               # velocity tracking error z1 = v - ẋ_s [m/s]
-N_DIAG = 12
-DIAG_NAMES = ("xs_dot", "xs_ddot", "xs_dddot", "theta1", "theta2", "theta3", "fault",
-              "u_raw", "FL_dot", "m_c", "b_c", "z1")
+#: Reference: ẋ_d [m/s] and its first two derivatives [m/s², m/s³].
+REF = slots("REF", __name__, "xd_dot xd_ddot xd_dddot")
+N_REF = len(REF)
 
-P_DT, P_UMAX, P_USAFE = 0, 1, 2
-P_FIRST = 3
-S_FAULT = 0
-S_FIRST = 1
+#: Diagnostics written by every step (the record's columns of the same names): regulated command
+#: ẋ_s [m/s] and its derivatives, estimates θ̂1 [1/kg], θ̂2 [N/kg], θ̂3 [Pa], the latched fault
+#: (1.0), the output before saturation [V], the estimated Ḟ_L [N/s], the impedance m_c [kg] and
+#: b_c [N·s/m] in use, and the velocity error z1 = v − ẋ_s [m/s].
+DIAG = slots("DIAG", __name__, "xs_dot xs_ddot xs_dddot theta1 theta2 theta3 fault u_raw FL_dot m_c b_c z1")
+N_DIAG = len(DIAG)
+DIAG_NAMES = DIAG._fields
+
+#: The parameter slots every controller starts with: control period [s], valve-voltage limit [V],
+#: output after a fault [V].
+CTRL_P = slots("CTRL_P", __name__, "dt u_max u_safe")
+#: The state slot every controller starts with: the latched fault flag (1.0 = faulted).
+CTRL_S = slots("CTRL_S", __name__, "fault")
 
 # Controller kinds understood by the compiled dispatch.
 K_OPEN_LOOP, K_PI, K_ARC, K_ARFIC = 0, 1, 2, 3
@@ -85,7 +84,7 @@ class CompiledController:
     Attributes
     ----------
     diag : ndarray
-        Diagnostics of the last step (``D_*`` indices of this module).
+        Diagnostics of the last step (slots :data:`DIAG`).
     """
 
     kind: int = K_OPEN_LOOP
@@ -116,12 +115,12 @@ class CompiledController:
     @property
     def dt(self) -> float:
         """Control period, s."""
-        return float(self._params[P_DT])
+        return float(self._params[CTRL_P.dt])
 
     @property
     def fault(self) -> bool:
         """True once a non-finite input has latched the safe output (cleared by reset)."""
-        return bool(self.state[S_FAULT] != 0.0)
+        return bool(self.state[CTRL_S.fault] != 0.0)
 
     def reset(self) -> None:
         self.state[:] = self._state0

@@ -32,75 +32,54 @@ x⃛_s neglects their rate (they are piecewise constant in the paper's tests).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 
 from numba import njit
 
+from arfic.declare import declared, field_values, param, slot_names
 from arfic.errors import ConfigError
 from arfic.fuzzy.paper import ImpedanceScaling
 
 IMP_FIXED, IMP_FUZZY = 0.0, 1.0
 
 
-@dataclass(frozen=True)
+@declared()
 class ImpedanceParams:
     """Parameters of the impedance layer (Table 6 defaults).
 
-    Attributes
-    ----------
-    F_Ln : float
-        Nominal load force F_L,d = F_Ln "measured in advance" (NOTES #12), N.  The
-        default, 17 950 N, is NOTES.md's steady force at 0.02 m/s and −1 V; set it
-        from a calibration run for any other operating point.
-    mode : {"fuzzy", "fixed"}
-        Where m_c, b_c come from: the fuzzy system (Eq 10) or ``m_c``, ``b_c`` below.
-    m_c, b_c : float
-        Fixed impedance mass [kg = N·s²/m] and damping [N·s/m] (mode "fixed");
-        defaults are the centres of Table 6's ranges, 600 kg and 5.5e5 N·s/m.
-    band : float
-        Relative deadzone half-width β of the force deviation (NOTES #14), in [0, 1).
-    t_enable : float
-        Time from which the layer acts, s.  With the default 0 and a load that
-        starts far from F_Ln (an empty load chamber: e_F ≈ −F_Ln) the layer
-        first speeds the command up hard (ẍ_s ≈ F_Ln/m_c); start at the
-        nominal force (scenario ``[calibration] start_at_nominal_force``) or
-        enable it once the load has built up.
-    scaling : ImpedanceScaling
-        Ranges of Eq 10 (Table 6): V_c from ẋ_d, F_c from F_Ln, m_c and b_c from M, B.
+    With the default ``t_enable`` = 0 and a load that starts far from F_Ln (an empty load
+    chamber: e_F ≈ −F_Ln) the layer first speeds the command up hard (ẍ_s ≈ F_Ln/m_c): start at
+    the nominal force (scenario ``[calibration] start_at_nominal_force``) or enable it once the
+    load has built up.  Every field is declared below; ``docs/parameters.md`` lists them.
     """
 
-    F_Ln: float = 17950.0
-    mode: str = "fuzzy"
-    m_c: float = 600.0
-    b_c: float = 5.5e5
-    band: float = 0.10
-    t_enable: float = 0.0
-    scaling: ImpedanceScaling = field(default_factory=ImpedanceScaling)
+    F_Ln: float = param(17950.0, "N", "finite", eq="Eq 9-10 (NOTES #12)", allowed="a finite force",
+                        doc="Nominal load force F_L,d = F_Ln measured in advance; the default is the steady "
+                        "force at 0.02 m/s and −1 V, set it from a calibration run for any other operating point")
+    mode: str = param("fuzzy", "", choices=("fuzzy", "fixed"), eq="Eq 10",
+                      doc="Where m_c, b_c come from: the fuzzy system (Eq 10) or m_c, b_c below")
+    m_c: float = param(600.0, "kg", "positive", eq="Eq 9, Table 6",
+                       doc="Fixed impedance mass (mode fixed); default the centre of Table 6's range")
+    b_c: float = param(5.5e5, "N*s/m", "positive", eq="Eq 9, Table 6",
+                       doc="Fixed impedance damping (mode fixed); default the centre of Table 6's range")
+    band: float = param(0.10, "", "fraction", eq="NOTES #14", doc="Relative deadzone half-width β of the force deviation")
+    t_enable: float = param(0.0, "s", "nonneg", allowed="a finite time >= 0", doc="Time from which the layer acts")
+    scaling: ImpedanceScaling = param(None, "", None, packed=False, factory=ImpedanceScaling, eq="Eq 10, Table 6",
+                                      doc="Ranges of Eq 10: V_c from ẋ_d, F_c from F_Ln, m_c and b_c from M, B")
     name: str = field(default="impedance", compare=False)
 
-    def __post_init__(self) -> None:
-        n = self.name
-        if not math.isfinite(self.F_Ln):
-            raise ConfigError(f"{n}.F_Ln", self.F_Ln, "N", "a finite force")
-        if self.mode not in ("fuzzy", "fixed"):
-            raise ConfigError(f"{n}.mode", self.mode, "", "'fuzzy' or 'fixed'")
-        for key, unit in (("m_c", "kg"), ("b_c", "N*s/m")):
-            v = getattr(self, key)
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"{n}.{key}", v, unit, "a finite number > 0")
-        if not (math.isfinite(self.band) and 0.0 <= self.band < 1.0):
-            raise ConfigError(f"{n}.band", self.band, "", "a fraction in [0, 1)")
-        if not (math.isfinite(self.t_enable) and self.t_enable >= 0):
-            raise ConfigError(f"{n}.t_enable", self.t_enable, "s", "a finite time >= 0")
+    def _check(self) -> None:
         if not isinstance(self.scaling, ImpedanceScaling):
-            raise ConfigError(f"{n}.scaling", self.scaling, "", "an arfic.fuzzy.ImpedanceScaling")
+            raise ConfigError(f"{self.name}.scaling", self.scaling, "", "an arfic.fuzzy.ImpedanceScaling")
 
-    def values(self) -> tuple[float, ...]:
-        """The packed entries, in ``I_*`` order of :mod:`arfic.control.arfic`."""
-        sc = self.scaling
-        return (IMP_FUZZY if self.mode == "fuzzy" else IMP_FIXED, self.F_Ln, self.m_c, self.b_c,
-                self.band, self.t_enable, sc.v_min, sc.v_max, sc.f_min, sc.f_max,
-                sc.m_min, sc.m_max, sc.b_min, sc.b_max)
+    def values(self) -> dict[str, float]:
+        """The entries of :data:`IMPEDANCE_SLOTS`, by name."""
+        return {"mode": IMP_FUZZY if self.mode == "fuzzy" else IMP_FIXED, **field_values(self),
+                **field_values(self.scaling)}
+
+
+#: The impedance layer's parameter slots (appended to ARC's by ARFIC).
+IMPEDANCE_SLOTS = ("mode",) + slot_names(ImpedanceParams) + slot_names(ImpedanceScaling)
 
 
 @njit(cache=True, inline="always")

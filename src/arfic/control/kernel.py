@@ -3,7 +3,7 @@
 :func:`controller_step` wraps every built-in controller in the same safety
 shell: a non-finite measurement or reference, or a non-finite output, latches
 the fault flag and returns the safe output until ``reset()``; a finite output
-is limited to ``±params[P_UMAX]``.
+is limited to ``±params[CTRL_P.u_max]``.
 """
 
 from __future__ import annotations
@@ -13,18 +13,16 @@ from numba import njit
 
 from arfic.control.arc import _arc_step
 from arfic.control.arfic import _arfic_step
-from arfic.control.base import (
-    D_FAULT, D_U_RAW, K_ARC, K_ARFIC, K_OPEN_LOOP, K_PI, M_T, N_DIAG, P_FIRST, P_UMAX, P_USAFE,
-    S_FAULT,
-)
+from arfic.control.base import CTRL_P, CTRL_S, DIAG, K_ARC, K_ARFIC, K_OPEN_LOOP, K_PI, MEAS, N_DIAG
+from arfic.control.open_loop import SCHEDULE_AT
 from arfic.control.pi import _pi_step
 from arfic.schedule import schedule_eval
 
 
 @njit(cache=True)
 def _open_loop_step(params, state, meas, ref, diag):
-    """Play the valve-voltage schedule packed at ``params[P_FIRST:]``."""
-    return schedule_eval(params[P_FIRST:], meas[M_T])
+    """Play the valve-voltage schedule packed at ``params[SCHEDULE_AT:]``."""
+    return schedule_eval(params[SCHEDULE_AT:], meas[MEAS.t])
 
 
 @njit(cache=True, inline="always")
@@ -45,12 +43,12 @@ def controller_step(kind, params, state, fuzzy, meas, ref, diag):
     """
     m = (meas[0], meas[1], meas[2], meas[3], meas[4], meas[5])  # N_MEAS entries
     r = (ref[0], ref[1], ref[2])  # N_REF entries
-    if state[S_FAULT] == 0.0 and not (_all_finite(m) and _all_finite(r)):
-        state[S_FAULT] = 1.0
-    if state[S_FAULT] != 0.0:  # latched: the safe output, no estimates
+    if state[CTRL_S.fault] == 0.0 and not (_all_finite(m) and _all_finite(r)):
+        state[CTRL_S.fault] = 1.0
+    if state[CTRL_S.fault] != 0.0:  # latched: the safe output, no estimates
         for i in range(N_DIAG):
             diag[i] = np.nan
-        u = params[P_USAFE]
+        u = params[CTRL_P.u_safe]
     elif kind == K_OPEN_LOOP:
         u = _open_loop_step(params, state, m, r, diag)
     elif kind == K_PI:
@@ -61,10 +59,10 @@ def controller_step(kind, params, state, fuzzy, meas, ref, diag):
         u = _arfic_step(params, state, fuzzy, m, r, diag)
     else:
         u = np.nan
-    diag[D_U_RAW] = u
+    diag[DIAG.u_raw] = u
     if not np.isfinite(u):
-        state[S_FAULT] = 1.0
-    fault = state[S_FAULT]
-    diag[D_FAULT] = fault
-    umax = params[P_UMAX]
-    return params[P_USAFE] if fault != 0.0 else min(max(u, -umax), umax)
+        state[CTRL_S.fault] = 1.0
+    fault = state[CTRL_S.fault]
+    diag[DIAG.fault] = fault
+    umax = params[CTRL_P.u_max]
+    return params[CTRL_P.u_safe] if fault != 0.0 else min(max(u, -umax), umax)

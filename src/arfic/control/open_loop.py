@@ -1,13 +1,18 @@
-"""Open-loop valve-voltage playback (kind ``K_OPEN_LOOP``)."""
+"""Open-loop valve-voltage playback (kind ``K_OPEN_LOOP``): the parameters are
+:data:`~arfic.control.base.CTRL_P` followed by the packed schedule (from :data:`SCHEDULE_AT`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from arfic.control.arc import common_params
-from arfic.control.base import P_FIRST, S_FIRST, CompiledController, K_OPEN_LOOP
+from arfic.control.arc import common_values
+from arfic.control.base import CTRL_P, CTRL_S, K_OPEN_LOOP, CompiledController
+from arfic.declare import pack
 from arfic.errors import ConfigError
 from arfic.schedule import Schedule
+
+#: Where the packed valve-voltage schedule starts in the parameters.
+SCHEDULE_AT = len(CTRL_P)
 
 
 class OpenLoop(CompiledController):
@@ -33,6 +38,5 @@ class OpenLoop(CompiledController):
             raise ConfigError("schedule", schedule, "V", "an arfic.schedule.Schedule of valve voltages")
         self.schedule = schedule
         packed = schedule.pack()
-        p = common_params(P_FIRST + packed.size, dt, u_max, u_safe)
-        p[P_FIRST:] = packed
-        super().__init__(p, np.zeros(S_FIRST))
+        p = np.concatenate((pack(CTRL_P, common_values(dt, u_max, u_safe)), packed))
+        super().__init__(p, np.zeros(len(CTRL_S)))

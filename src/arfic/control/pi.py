@@ -30,71 +30,42 @@ unsaturated output is beyond ±u_max and the error would push it further.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
 from numba import njit
 
-from arfic.control.arc import common_params
-from arfic.control.base import (
-    CompiledController, D_XS, D_XS_D1, D_XS_D2, D_Z1, K_PI, M_P1, M_V, P_DT, P_FIRST, P_UMAX,
-    R_A, R_J, R_V, S_FIRST,
-)
-from arfic.errors import ConfigError
+from arfic.control.arc import common_values
+from arfic.control.base import CTRL_P, CTRL_S, DIAG, K_PI, MEAS, REF, CompiledController
+from arfic.declare import declared, pack, param, slots
 from arfic.plant.params import PlantParams
 
-(PI_KP, PI_KI, PI_A1, PI_KQX, PI_PS, PI_PT, PI_FF, PI_DPFF, PI_DPMIN) = range(P_FIRST, P_FIRST + 9)
-N_PI_PARAMS = P_FIRST + 9
-S_PI_INT = S_FIRST                 # integral part of u, V
-N_PI_STATE = S_FIRST + 1
+#: Parameter slots of the PI controller: the common prefix, the gains k_p [V·s/m], k_i [V/m], the
+#: feed-forward's model numbers (A1, k_qx, P_s, P_t), its switch, its fixed pressure drop (0: measured)
+#: and the pressure floor [Pa].
+PI_P = slots("PI_P", __name__, CTRL_P, "kp ki A1 k_qx P_s P_t feedforward dp_ff dp_min")
+#: State slots: the integral part of u [V].
+PI_S = slots("PI_S", __name__, CTRL_S, "integ")
+N_PI_STATE = len(PI_S)
 
 
-@dataclass(frozen=True)
+@declared()
 class PIParams:
-    """Tuning of :class:`PIVelocity`.
+    """Tuning of :class:`PIVelocity` (gains derived from the linearised plant, see the module docs)."""
 
-    Attributes
-    ----------
-    kp_loop : float
-        Dimensionless proportional loop gain K_v k_p.
-    omega_i : float
-        Integral loop gain K_v k_i, 1/s.
-    kp, ki : float or None
-        Explicit gains k_p [V·s/m] and k_i [V/m]; ``None`` derives them from
-        ``kp_loop``, ``omega_i`` and the nominal model.
-    dp_design : float or None
-        Pressure drop of the design point, Pa; ``None`` = zero-load value.
-    feedforward : bool
-        Add the flow feed-forward u_ff.
-    dp_ff : float or None
-        Fixed pressure drop for u_ff, Pa; ``None`` uses the measured P1.
-    dp_min : float
-        Floor of the pressure drop under the square root, Pa.
-    """
-
-    kp_loop: float = 0.5
-    omega_i: float = 60.0
-    kp: float | None = None
-    ki: float | None = None
-    dp_design: float | None = None
-    feedforward: bool = True
-    dp_ff: float | None = None
-    dp_min: float = 1.0e5
+    kp_loop: float = param(0.5, "", "nonneg", doc="Dimensionless proportional loop gain K_v k_p")
+    omega_i: float = param(60.0, "1/s", "positive", doc="Integral loop gain K_v k_i")
+    kp: float | None = param(None, "V*s/m", "nonneg", optional=True,
+                             doc="Explicit proportional gain; omitted: from kp_loop and the nominal model")
+    ki: float | None = param(None, "V/m", "nonneg", optional=True,
+                             doc="Explicit integral gain; omitted: from omega_i and the nominal model")
+    dp_design: float | None = param(None, "Pa", "positive", optional=True,
+                                    doc="Pressure drop of the design point; omitted: the zero-load value")
+    feedforward: bool = param(True, "", "bool", doc="Add the flow feed-forward u_ff")
+    dp_ff: float | None = param(None, "Pa", "positive", optional=True,
+                                doc="Fixed pressure drop for u_ff; omitted: from the measured P1")
+    dp_min: float = param(1.0e5, "Pa", "positive", doc="Floor of the pressure drop under the square root")
     name: str = field(default="pi", compare=False)
-
-    def __post_init__(self) -> None:
-        checks = (("kp_loop", ""), ("omega_i", "1/s"), ("kp", "V*s/m"), ("ki", "V/m"),
-                  ("dp_design", "Pa"), ("dp_ff", "Pa"), ("dp_min", "Pa"))
-        for key, unit in checks:
-            v = getattr(self, key)
-            if v is None:
-                continue
-            ok = math.isfinite(v) and (v >= 0 if key in ("kp_loop", "kp", "ki") else v > 0)
-            if not ok:
-                raise ConfigError(f"{self.name}.{key}", v, unit,
-                                  "a finite number >= 0" if key in ("kp_loop", "kp", "ki") else "a finite number > 0")
-        if not isinstance(self.feedforward, (bool, np.bool_)):
-            raise ConfigError(f"{self.name}.feedforward", self.feedforward, "", "true or false")
 
     def gains(self, model: PlantParams) -> tuple[float, float]:
         """(k_p [V·s/m], k_i [V/m]) for the nominal ``model``."""
@@ -110,24 +81,24 @@ class PIParams:
 def _pi_step(params, state, meas, ref, diag):
     """PI on the velocity error with flow feed-forward and conditional integration."""
     p = params
-    xd = ref[R_V]
-    e = xd - meas[M_V]
+    xd = ref[REF.xd_dot]
+    e = xd - meas[MEAS.v]
     u_ff = 0.0
-    if p[PI_FF] != 0.0:
-        if p[PI_DPFF] > 0.0:
-            dp = p[PI_DPFF]
+    if p[PI_P.feedforward] != 0.0:
+        if p[PI_P.dp_ff] > 0.0:
+            dp = p[PI_P.dp_ff]
         elif xd >= 0.0:
-            dp = p[PI_PS] - meas[M_P1]
+            dp = p[PI_P.P_s] - meas[MEAS.P1]
         else:
-            dp = meas[M_P1] - p[PI_PT]
-        u_ff = p[PI_A1] * xd / (p[PI_KQX] * math.sqrt(max(dp, p[PI_DPMIN])))
-    integ = state[S_PI_INT]
-    u = u_ff + p[PI_KP] * e + integ
-    umax = p[P_UMAX]
+            dp = meas[MEAS.P1] - p[PI_P.P_t]
+        u_ff = p[PI_P.A1] * xd / (p[PI_P.k_qx] * math.sqrt(max(dp, p[PI_P.dp_min])))
+    integ = state[PI_S.integ]
+    u = u_ff + p[PI_P.kp] * e + integ
+    umax = p[PI_P.u_max]
     if not ((u > umax and e > 0.0) or (u < -umax and e < 0.0)):
-        state[S_PI_INT] = integ + p[PI_KI] * p[P_DT] * e
-    diag[D_XS], diag[D_XS_D1], diag[D_XS_D2] = xd, ref[R_A], ref[R_J]
-    diag[D_Z1] = -e
+        state[PI_S.integ] = integ + p[PI_P.ki] * p[PI_P.dt] * e
+    diag[DIAG.xs_dot], diag[DIAG.xs_ddot], diag[DIAG.xs_dddot] = xd, ref[REF.xd_ddot], ref[REF.xd_dddot]
+    diag[DIAG.z1] = -e
     return u
 
 
@@ -153,10 +124,9 @@ class PIVelocity(CompiledController):
     def __init__(self, *, model: PlantParams = PlantParams(), params: PIParams = PIParams(),
                  dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0) -> None:
         self.model, self.pi_params = model, params
-        p = common_params(N_PI_PARAMS, dt, u_max, u_safe)
-        p[PI_KP], p[PI_KI] = params.gains(model)
-        p[PI_A1], p[PI_KQX], p[PI_PS], p[PI_PT] = model.A1, model.k_qx, model.P_s, model.P_t
-        p[PI_FF] = 1.0 if params.feedforward else 0.0
-        p[PI_DPFF] = params.dp_ff if params.dp_ff is not None else 0.0
-        p[PI_DPMIN] = params.dp_min
+        kp, ki = params.gains(model)
+        p = pack(PI_P, {**common_values(dt, u_max, u_safe), "kp": kp, "ki": ki, "A1": model.A1,
+                        "k_qx": model.k_qx, "P_s": model.P_s, "P_t": model.P_t,
+                        "feedforward": 1.0 if params.feedforward else 0.0,
+                        "dp_ff": params.dp_ff if params.dp_ff is not None else 0.0, "dp_min": params.dp_min})
         super().__init__(p, np.zeros(N_PI_STATE))

@@ -12,13 +12,13 @@ at V_c = F_c = 0 only "M is LB" fires and its centroid is 1 − (1/6)/3 = 17/18.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from arfic.declare import declared, field_values, pack, param, slot_names, slots
 from arfic.errors import ConfigError
 from arfic.fuzzy.engine import FuzzyVariable, MamdaniSystem, rules_from_tables
 from arfic.fuzzy.membership import MembershipFunction, Trapezoid, Triangle
@@ -105,50 +105,31 @@ def _default_system() -> MamdaniSystem:
     return paper_impedance_system()
 
 
-# Indices into ImpedanceScaling.as_array(), for compiled code.
-SC_VMIN, SC_VMAX, SC_FMIN, SC_FMAX, SC_MMIN, SC_MMAX, SC_BMIN, SC_BMAX = range(8)
-
-
-@dataclass(frozen=True)
+@declared(prefix="ImpedanceScaling.")
 class ImpedanceScaling:
-    """Ranges of Eq 10, defaults from Table 6.
+    """Ranges of Eq 10, defaults from Table 6 (each ``*_max`` above its ``*_min``)."""
 
-    Parameters
-    ----------
-    v_min, v_max : float
-        Velocity-command range, m/s.
-    f_min, f_max : float
-        Nominal-load-force range, N.
-    m_min, m_max : float
-        Desired-mass range m_c, kg (N·s²/m).
-    b_min, b_max : float
-        Desired-damping range b_c, N·s/m.
-    """
+    v_min: float = param(0.01, "m/s", "positive", eq="Eq 10, Table 6", doc="Lower end of the velocity-command range")
+    v_max: float = param(0.05, "m/s", "positive", eq="Eq 10, Table 6", doc="Upper end of the velocity-command range")
+    f_min: float = param(2000.0, "N", "positive", eq="Eq 10, Table 6", doc="Lower end of the nominal-load-force range")
+    f_max: float = param(6.0e4, "N", "positive", eq="Eq 10, Table 6", doc="Upper end of the nominal-load-force range")
+    m_min: float = param(350.0, "kg", "positive", eq="Eq 10, Table 6", doc="Lower end of the desired mass m_c")
+    m_max: float = param(850.0, "kg", "positive", eq="Eq 10, Table 6", doc="Upper end of the desired mass m_c")
+    b_min: float = param(1.0e5, "N*s/m", "positive", eq="Eq 10, Table 6", doc="Lower end of the desired damping b_c")
+    b_max: float = param(1.0e6, "N*s/m", "positive", eq="Eq 10, Table 6", doc="Upper end of the desired damping b_c")
 
-    v_min: float = 0.01
-    v_max: float = 0.05
-    f_min: float = 2000.0
-    f_max: float = 6.0e4
-    m_min: float = 350.0
-    m_max: float = 850.0
-    b_min: float = 1.0e5
-    b_max: float = 1.0e6
-
-    def __post_init__(self) -> None:
+    def _check(self) -> None:
         for lo, hi, unit in (("v_min", "v_max", "m/s"), ("f_min", "f_max", "N"),
                              ("m_min", "m_max", "kg"), ("b_min", "b_max", "N*s/m")):
             vlo, vhi = float(getattr(self, lo)), float(getattr(self, hi))
-            if not (np.isfinite(vlo) and vlo > 0.0):
-                raise ConfigError(f"ImpedanceScaling.{lo}", getattr(self, lo), unit, "finite and > 0")
-            if not (np.isfinite(vhi) and vhi > vlo):
+            if not vhi > vlo:
                 raise ConfigError(f"ImpedanceScaling.{hi}", getattr(self, hi), unit, f"finite and > {lo} = {vlo!r}")
             object.__setattr__(self, lo, vlo)
             object.__setattr__(self, hi, vhi)
 
     def as_array(self) -> np.ndarray:
-        """``[v_min, v_max, f_min, f_max, m_min, m_max, b_min, b_max]`` (indices ``SC_*``) for compiled code."""
-        return np.array([self.v_min, self.v_max, self.f_min, self.f_max,
-                         self.m_min, self.m_max, self.b_min, self.b_max])
+        """The ranges for compiled code (slots :data:`SCALING`)."""
+        return pack(SCALING, field_values(self))
 
     def fuzzy_inputs(self, v_c: ArrayLike, f_ln: ArrayLike) -> tuple[np.ndarray | float, np.ndarray | float]:
         """(V_c, F_c) in [0, 1] from the velocity command v_c [m/s] and nominal load force F_Ln [N]."""
@@ -167,3 +148,7 @@ class ImpedanceScaling:
         sys_ = _default_system() if system is None else system
         m, b = sys_.evaluate(*self.fuzzy_inputs(v_c, f_ln))
         return self.impedance_from_outputs(m, b)
+
+
+#: Slots of :meth:`ImpedanceScaling.as_array`.
+SCALING = slots("SCALING", __name__, slot_names(ImpedanceScaling))

@@ -22,10 +22,7 @@ from numba import njit
 from arfic.plant.loads import (
     LOAD_CYLINDER, LOAD_SPRING_DAMPER, LoadModel, ThrottlingCylinder,
 )
-from arfic.plant.params import (
-    I_A1, I_A2, I_A3, I_B, I_INVM, I_BETA, I_CT, I_ETA, I_FFC0, I_G, I_KQX, I_KQXL,
-    I_DPTR, I_PS, I_PT, I_V01, I_V02, I_VL0, I_XMAX, I_XMIN, PlantParams,
-)
+from arfic.plant.params import PLANT, PlantParams
 from arfic.schedule import Schedule, schedule_eval
 
 N_STATE = 5
@@ -66,7 +63,7 @@ def orifice_flows(u: float, P1: float, P2: float, k_qx: float, P_s: float, P_t: 
 @njit(cache=True, inline="always")
 def valve_flows(u: float, P1: float, P2: float, p: np.ndarray) -> tuple[float, float]:
     """:func:`orifice_flows` with the valve numbers of ``p = PlantParams.pack()``."""
-    return orifice_flows(u, P1, P2, p[I_KQX], p[I_PS], p[I_PT], p[I_DPTR])
+    return orifice_flows(u, P1, P2, p[PLANT.k_qx], p[PLANT.P_s], p[PLANT.P_t], p[PLANT.dp_transition])
 
 
 N_EXO = 2  # exogenous inputs: load input (u_L [V] or prescribed F_L [N]), disturbance f [N]
@@ -107,7 +104,7 @@ def contact_force(kind: float, xp: float, v: float, PL: float, F_in: float, A3: 
 @njit(cache=True, inline="always")
 def load_force(x: np.ndarray, exo: np.ndarray, p: np.ndarray, load: np.ndarray) -> float:
     """Load force F_L on the mass, N: :func:`contact_force` for state ``x`` and packed ``load``."""
-    return contact_force(load[0], x[X_P], x[X_V], x[X_PL], exo[0], p[I_A3], (load[1], load[2], load[3]))
+    return contact_force(load[0], x[X_P], x[X_V], x[X_PL], exo[0], p[PLANT.A3], (load[1], load[2], load[3]))
 
 
 PlantNumbers = namedtuple(
@@ -121,9 +118,9 @@ PlantNumbers.__doc__ = "What :func:`derivatives` reads from ``p``, ``load`` and 
 def plant_numbers(exo: np.ndarray | tuple, p: np.ndarray, load: np.ndarray) -> PlantNumbers:
     """The :class:`PlantNumbers` of ``p = PlantParams.pack()``, a packed ``load`` and the inputs ``exo``."""
     return PlantNumbers(
-        A1=p[I_A1], A2=p[I_A2], A3=p[I_A3], b=p[I_B], G=p[I_G], F_fc0=p[I_FFC0], eta=p[I_ETA],
-        inv_m=p[I_INVM], V01=p[I_V01], V02=p[I_V02], VL0=p[I_VL0], beta=p[I_BETA], C_t=p[I_CT],
-        k_qxL=p[I_KQXL], k_qx=p[I_KQX], P_s=p[I_PS], P_t=p[I_PT], dp_tr=p[I_DPTR],
+        A1=p[PLANT.A1], A2=p[PLANT.A2], A3=p[PLANT.A3], b=p[PLANT.b], G=p[PLANT.G], F_fc0=p[PLANT.F_fc0], eta=p[PLANT.eta],
+        inv_m=p[PLANT.inv_m], V01=p[PLANT.V01], V02=p[PLANT.V02], VL0=p[PLANT.V_L0], beta=p[PLANT.beta_e], C_t=p[PLANT.C_t],
+        k_qxL=p[PLANT.k_qxL], k_qx=p[PLANT.k_qx], P_s=p[PLANT.P_s], P_t=p[PLANT.P_t], dp_tr=p[PLANT.dp_transition],
         kind=load[0], spring=(load[1], load[2], load[3]), u_L=exo[0], f=exo[1],
     )
 
@@ -183,7 +180,7 @@ def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: i
     """
     s = (x[0], x[1], x[2], x[3], x[4])
     c = plant_numbers(exo, p, load)
-    x_min, x_max = p[I_XMIN], p[I_XMAX]
+    x_min, x_max = p[PLANT.x_min], p[PLANT.x_max]
     event, step = 0, 0
     while event == 0 and step < n:
         step += 1

@@ -23,12 +23,11 @@ Python API and the fast path evaluate the same code (``load_force`` and
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from arfic.errors import ConfigError
+from arfic.declare import declared, param
 from arfic.schedule import Schedule
 
 LOAD_CYLINDER, LOAD_SPRING_DAMPER, LOAD_FORCE = 0, 1, 2
@@ -56,32 +55,14 @@ class ThrottlingCylinder:
         return {"kind": "cylinder", "u_L": self.u_L.to_dict()}
 
 
-@dataclass(frozen=True)
+@declared(prefix="load.")
 class SpringDamper:
-    """A one-sided spring–damper contact.
+    """A one-sided spring–damper contact: F_L = max(0, k·(x_p − x_c) + c·ẋ_p) for x_p > x_c."""
 
-    Parameters
-    ----------
-    stiffness : float
-        Contact stiffness k, N/m (> 0).
-    damping : float
-        Contact damping c, N·s/m (>= 0).
-    contact_position : float
-        Position x_c where contact starts, m (same frame as ``x_p``).
-    """
-
-    stiffness: float = 1.0e6
-    damping: float = 1.0e3
-    contact_position: float = 0.05
+    stiffness: float = param(1.0e6, "N/m", "positive", doc="Contact stiffness k")
+    damping: float = param(1.0e3, "N*s/m", "nonneg", doc="Contact damping c")
+    contact_position: float = param(0.05, "m", doc="Position x_c where contact starts (same frame as x_p)")
     kind: int = field(default=LOAD_SPRING_DAMPER, init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.stiffness) and self.stiffness > 0):
-            raise ConfigError("load.stiffness", self.stiffness, "N/m", "a finite number > 0")
-        if not (math.isfinite(self.damping) and self.damping >= 0):
-            raise ConfigError("load.damping", self.damping, "N*s/m", "a finite number >= 0")
-        if not math.isfinite(self.contact_position):
-            raise ConfigError("load.contact_position", self.contact_position, "m", "a finite number")
 
     def pack(self) -> np.ndarray:
         return np.array([float(LOAD_SPRING_DAMPER), self.stiffness, self.damping, self.contact_position])

@@ -2,48 +2,22 @@
 
 All quantities are SI.  :class:`PlantParams` is a frozen dataclass: build a
 variant with :meth:`PlantParams.replace`.  ``pack()`` gives the flat float64
-array read by the compiled right-hand side; the ``I_*`` constants index it.
+array read by the compiled right-hand side; :data:`PLANT` names its slots.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from arfic.declare import declared, field_values, pack, param, slot_names, slots, units_of
 from arfic.errors import ConfigError
 
-# Index of each quantity in the packed parameter array (plant.pack()).
-I_A1, I_A2, I_M, I_B, I_FFC0, I_ETA, I_G, I_A3 = range(8)
-I_PS, I_PT, I_CT, I_KQX, I_BETA, I_V01, I_V02 = range(8, 15)
-I_XMIN, I_XMAX, I_VL0, I_KQXL, I_DPTR = range(15, 20)
-I_INVM = 20  # derived: 1/m
-N_PLANT = 21
 
-#: Units of every field, used in error messages and in the resolved scenario.
-UNITS: dict[str, str] = {
-    "A1": "m^2", "A2": "m^2", "m": "kg", "b": "N*s/m", "F_fc0": "N", "eta": "s/m",
-    "G": "N", "A3": "m^2", "P_s": "Pa", "P_t": "Pa", "C_t": "m^5/(N*s)",
-    "k_qx": "m^3/(s*V*sqrt(Pa))", "beta_e": "Pa", "stroke": "m", "x_start": "m",
-    "V_dead1": "m^3", "V_dead2": "m^3", "V_L0": "m^3", "k_qxL": "m^3/(s*V*sqrt(Pa))",
-    "dp_transition": "Pa", "P1_init": "Pa", "P2_init": "Pa", "P_L_init": "Pa",
-}
-
-
-def _positive(name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0):
-        raise ConfigError(name, value, UNITS.get(name, ""), "a finite number > 0")
-
-
-def _nonnegative(name: str, value: float) -> None:
-    if not (math.isfinite(value) and value >= 0):
-        raise ConfigError(name, value, UNITS.get(name, ""), "a finite number >= 0")
-
-
-@dataclass(frozen=True)
+@declared()
 class PlantParams:
     """Physical parameters of the drive cylinder, servo valve, mass and load cylinder.
 
@@ -55,85 +29,46 @@ class PlantParams:
 
     Positions ``x_p`` are measured from the start position (Eq 2 uses
     ``V01 + A1 x_p``), so the stroke spans ``[-x_start, stroke - x_start]``.
-
-    Attributes
-    ----------
-    A1, A2 : float
-        Cap-side and rod-side piston areas, m².
-    m : float
-        Lumped moving mass, kg.
-    b : float
-        Viscous damping coefficient, N·s/m.
-    F_fc0 : float
-        Coulomb friction level, N; friction is ``F_fc0·tanh(eta·ẋ_p)``.
-    eta : float
-        Friction smoothing slope, s/m.
-    G : float
-        Gravity force on the lumped mass along +x, N (Eq 1 adds it).
-    A3 : float
-        Load-cylinder area, m²; ``F_L = A3·P_L``.
-    P_s, P_t : float
-        Supply and tank pressures, Pa.
-    C_t : float
-        Internal leakage coefficient, m⁵/(N·s) (= m⁴·s/kg, NOTES.md #16).
-    k_qx : float
-        Drive valve flow gain k_q·k_x, m³/(s·V·√Pa).
-    beta_e : float
-        Effective bulk modulus of the oil, Pa.
-    stroke : float
-        Cylinder stroke, m.
-    x_start : float
-        Start position measured from the cap end, m.
-    V_dead1, V_dead2 : float
-        Dead volumes of chamber 1 and 2 (lines and end caps), m³.
-    V_L0 : float
-        Load-chamber volume at ``x_p = 0``, m³.
-    k_qxL : float
-        Load valve flow gain, m³/(s·V·√Pa).
-    dp_transition : float
-        Pressure difference below which the orifice flows of both valves turn
-        laminar, Pa: the law is ``Δp/(Δp² + dp_transition²)^¼`` instead of
-        ``sign(Δp)√|Δp|`` (0 gives the pure root; see ``dynamics.ssqrt``).
-        The default 0.05 MPa changes no flow by more than 0.1 % above 1.1 MPa.
-    P1_init, P2_init : float or None
-        Initial chamber pressures, Pa.  ``None`` (default) puts the piston in
-        static equilibrium with ``P2_init = P_s/2`` and P1 from the force balance.
-    P_L_init : float or None
-        Initial load-chamber pressure, Pa; ``None`` means ``P_t``.
+    Every field (unit, bound, equation, meaning) is declared below; ``docs/parameters.md``
+    lists them.
     """
 
-    A1: float = 5.0265e-3
-    A2: float = 3.0631e-3
-    m: float = 175.0
-    b: float = 1.0e5
-    F_fc0: float = 1.2e3
-    eta: float = 10.0
-    G: float = 1715.0
-    A3: float = 3.8485e-3
-    P_s: float = 2.1e7
-    P_t: float = 0.0
-    C_t: float = 0.0
-    k_qx: float = 3.5635e-8
-    beta_e: float = 7.0e8
-    stroke: float = 1.0
-    x_start: float = 0.1
-    V_dead1: float = 1.0e-4
-    V_dead2: float = 1.0e-4
-    V_L0: float = 3.56e-3
-    k_qxL: float = 3.5635e-8
-    dp_transition: float = 5.0e4
-    P1_init: float | None = None
-    P2_init: float | None = None
-    P_L_init: float | None = None
+    A1: float = param(5.0265e-3, "m^2", "positive", eq="Eq 1-2, Table 3", doc="Cap-side piston area")
+    A2: float = param(3.0631e-3, "m^2", "positive", eq="Eq 1-2, Table 3", doc="Rod-side piston area (< A1)")
+    m: float = param(175.0, "kg", "positive", eq="Eq 1, Table 4", doc="Lumped moving mass (1/θ1 of Table 4)")
+    b: float = param(1.0e5, "N*s/m", "nonneg", eq="Eq 1, Table 3", doc="Viscous damping coefficient")
+    F_fc0: float = param(1.2e3, "N", "nonneg", eq="Eq 1, Table 3",
+                         doc="Coulomb friction level; friction is F_fc0·tanh(eta·ẋ_p)")
+    eta: float = param(10.0, "s/m", "nonneg", eq="Eq 1", doc="Friction smoothing slope")
+    G: float = param(1715.0, "N", eq="Eq 1, Table 3", doc="Gravity force on the lumped mass along +x")
+    A3: float = param(3.8485e-3, "m^2", "positive", eq="Table 3", doc="Load-cylinder area; F_L = A3·P_L")
+    P_s: float = param(2.1e7, "Pa", "positive", eq="Eq 3, Table 3 (erratum: 21 MPa)", doc="Supply pressure")
+    P_t: float = param(0.0, "Pa", "nonneg", eq="Eq 3", doc="Tank pressure (below P_s)")
+    C_t: float = param(0.0, "m^5/(N*s)", "nonneg", eq="Eq 2",
+                       doc="Internal leakage coefficient (= m⁴·s/kg, NOTES.md #16)")
+    k_qx: float = param(3.5635e-8, "m^3/(s*V*sqrt(Pa))", "positive", eq="Eq 3, Table 3",
+                        doc="Drive valve flow gain k_q·k_x")
+    beta_e: float = param(7.0e8, "Pa", "positive", eq="Eq 2, Table 4", doc="Effective bulk modulus of the oil")
+    stroke: float = param(1.0, "m", "positive", packed=False, doc="Cylinder stroke")
+    x_start: float = param(0.1, "m", "finite", packed=False, doc="Start position measured from the cap end")
+    V_dead1: float = param(1.0e-4, "m^3", "positive", packed=False,
+                           doc="Dead volume of chamber 1 (lines and end cap)")
+    V_dead2: float = param(1.0e-4, "m^3", "positive", packed=False,
+                           doc="Dead volume of chamber 2 (lines and end cap)")
+    V_L0: float = param(3.56e-3, "m^3", "positive", doc="Load-chamber volume at x_p = 0")
+    k_qxL: float = param(3.5635e-8, "m^3/(s*V*sqrt(Pa))", "nonneg", doc="Load valve flow gain")
+    dp_transition: float = param(
+        5.0e4, "Pa", "nonneg", doc="Pressure difference below which the orifice flows of both valves "
+        "turn laminar: Δp/(Δp² + dp_transition²)^¼ instead of sign(Δp)√|Δp| (0: the pure root; "
+        "the default changes no flow by more than 0.1 % above 1.1 MPa)")
+    P1_init: float | None = param(None, "Pa", None, optional=True, packed=False,
+                                  doc="Initial chamber-1 pressure; omitted: static equilibrium with P2_init")
+    P2_init: float | None = param(None, "Pa", None, optional=True, packed=False,
+                                  doc="Initial chamber-2 pressure; omitted: P_s/2")
+    P_L_init: float | None = param(None, "Pa", None, optional=True, packed=False,
+                                   doc="Initial load-chamber pressure; omitted: P_t")
 
-    def __post_init__(self) -> None:
-        for name in ("A1", "A2", "m", "A3", "k_qx", "beta_e", "stroke", "V_dead1",
-                     "V_dead2", "V_L0", "P_s"):
-            _positive(name, float(getattr(self, name)))
-        for name in ("b", "F_fc0", "eta", "C_t", "P_t", "k_qxL", "dp_transition"):
-            _nonnegative(name, float(getattr(self, name)))
-        if not math.isfinite(self.G):
-            raise ConfigError("G", self.G, "N", "a finite number")
+    def _check(self) -> None:
         if not self.P_t < self.P_s:
             raise ConfigError("P_t", self.P_t, "Pa", f"below P_s = {self.P_s} Pa")
         if not (0.0 <= self.x_start < self.stroke):
@@ -187,16 +122,9 @@ class PlantParams:
         return np.array([0.0, 0.0, p1, p2, pl], dtype=np.float64)
 
     def pack(self) -> np.ndarray:
-        """Flat float64 array for the compiled kernels (indices ``I_*``)."""
-        p = np.empty(N_PLANT, dtype=np.float64)
-        p[I_A1], p[I_A2], p[I_M], p[I_B] = self.A1, self.A2, self.m, self.b
-        p[I_FFC0], p[I_ETA], p[I_G], p[I_A3] = self.F_fc0, self.eta, self.G, self.A3
-        p[I_PS], p[I_PT], p[I_CT], p[I_KQX] = self.P_s, self.P_t, self.C_t, self.k_qx
-        p[I_BETA], p[I_V01], p[I_V02] = self.beta_e, self.V01, self.V02
-        p[I_XMIN], p[I_XMAX], p[I_VL0], p[I_KQXL] = self.x_min, self.x_max, self.V_L0, self.k_qxL
-        p[I_DPTR] = self.dp_transition
-        p[I_INVM] = 1.0 / self.m
-        return p
+        """Flat float64 array for the compiled kernels (slots :data:`PLANT`)."""
+        return pack(PLANT, {**field_values(self), "V01": self.V01, "V02": self.V02, "x_min": self.x_min,
+                            "x_max": self.x_max, "inv_m": 1.0 / self.m})
 
     def replace(self, **changes: Any) -> "PlantParams":
         """A copy with ``changes`` applied (validated)."""
@@ -213,3 +141,12 @@ class PlantParams:
     def to_dict(self) -> dict[str, float]:
         """Fields as a plain dict (``None`` entries left out)."""
         return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+
+#: Slots of :meth:`PlantParams.pack`: the packed fields, then the derived V01, V02 [m³],
+#: x_min, x_max [m] and 1/m [1/kg].
+PLANT = slots("PLANT", __name__, slot_names(PlantParams), "V01 V02 x_min x_max inv_m")
+N_PLANT = len(PLANT)
+
+#: Units of every field, used in error messages and in the resolved scenario.
+UNITS: dict[str, str] = units_of(PlantParams)

@@ -27,66 +27,52 @@ compiled loop and the Python loop see the same numbers.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from arfic.control.base import M_FL, M_P1, M_P2, M_T, M_V, M_X
+from arfic.control.base import MEAS
+from arfic.declare import declared, pack, param, slots
 from arfic.errors import ConfigError
 
-N_NOISE = 4  # position, P1, P2, load pressure
-N_SENSOR_STATE = 5  # previous position, biquad state (2), initialised flag, spare
+#: Columns of the standard-normal noise draws: position, P1, P2, load pressure.
+NOISE = slots("NOISE", __name__, "x_p P1 P2 P_L")
+N_NOISE = len(NOISE)
+#: Sensor state between samples: previous measured position [m], the biquad's two states [m/s],
+#: the seeded flag, and a spare slot.
+SENSOR_S = slots("SENSOR_S", __name__, "x_prev s1 s2 seeded spare")
+N_SENSOR_STATE = len(SENSOR_S)
+#: Packed sensor numbers (:meth:`SensorParams.pack`): realistic flag, quantum [m], σ_x [m], σ_p [Pa],
+#: the biquad's b0, b1, b2, a1, a2 and the control period T [s].
+SENSOR_P = slots("SENSOR_P", __name__, "realistic q sigma_x sigma_p b0 b1 b2 a1 a2 T")
 
 PROFILES = ("ideal", "realistic")
 
 
-@dataclass(frozen=True)
+@declared(prefix="sensors.")
 class SensorParams:
-    """Sensor profile and its numbers (SI).
+    """Sensor profile and its numbers (SI); "ideal" ignores every field but ``profile``."""
 
-    Attributes
-    ----------
-    profile : {"ideal", "realistic"}
-        "ideal" ignores every other field.
-    position_resolution : float
-        Quantisation step of the position, m (0 = none).
-    position_noise : float
-        Standard deviation of the position noise, m.
-    pressure_noise : float
-        Standard deviation of each pressure sensor's noise, Pa.
-    velocity_cutoff : float
-        Cut-off of the velocity estimator's Butterworth low-pass, Hz (must lie
-        below the Nyquist frequency of the control rate).
-    """
-
-    profile: str = "ideal"
-    position_resolution: float = 1.0e-6
-    position_noise: float = 0.5e-6
-    pressure_noise: float = 2.0e4
-    velocity_cutoff: float = 150.0
-
-    def __post_init__(self) -> None:
-        if self.profile not in PROFILES:
-            raise ConfigError("sensors.profile", self.profile, "", f"one of {list(PROFILES)}")
-        for name, unit in (("position_resolution", "m"), ("position_noise", "m"),
-                           ("pressure_noise", "Pa")):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ConfigError(f"sensors.{name}", v, unit, "a finite number >= 0")
-        if not (math.isfinite(self.velocity_cutoff) and self.velocity_cutoff > 0):
-            raise ConfigError("sensors.velocity_cutoff", self.velocity_cutoff, "Hz", "a finite number > 0")
+    profile: str = param("ideal", "", choices=PROFILES, allowed=f"one of {list(PROFILES)}",
+                         doc="ideal: the true states; realistic: what a rig's data acquisition gives")
+    position_resolution: float = param(1.0e-6, "m", "nonneg", packed=False, doc="Quantisation step of the position (0 = none)")
+    position_noise: float = param(0.5e-6, "m", "nonneg", packed=False, doc="Standard deviation of the position noise")
+    pressure_noise: float = param(2.0e4, "Pa", "nonneg", packed=False,
+                                  doc="Standard deviation of each pressure sensor's noise")
+    velocity_cutoff: float = param(150.0, "Hz", "positive", packed=False,
+                                   doc="Cut-off of the velocity estimator's Butterworth low-pass (below the Nyquist frequency)")
 
     def pack(self, dt: float) -> np.ndarray:
-        """Packed numbers for :func:`sense`: ``[realistic, q, σx, σp, b0, b1, b2, a1, a2, T]``."""
+        """Packed numbers for :func:`sense` (slots :data:`SENSOR_P`)."""
         nyquist = 0.5 / dt
         if self.profile == "realistic" and not self.velocity_cutoff < nyquist:
             raise ConfigError("sensors.velocity_cutoff", self.velocity_cutoff, "Hz",
                               f"below the Nyquist frequency {nyquist:g} Hz of the control rate")
         b, a = butterworth2(min(self.velocity_cutoff, 0.99 * nyquist), dt)
         realistic = 1.0 if self.profile == "realistic" else 0.0
-        return np.array([realistic, self.position_resolution, self.position_noise,
-                         self.pressure_noise, b[0], b[1], b[2], a[1], a[2], dt])
+        return pack(SENSOR_P, {"realistic": realistic, "q": self.position_resolution, "sigma_x": self.position_noise,
+                               "sigma_p": self.pressure_noise, "b0": b[0], "b1": b[1], "b2": b[2], "a1": a[1],
+                               "a2": a[2], "T": dt})
 
     def noise(self, n_samples: int, seed: int) -> np.ndarray:
         """Standard-normal draws, shape (n_samples, N_NOISE), reproducible under ``seed``."""
@@ -123,10 +109,11 @@ def sense(t: float, x: np.ndarray, F_L: float, A3: float, has_pressure: bool,
     (see :func:`arfic.plant.dynamics.derivatives` for why).
     """
     xp, v, P1, P2, PL = x[0], x[1], x[2], x[3], x[4]
-    realistic = sp[0] != 0.0
-    q, sx, sp_, b0, b1, b2, a1, a2, T = sp[1], sp[2], sp[3], sp[4], sp[5], sp[6], sp[7], sp[8], sp[9]
-    nx, n1, n2, nL = noise_row[0], noise_row[1], noise_row[2], noise_row[3]
-    x_prev, s1, s2, seeded = sstate[0], sstate[1], sstate[2], sstate[3]
+    realistic = sp[SENSOR_P.realistic] != 0.0
+    q, sx, sp_, T = sp[SENSOR_P.q], sp[SENSOR_P.sigma_x], sp[SENSOR_P.sigma_p], sp[SENSOR_P.T]
+    b0, b1, b2, a1, a2 = sp[SENSOR_P.b0], sp[SENSOR_P.b1], sp[SENSOR_P.b2], sp[SENSOR_P.a1], sp[SENSOR_P.a2]
+    nx, n1, n2, nL = noise_row[NOISE.x_p], noise_row[NOISE.P1], noise_row[NOISE.P2], noise_row[NOISE.P_L]
+    x_prev, s1, s2, seeded = sstate[SENSOR_S.x_prev], sstate[SENSOR_S.s1], sstate[SENSOR_S.s2], sstate[SENSOR_S.seeded]
     if realistic:
         xm = xp + sx * nx
         if q > 0.0:
@@ -145,5 +132,5 @@ def sense(t: float, x: np.ndarray, F_L: float, A3: float, has_pressure: bool,
         FLm = A3 * (PL + sp_ * nL) if has_pressure else F_L + A3 * sp_ * nL
     else:
         xm, vm, P1m, P2m, FLm = xp, v, P1, P2, F_L
-    meas[M_T], meas[M_X], meas[M_V], meas[M_P1], meas[M_P2], meas[M_FL] = t, xm, vm, P1m, P2m, FLm
-    sstate[0], sstate[1], sstate[2], sstate[3] = x_prev, s1, s2, seeded
+    meas[MEAS.t], meas[MEAS.x_p], meas[MEAS.v], meas[MEAS.P1], meas[MEAS.P2], meas[MEAS.F_L] = t, xm, vm, P1m, P2m, FLm
+    sstate[SENSOR_S.x_prev], sstate[SENSOR_S.s1], sstate[SENSOR_S.s2], sstate[SENSOR_S.seeded] = x_prev, s1, s2, seeded

@@ -14,6 +14,7 @@ import types
 import typing
 from typing import Any, Mapping
 
+from arfic.declare import units_of
 from arfic.errors import ConfigError
 
 
@@ -87,14 +88,14 @@ def build(cls: type, data: Mapping[str, Any] | None, path: str, units: Mapping[s
     path : str
         Where ``data`` sits in the scenario, for messages (``"plant"``).
     units : mapping, optional
-        Units of the fields, for messages.
+        Units of the fields, for messages (default: the declared units of ``cls``).
     fixed : any
         Extra constructor arguments not read from ``data``.
     """
     data = {} if data is None else data
     if not isinstance(data, Mapping):
         raise ConfigError(path, data, "", "a table of settings")
-    units = dict(units or {})
+    units = {**units_of(cls), **(units or {})}
     allowed = _field_names(cls)
     hints = typing.get_type_hints(cls)
     kwargs: dict[str, Any] = {}

@@ -18,16 +18,15 @@ import math
 import numpy as np
 from numba import njit
 
-from arfic.control.base import (
-    D_XS, D_XS_D1, D_XS_D2, DIAG_NAMES, N_DIAG, N_MEAS, N_REF, CompiledController, Controller,
-)
+from arfic.control.base import DIAG, DIAG_NAMES, MEAS, N_DIAG, N_MEAS, N_REF, CompiledController, Controller
 from arfic.control.kernel import controller_step
+from arfic.declare import slots
 from arfic.errors import ConfigError
 from arfic.plant.dynamics import (
     N_EXO, N_STATE, STATE_NAMES, Actuator, exogenous, load_force, rk4_advance,
 )
 from arfic.plant.loads import LOAD_CYLINDER
-from arfic.plant.params import I_A3, I_XMAX, I_XMIN
+from arfic.plant.params import PLANT
 from arfic.plant.sensors import N_SENSOR_STATE, SensorParams, sense
 from arfic.simulation.references import Reference, Sine, reference_eval
 from arfic.simulation.result import SimulationResult
@@ -38,7 +37,9 @@ COLUMNS: tuple[str, ...] = (
     + tuple("meas_" + n for n in ("x_p", "v", "P1", "P2", "F_L"))
     + ("xd_dot", "xd_ddot", "xd_dddot") + DIAG_NAMES
 )
-_C_STATE, _C_FL, _C_U, _C_UL, _C_MEAS, _C_REF, _C_DIAG = 1, 6, 7, 8, 9, 14, 17
+#: Row of each column in the column-major record.
+REC = slots("REC", __name__, COLUMNS)
+_C_STATE, _C_MEAS, _C_REF, _C_DIAG = REC.x_p, REC.meas_x_p, REC.xd_dot, REC.xs_dot
 N_COLUMNS = len(COLUMNS)
 
 EVENTS = {0: "completed", 1: "stroke_end", 2: "diverged"}
@@ -63,7 +64,7 @@ def _open_loop_inputs(ref, load, dist, n, dt, R, E):
 def _sense(t, x, p, load, exo, sp, noise_row, sstate, meas):
     """Sensors at the start of a period; returns the true F_L [N]."""
     FL = load_force(x, exo, p, load)
-    sense(t, x, FL, p[I_A3], load[0] == LOAD_CYLINDER, sp, noise_row, sstate, meas)
+    sense(t, x, FL, p[PLANT.A3], load[0] == LOAD_CYLINDER, sp, noise_row, sstate, meas)
     return FL
 
 
@@ -72,10 +73,10 @@ def _record(rec, k, x, FL, u, meas, diag):
     """Store period ``k`` in the column-major record (t, reference, u_L are filled up front)."""
     for i in range(N_STATE):
         rec[_C_STATE + i, k] = x[i]
-    rec[_C_FL, k] = FL
-    rec[_C_U, k] = u
+    rec[REC.F_L, k] = FL
+    rec[REC.u, k] = u
     for i in range(5):
-        rec[_C_MEAS + i, k] = meas[1 + i]
+        rec[_C_MEAS + i, k] = meas[MEAS.x_p + i]
     for i in range(N_DIAG):
         rec[_C_DIAG + i, k] = diag[i]
 
@@ -118,7 +119,7 @@ def prepare_run(reference: Reference, actuator: Actuator, sensors: SensorParams,
     rec = np.empty((N_COLUMNS, n))  # every entry of rows < the run length is written
     rec[0] = np.arange(n) * dt
     rec[_C_REF:_C_REF + N_REF] = R.T
-    rec[_C_UL] = E[:, 0] if load[0] == LOAD_CYLINDER else np.nan
+    rec[REC.u_L] = E[:, 0] if load[0] == LOAD_CYLINDER else np.nan
     return p, load, R, E, sp, noise, rec
 
 
@@ -212,9 +213,9 @@ def simulate(
     t_end = rows * dt
     message = ""
     if event == "stroke_end":
-        side = "rod-end" if x[0] >= p[I_XMAX] else "cap-end"
+        side = "rod-end" if x[0] >= p[PLANT.x_max] else "cap-end"
         message = (f"the piston reached the {side} stop (x_p = {x[0]:.4g} m, allowed "
-                   f"({p[I_XMIN]:.4g}, {p[I_XMAX]:.4g}) m) during the period ending at t = {t_end:.6g} s")
+                   f"({p[PLANT.x_min]:.4g}, {p[PLANT.x_max]:.4g}) m) during the period ending at t = {t_end:.6g} s")
     elif event == "diverged":
         message = f"the plant state became non-finite during the period ending at t = {t_end:.6g} s"
     signals = {name: rec[i, :rows] for i, name in enumerate(COLUMNS)}
@@ -238,7 +239,7 @@ def _run_python(controller, x, p, load, R, E, sp, noise, n, n_sub, dt, rec):
             diag = diag_own
         else:  # a user's controller: it tracks ẋ_d, no estimates
             diag = np.full(N_DIAG, np.nan)
-            diag[D_XS], diag[D_XS_D1], diag[D_XS_D2] = R[k]
+            diag[DIAG.xs_dot], diag[DIAG.xs_ddot], diag[DIAG.xs_dddot] = R[k]
         _record(rec, k, x, FL, u, meas, diag)
         ev = rk4_advance(x, u, E[k], dt / n_sub, n_sub, p, load)
         if ev != 0:

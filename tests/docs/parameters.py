@@ -1,0 +1,28 @@
+"""``docs/parameters.md``: every declared component's fields, generated from the declarations.
+
+``python tests/docs/parameters.py`` rewrites it; ``test_parameters.py`` checks it is current.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+DOC = Path(__file__).resolve().parents[2] / "docs" / "parameters.md"
+
+
+def render() -> str:
+    import arfic.control  # noqa: F401  (imports every built-in declaration)
+    import arfic.plant  # noqa: F401
+    from arfic.declare import DECLARATIONS, markdown
+
+    head = ("# Parameters\n\nGenerated from the declarations in the source (`arfic.declare.param`) by "
+            "`python tests/docs/parameters.py`; do not edit by hand.  Units are SI; \"paper\" is the "
+            "equation or table of the paper (or the decision in `docs/decisions.md`) a field comes from.\n\n")
+    return head + "\n".join(markdown(c) for c in sorted(DECLARATIONS, key=lambda c: (c.__module__, c.__qualname__)))
+
+
+if __name__ == "__main__":
+    DOC.write_text(render(), encoding="utf-8")
+    print(f"wrote {DOC}")
+    sys.exit(0)
