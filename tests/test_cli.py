@@ -8,6 +8,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -17,23 +18,67 @@ ROOT = Path(__file__).resolve().parents[1]
 FIG9 = ROOT / "scenarios" / "paper" / "fig09_arfic.toml"
 
 
-def test_run_writes_three_complete_files(tmp_path):
+def test_run_writes_a_complete_result_folder(tmp_path):
+    from arfic.io import read_table, verify_manifest
+
     out = tmp_path / "out"
     r = CliRunner().invoke(main, ["run", str(FIG9), "--out", str(out)])
     assert r.exit_code == 0, r.output
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "scenario.toml", "timeseries.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "metrics.json", "scenario.toml",
+                                                     "timeseries.parquet"]
+    assert r.output.strip().splitlines()[-1] == (
+        f"wrote metrics.json, scenario.toml, timeseries.parquet, manifest.json to {out.absolute()}")
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["event"] == "completed" and metrics["rms_velocity_error"] < 1e-3
+    assert metrics["provenance"]["seed"] == 0 and metrics["provenance"]["arfic_version"]
     resolved = tomllib.loads((out / "scenario.toml").read_text())
     assert isinstance(resolved["controller"]["impedance"]["F_Ln"], float)
     assert resolved["controller"]["params"]["k1"] == 56.0  # defaults filled in
-    lines = (out / "timeseries.csv").read_text().splitlines()
-    assert lines[0].startswith("t[s],x_p[m],v[m/s]")
-    assert len(lines) == 1 + int(round(resolved["duration"] * resolved["control_rate"]))
-    # The resolved scenario reproduces the run.
+    ts = read_table(out / "timeseries.parquet")
+    assert list(ts.columns)[:3] == ["t", "x_p", "v"] and ts.units["v"] == "m/s"
+    assert len(ts) == int(round(resolved["duration"] * resolved["control_rate"]))
+    assert ts.provenance["scenario"] == resolved
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "complete" and manifest["scenario_digest"] == ts.provenance["scenario_digest"]
+    assert set(manifest["timings"]) >= {"load_s", "resolve_s", "simulate_and_record_s", "total_s"}
+    assert verify_manifest(out) == []
+    # The resolved scenario reproduces the run, and the series equal simulate()'s in memory.
     r2 = CliRunner().invoke(main, ["run", str(out / "scenario.toml"), "--out", str(tmp_path / "again")])
     assert r2.exit_code == 0
-    assert json.loads((tmp_path / "again" / "metrics.json").read_text()) == metrics
+    again = json.loads((tmp_path / "again" / "metrics.json").read_text())
+    assert {k: v for k, v in again.items() if k != "provenance"} == {
+        k: v for k, v in metrics.items() if k != "provenance"}
+    from arfic.simulation.scenario import load_scenario
+
+    res, whole = load_scenario(FIG9).run()
+    for name in res.signals:
+        np.testing.assert_array_equal(ts[name], res[name], err_msg=name)
+    assert whole["rms_velocity_error"] == pytest.approx(metrics["rms_velocity_error"], rel=1e-14)
+
+
+def test_run_record_subset_decimated_csv_and_refusals(tmp_path):
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["run", str(FIG9), "--out", str(out), "--record", "v,u", "--record-every",
+                                  "0.01", "--csv"])
+    assert r.exit_code == 0, r.output
+    lines = (out / "timeseries.csv").read_text().splitlines()
+    assert lines[0] == "t[s],v[m/s],u[V]" and len(lines) == 1 + 2000  # 20 s every 10 ms
+    assert lines[2].split(",")[0] == "0.01"
+    full = json.loads((out / "metrics.json").read_text())
+    r = CliRunner().invoke(main, ["run", str(FIG9), "--out", str(out)])  # its own folder: replaced
+    assert r.exit_code == 0 and (out / "timeseries.parquet").exists() and not (out / "timeseries.csv").exists()
+    # metrics come from every period, whatever the recording
+    assert json.loads((out / "metrics.json").read_text())["rms_velocity_error"] == full["rms_velocity_error"]
+    for args, needle in ((["--record", "v,speed"], "--record = 'speed'"),
+                         (["--record-every", "0.0015"], "a whole multiple of the control period"),
+                         (["--record-every", "-1"], "--record-every = -1.0 s")):
+        r = CliRunner().invoke(main, ["run", str(FIG9), "--out", str(tmp_path / "o2"), *args])
+        assert r.exit_code == 2 and needle in r.output and len(r.output.strip().splitlines()) == 1, r.output
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    r = CliRunner().invoke(main, ["run", str(FIG9), "--out", str(other)])
+    assert r.exit_code == 2 and "--force" in r.output and (other / "notes.txt").exists()
 
 
 @pytest.mark.parametrize("text,needle", [

@@ -185,6 +185,8 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
     if not res.completed:
         raise RuntimeError(f"the Fig 9 run ended early: {res.message}")
     # the compiled loop alone (no packing, allocation or copying of the signals): splits the wrapper cost
+    from arfic.control.base import N_DIAG, N_MEAS
+    from arfic.plant.sensors import N_SENSOR_STATE
     from arfic.simulation.simulate import _run_compiled, prepare_run
 
     n_all = int(round(sc.duration / sc.dt))
@@ -194,7 +196,8 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
         ctrl.reset()
         p_, load_, R_, E_, sp_, noise_, rec_ = args
         _run_compiled(act.initial_state(), p_, load_, R_, E_, sp_, noise_, ctrl.kind, ctrl.params,
-                      ctrl.state, ctrl.fuzzy, n_all, int(sc.substeps), sc.dt, rec_)
+                      ctrl.state, ctrl.fuzzy, 0, n_all, int(sc.substeps), sc.dt, rec_,
+                      np.zeros(N_MEAS), np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE))
 
     run_core()
     core_walls = [_timed(run_core)[0] for _ in range(cfg["repeats"])]

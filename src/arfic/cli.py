@@ -71,31 +71,76 @@ def main() -> None:
     signal.signal(signal.SIGTERM, _terminate)
 
 
+def _process_age() -> float | None:
+    """Seconds since this process started (Linux /proc; None elsewhere): start-up before main()."""
+    try:
+        start_ticks = float(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return max(0.0, uptime - start_ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _wrote(out: Path, files: list[str]) -> None:
+    """The last line of every command that writes: what and where."""
+    click.echo(f"wrote {', '.join(files)} to {out}")
+
+
 @main.command()
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Folder for timeseries.csv, metrics.json and scenario.toml.")
-def run(scenario: Path, out: Path) -> None:
+              help="Folder for timeseries.parquet, metrics.json, scenario.toml and manifest.json.")
+@click.option("--record", "record", default=None, metavar="NAMES",
+              help="Signals to record, comma-separated (default: all; t always). E.g. v,u,F_L,xs_dot.")
+@click.option("--record-every", "record_every", type=float, default=None, metavar="SECONDS",
+              help="Record one sample every SECONDS (a multiple of the control period); metrics still use every period.")
+@click.option("--csv", "csv", is_flag=True, help="Write timeseries.csv instead of timeseries.parquet.")
+@click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
+@click.option("--timings", is_flag=True, help="Print where the time went (also in manifest.json).")
+def run(scenario: Path, out: Path, record: str | None, record_every: float | None, csv: bool, force: bool,
+        timings: bool) -> None:
     """Simulate one SCENARIO (a TOML file) and write its results to --out."""
-    from arfic.report.files import atomic_write_text, write_json, write_timeseries_csv
+    import time
+
+    t0 = time.perf_counter()
+    clock = {"startup_s": _process_age()}
+    from arfic.io import ResultFolder, provenance
+    from arfic.simulation.record import SeriesRecorder, record_names, record_stride
     from arfic.simulation.scenario import load_scenario
 
-    try:
-        sc = load_scenario(scenario)
-    except ConfigError as e:
-        _fail(f"{scenario}: {e}")
-    _prepare_out(out)
-    try:
-        res, metrics = sc.run()
-    except ConfigError as e:
-        _fail(f"{scenario}: {e}")
-    write_timeseries_csv(out / "timeseries.csv", res)
-    write_json(out / "metrics.json", metrics)
-    atomic_write_text(out / "scenario.toml", tomli_w.dumps(res.metadata))
+    sc = load_scenario(scenario)
+    names = record_names(record)
+    every = record_stride(record_every, sc.dt)
+    folder = ResultFolder(out, command="run", args=sys.argv[2:], identity={"scenario": str(scenario.absolute())},
+                          force=force)
+    t1 = time.perf_counter()
+    clock["load_s"] = t1 - t0
+    with folder:
+        resolved = sc.resolve()
+        t2 = time.perf_counter()
+        clock["resolve_s"] = t2 - t1
+        prov = provenance(seed=resolved.seed, scenario=resolved.resolved(), start=folder.start)
+        folder.scenario_digest = prov["scenario_digest"]
+        name = "timeseries.csv" if csv else "timeseries.parquet"
+        with SeriesRecorder(folder.path / name, names, every, prov, csv=csv) as rec:
+            res, metrics = sc.run(rec, resolved=resolved)
+        t3 = time.perf_counter()
+        clock["simulate_and_record_s"] = t3 - t2
+        from arfic.report.files import write_json
+
+        write_json(folder.path / "metrics.json", {**metrics, "provenance": {
+            k: v for k, v in prov.items() if k != "scenario"}})
+        (folder.path / "scenario.toml").write_text(tomli_w.dumps(res.metadata), encoding="utf-8")
+        clock["write_s"] = time.perf_counter() - t3
+        clock["total_s"] = time.perf_counter() - t0 + (clock["startup_s"] or 0.0)
+        folder.timings.update({k: round(v, 4) for k, v in clock.items() if v is not None})
+        folder.extra["recorded"] = {"file": name, "signals": names, "every_periods": every, "rows": rec.rows}
     status = "completed" if res.completed else f"ended early: {res.message}"
     rms = metrics["rms_velocity_error"]
     rms_txt = f"{rms:.3g} m/s" if rms is not None else "n/a (non-finite)"
-    click.echo(f"{sc.name}: {status}; rms velocity error {rms_txt}; results in {out}")
+    click.echo(f"{sc.name}: {status}; rms velocity error {rms_txt}")
+    if timings:
+        click.echo("timings: " + ", ".join(f"{k[:-2]} {v:.3f} s" for k, v in clock.items() if v is not None))
     warnings = []
     if metrics["fault"]:
         warnings.append("the controller latched a fault (non-finite input or output): its output went to u_safe")
@@ -104,6 +149,7 @@ def run(scenario: Path, out: Path) -> None:
         warnings.append(f"the valve was saturated for {sat:.3g} s of {metrics['simulated_time']:.3g} s")
     for w in warnings:
         click.echo(f"arfic: warning: {w}", err=True)
+    _wrote(folder.out, folder.written + ["manifest.json"])
     if not res.completed or metrics["fault"]:
         sys.exit(1)
 

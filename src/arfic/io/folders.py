@@ -229,7 +229,7 @@ class ResultFolder:
             try:
                 parent.mkdir(parents=True, exist_ok=True)
             except OSError as e:
-                raise FolderError(f"--out {out}: cannot create {parent} ({_describe_os_error(e)})") from None
+                raise FolderError(f"--out {out}: cannot create the folder {parent} ({_describe_os_error(e)})") from None
         if not os.access(parent, os.W_OK | os.X_OK):
             raise FolderError(f"--out {out}: the folder {parent} is not writable")
         self.path = parent / f".{self.out.name}.arfic-{os.getpid()}.tmp"

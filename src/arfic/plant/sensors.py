@@ -80,6 +80,13 @@ class SensorParams:
             return np.zeros((max(n_samples, 1), N_NOISE))
         return np.random.default_rng(seed).standard_normal((n_samples, N_NOISE))
 
+    def noise_stream(self, seed: int):
+        """``draw(m)``: the next ``m`` rows of :meth:`noise` (chunk after chunk, the same numbers)."""
+        if self.profile == "ideal":
+            return lambda m: np.zeros((m, N_NOISE))
+        rng = np.random.default_rng(seed)
+        return lambda m: rng.standard_normal((m, N_NOISE))
+
     def to_dict(self) -> dict:
         return {"profile": self.profile, "position_resolution": self.position_resolution,
                 "position_noise": self.position_noise, "pressure_noise": self.pressure_noise,

@@ -40,43 +40,115 @@ def compute_metrics(res: SimulationResult, *, settle_time: float = 1.0, force_re
         final parameter estimates, and the run's ``event``.  Values that do not
         apply (no force reference) are ``None``.
     """
-    t = res.t
-    w = t >= settle_time - 1e-12
-    if not np.any(w):  # the run ended before settle_time: evaluate all of it, and say so
-        w = np.ones_like(t, dtype=bool)
-        settle_time = 0.0
-    v = res["v"][w]
-    xs = res["xs_dot"][w]
-    xd = res["xd_dot"][w]
-    FL = res["F_L"][w]
-    u = res["u"][w]
-    e = v - xs
-    ed = v - xd
-    out: dict[str, float | str | None] = {
-        "settle_time": settle_time,
-        "rms_velocity_error": _finite_or_none(np.sqrt(np.mean(e**2))),
-        "max_velocity_error": _finite_or_none(np.max(np.abs(e))),
-        "rms_velocity_error_vs_xd": _finite_or_none(np.sqrt(np.mean(ed**2))),
-        "max_velocity_error_vs_xd": _finite_or_none(np.max(np.abs(ed))),
-        "force_min": float(np.min(FL)),
-        "force_max": float(np.max(FL)),
-        "force_reference": force_reference,
-        "peak_force_deviation": None,
-        "force_out_of_band_s": None,
-        "u_min": float(np.min(u)),
-        "u_max": float(np.max(u)),
-        "u_rms": float(np.sqrt(np.mean(u**2))),
-        "u_saturated_s": float(np.count_nonzero(np.abs(u) >= u_limit * (1 - 1e-9)) * res.dt),
-        "theta1_final": _finite_or_none(res["theta1"][-1]),
-        "theta2_final": _finite_or_none(res["theta2"][-1]),
-        "theta3_final": _finite_or_none(res["theta3"][-1]),
-        "fault": bool(np.nanmax(res["fault"]) > 0) if np.any(np.isfinite(res["fault"])) else False,
-        "event": res.event,
-        "event_time": res.event_time,
-        "simulated_time": float(len(res.t) * res.dt),
-    }
-    if force_reference is not None and math.isfinite(force_reference):
-        dev = np.abs(FL - force_reference)
-        out["peak_force_deviation"] = float(np.max(dev))
-        out["force_out_of_band_s"] = float(np.count_nonzero(dev > band * abs(force_reference)) * res.dt)
-    return out
+    acc = MetricsAccumulator(res.dt, settle_time=settle_time, force_reference=force_reference, band=band,
+                             u_limit=u_limit)
+    acc.add(res.signals)
+    return acc.result(res.event, res.event_time)
+
+
+class MetricsAccumulator:
+    """:func:`compute_metrics` over a run handed over chunk by chunk (every control period).
+
+    ``add(signals)`` takes consecutive chunks (name → array, at least ``t``,
+    ``v``, ``xs_dot``, ``xd_dot``, ``F_L``, ``u``, ``theta1..3``, ``fault``);
+    ``result(event, event_time)`` gives the metrics.  One chunk gives exactly
+    :func:`compute_metrics`' numbers; several change only the order of the
+    additions of the sums (≤ 1e-15 relative).  Samples before ``settle_time``
+    are evaluated separately, for a run that ends before it.
+    """
+
+    def __init__(self, dt: float, *, settle_time: float = 1.0, force_reference: float | None = None,
+                 band: float = 0.10, u_limit: float = 10.0) -> None:
+        self.dt = dt
+        self.settle_time = settle_time
+        self.force_reference = force_reference
+        self.band = band
+        self.u_limit = u_limit
+        self.rows = 0
+        self.last = {"theta1": np.nan, "theta2": np.nan, "theta3": np.nan}
+        self.fault_max = None  # nanmax of the finite fault samples, None while there are none
+        self._win = self._empty()
+        self._pre = self._empty()
+
+    @staticmethod
+    def _empty() -> dict:
+        return {"n": 0}
+
+    def _reduce(self, acc: dict, v, xs, xd, FL, u) -> None:
+        if len(v) == 0:
+            return
+        e = v - xs
+        ed = v - xd
+        has_ref = self.force_reference is not None and math.isfinite(self.force_reference)
+        part = {"e2": np.sum(e**2), "emax": np.max(np.abs(e)), "ed2": np.sum(ed**2), "edmax": np.max(np.abs(ed)),
+                "fmin": np.min(FL), "fmax": np.max(FL), "umin": np.min(u), "umax": np.max(u), "u2": np.sum(u**2),
+                "usat": np.count_nonzero(np.abs(u) >= self.u_limit * (1 - 1e-9))}
+        if has_ref:
+            dev = np.abs(FL - self.force_reference)
+            part["dmax"] = np.max(dev)
+            part["dband"] = np.count_nonzero(dev > self.band * abs(self.force_reference))
+        if acc["n"] == 0:
+            acc.update(part)
+        else:
+            for k in ("e2", "ed2", "u2", "usat", "dband"):
+                if k in part:
+                    acc[k] = acc[k] + part[k]
+            for k in ("emax", "edmax", "fmax", "umax", "dmax"):
+                if k in part:
+                    acc[k] = np.maximum(acc[k], part[k])
+            for k in ("fmin", "umin"):
+                acc[k] = np.minimum(acc[k], part[k])
+        acc["n"] += len(v)
+
+    def add(self, signals) -> None:
+        t = np.asarray(signals["t"])
+        if len(t) == 0:
+            return
+        w = t >= self.settle_time - 1e-12
+        cols = [np.asarray(signals[k]) for k in ("v", "xs_dot", "xd_dot", "F_L", "u")]
+        if np.all(w):
+            self._reduce(self._win, *cols)
+        else:
+            self._reduce(self._win, *(c[w] for c in cols))
+            if self._win["n"] == 0:  # only needed while no sample is in the window
+                self._reduce(self._pre, *(c[~w] for c in cols))
+        for k in self.last:
+            self.last[k] = signals[k][-1]
+        f = np.asarray(signals["fault"])
+        if np.any(np.isfinite(f)):
+            m = np.nanmax(f)
+            self.fault_max = m if self.fault_max is None else max(self.fault_max, m)
+        self.rows += len(t)
+
+    def result(self, event: str, event_time: float | None) -> dict[str, float | str | None]:
+        acc, settle = self._win, self.settle_time
+        if acc["n"] == 0:  # the run ended before settle_time: evaluate all of it, and say so
+            acc, settle = self._pre, 0.0
+        n, dt = acc["n"], self.dt
+        out: dict[str, float | str | None] = {
+            "settle_time": settle,
+            "rms_velocity_error": _finite_or_none(np.sqrt(acc["e2"] / n)),
+            "max_velocity_error": _finite_or_none(acc["emax"]),
+            "rms_velocity_error_vs_xd": _finite_or_none(np.sqrt(acc["ed2"] / n)),
+            "max_velocity_error_vs_xd": _finite_or_none(acc["edmax"]),
+            "force_min": float(acc["fmin"]),
+            "force_max": float(acc["fmax"]),
+            "force_reference": self.force_reference,
+            "peak_force_deviation": None,
+            "force_out_of_band_s": None,
+            "u_min": float(acc["umin"]),
+            "u_max": float(acc["umax"]),
+            "u_rms": float(np.sqrt(acc["u2"] / n)),
+            "u_saturated_s": float(acc["usat"] * dt),
+            "theta1_final": _finite_or_none(self.last["theta1"]),
+            "theta2_final": _finite_or_none(self.last["theta2"]),
+            "theta3_final": _finite_or_none(self.last["theta3"]),
+            "fault": bool(self.fault_max > 0) if self.fault_max is not None else False,
+            "event": event,
+            "event_time": event_time,
+            "simulated_time": float(self.rows * dt),
+        }
+        if "dmax" in acc:
+            out["peak_force_deviation"] = float(acc["dmax"])
+            out["force_out_of_band_s"] = float(acc["dband"] * dt)
+        return out

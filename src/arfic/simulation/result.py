@@ -38,6 +38,12 @@ class SimulationResult:
         Seed of the sensor noise.
     metadata : dict
         The resolved scenario (parameters, controller, sensors) when run from one.
+    parameters : dict
+        Every argument of the run as plain data: controller (type and parameter
+        objects), reference, plant, load, disturbance, sensors, duration, dt,
+        substeps, seed.
+    periods : int or None
+        Control periods simulated (also when the signals were streamed elsewhere).
     """
 
     signals: dict[str, np.ndarray]
@@ -47,6 +53,8 @@ class SimulationResult:
     message: str = ""
     seed: int = 0
     metadata: dict[str, Any] = field(default_factory=dict)
+    parameters: dict[str, Any] = field(default_factory=dict)
+    periods: int | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]

@@ -71,10 +71,10 @@ from arfic.plant.params import PlantParams
 from arfic.plant.sensors import SensorParams
 from arfic.schedule import Schedule
 from arfic.simulation.config import build, to_plain
-from arfic.simulation.metrics import compute_metrics
+from arfic.simulation.metrics import MetricsAccumulator, compute_metrics
 from arfic.simulation.references import Constant, Sine, Steps, Table, Trapezoid
 from arfic.simulation.result import SimulationResult
-from arfic.simulation.simulate import MAX_PERIODS, simulate
+from arfic.simulation.simulate import COLUMNS, MAX_PERIODS, simulate, simulate_chunks
 
 TOP_KEYS = {"name", "description", "duration", "control_rate", "substeps", "seed", "plant",
             "plant_scale", "reference", "load", "disturbance", "controller", "calibration",
@@ -283,16 +283,33 @@ class Scenario:
             raise RuntimeError("resolve() the scenario first: F_Ln is still to be calibrated")
         return make_controller(self.controller_kind, dt=self.dt, **self.controller_args)
 
-    def run(self) -> tuple[SimulationResult, dict]:
-        """Resolve, simulate and evaluate: ``(result, metrics)``."""
-        sc = self.resolve()
-        res = simulate(sc.make_controller(), sc.reference, actuator=sc.actuator(), duration=sc.duration,
-                       dt=sc.dt, substeps=sc.substeps, sensors=sc.sensors, seed=sc.seed,
-                       metadata=sc.resolved())
+    def run(self, sink=None, *, resolved: "Scenario | None" = None) -> tuple[SimulationResult, dict]:
+        """Resolve, simulate and evaluate: ``(result, metrics)``.
+
+        With ``sink`` the run is streamed (:func:`~arfic.simulation.simulate.simulate_chunks`:
+        ``sink(k0, rec)`` per chunk, the result without signals) and the metrics
+        are accumulated from every period on the way.  ``resolved`` reuses a
+        :meth:`resolve` already done.
+        """
+        sc = self.resolve() if resolved is None else resolved
         fr = sc.metrics.force_reference
-        metrics = compute_metrics(res, settle_time=sc.metrics.settle_time, band=sc.metrics.band,
-                                  force_reference=None if fr == "none" else float(fr),
-                                  u_limit=float(sc.controller_args.get("u_max", 10.0)))
+        spec = dict(settle_time=sc.metrics.settle_time, band=sc.metrics.band,
+                    force_reference=None if fr == "none" else float(fr),
+                    u_limit=float(sc.controller_args.get("u_max", 10.0)))
+        kw = dict(actuator=sc.actuator(), duration=sc.duration, dt=sc.dt, substeps=sc.substeps,
+                  sensors=sc.sensors, seed=sc.seed, metadata=sc.resolved())
+        if sink is None:
+            res = simulate(sc.make_controller(), sc.reference, **kw)
+            metrics = compute_metrics(res, **spec)
+        else:
+            acc = MetricsAccumulator(sc.dt, **spec)
+
+            def both(k0, rec):
+                acc.add(dict(zip(COLUMNS, rec)))
+                sink(k0, rec)
+
+            res = simulate_chunks(sc.make_controller(), sc.reference, both, **kw)
+            metrics = acc.result(res.event, res.event_time)
         metrics = {"scenario": sc.name, "controller": sc.controller_kind, "sensors": sc.sensors.profile, **metrics}
         return res, metrics
 

@@ -13,6 +13,7 @@ calls the very same compiled sampling, recording and integration functions.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -47,15 +48,18 @@ EVENTS = {0: "completed", 1: "stroke_end", 2: "diverged"}
 #: Longest run in control periods (the record takes about 0.3 kB per period).
 MAX_PERIODS = 10_000_000
 
+#: Periods per chunk of a streamed run (:func:`simulate_chunks`): about 0.3 kB each in memory.
+CHUNK_PERIODS = 32_768
+
 
 @njit(cache=True)
-def _open_loop_inputs(ref, load, dist, n, dt, R, E):
-    """Reference ``R[k] = [ẋ_d, ẍ_d, x⃛_d]`` and exogenous inputs ``E[k]`` at each period start.
+def _open_loop_inputs(ref, load, dist, k0, n, dt, R, E):
+    """Reference ``R[k] = [ẋ_d, ẍ_d, x⃛_d]`` and exogenous inputs ``E[k]`` at the start of period ``k0 + k``.
 
     They depend on time only, so both loops sample them up front, once per period.
     """
     for k in range(n):
-        t = k * dt
+        t = (k0 + k) * dt
         reference_eval(ref, t, R[k])
         exogenous(t, load, dist, E[k])
 
@@ -82,13 +86,15 @@ def _record(rec, k, x, FL, u, meas, diag):
 
 
 @njit(cache=True)
-def _run_compiled(x, p, load, R, E, sp, noise, kind, cparams, cstate, fuzzy, n_steps, n_sub, dt, rec):
-    """The fast path: the whole closed loop in compiled code.  Returns (rows, event)."""
-    meas = np.zeros(N_MEAS)
-    diag = np.zeros(N_DIAG)
-    sstate = np.zeros(N_SENSOR_STATE)
+def _run_compiled(x, p, load, R, E, sp, noise, kind, cparams, cstate, fuzzy, k0, n_steps, n_sub, dt, rec,
+                  meas, diag, sstate):
+    """The fast path: periods ``k0 … k0 + n_steps - 1`` of the closed loop in compiled code.
+
+    ``x``, the controller state, ``meas``, ``diag`` and the sensor state
+    ``sstate`` carry over to the next chunk.  Returns (rows, event).
+    """
     for k in range(n_steps):
-        t = k * dt
+        t = (k0 + k) * dt
         exo = (E[k, 0], E[k, 1])  # N_EXO scalars, not a view of E: no reference counting
         FL = _sense(t, x, p, load, exo, sp, noise[k], sstate, meas)
         u = controller_step(kind, cparams, cstate, fuzzy, meas, R[k], diag)
@@ -105,22 +111,43 @@ def prepare_run(reference: Reference, actuator: Actuator, sensors: SensorParams,
 
     ``R`` and ``E`` are the reference and exogenous inputs sampled at every
     period start; ``rec`` is the column-major record with the time, reference
-    and u_L columns already filled.  Used by :func:`simulate` and the benchmark.
+    and u_L columns already filled.  Used by the benchmark; :func:`simulate`
+    fills the same arrays chunk by chunk (:class:`_Inputs`).
     """
-    p, load, dist = actuator.packed
-    sp = sensors.pack(dt)
-    noise = sensors.noise(n, seed)
-    if noise.shape[0] < n:
-        noise = np.broadcast_to(noise[:1], (n, noise.shape[1]))
-    noise = np.ascontiguousarray(noise)
-    R = np.empty((n, N_REF))
-    E = np.empty((n, N_EXO))
-    _open_loop_inputs(reference.pack(), load, dist, n, dt, R, E)
-    rec = np.empty((N_COLUMNS, n))  # every entry of rows < the run length is written
-    rec[0] = np.arange(n) * dt
-    rec[_C_REF:_C_REF + N_REF] = R.T
-    rec[REC.u_L] = E[:, 0] if load[0] == LOAD_CYLINDER else np.nan
-    return p, load, R, E, sp, noise, rec
+    inp = _Inputs(reference, actuator, sensors, n, dt, seed)
+    R, E, noise, rec = inp.fill(0, n)
+    return inp.p, inp.load, R, E, inp.sp, noise, rec
+
+
+class _Inputs:
+    """Inputs and record buffers of a run, filled one chunk of periods at a time.
+
+    The noise comes from one generator drawn chunk after chunk, the reference
+    and exogenous inputs from the period index: the numbers are those of one
+    draw for the whole run, whatever the chunk size.
+    """
+
+    def __init__(self, reference: Reference, actuator: Actuator, sensors: SensorParams, chunk: int,
+                 dt: float, seed: int) -> None:
+        self.p, self.load, self.dist = actuator.packed
+        self.ref = reference.pack()
+        self.sp = sensors.pack(dt)
+        self.dt = dt
+        self.draw = sensors.noise_stream(seed)
+        self.chunk = chunk
+        self.R = np.empty((chunk, N_REF))
+        self.E = np.empty((chunk, N_EXO))
+        self.rec = np.empty((N_COLUMNS, chunk))  # every entry of rows < the chunk length is written
+
+    def fill(self, k0: int, m: int) -> tuple[np.ndarray, ...]:
+        """``(R, E, noise, rec)`` for periods ``k0 … k0 + m - 1`` (views of the buffers)."""
+        R, E, rec = self.R[:m], self.E[:m], self.rec[:, :m]
+        _open_loop_inputs(self.ref, self.load, self.dist, k0, m, self.dt, R, E)
+        noise = self.draw(m)
+        rec[0] = np.arange(k0, k0 + m) * self.dt
+        rec[_C_REF:_C_REF + N_REF] = R.T
+        rec[REC.u_L] = E[:, 0] if self.load[0] == LOAD_CYLINDER else np.nan
+        return R, E, noise, rec
 
 
 def _check_run(duration: float, dt: float, substeps: int) -> int:
@@ -183,7 +210,40 @@ def simulate(
     -------
     SimulationResult
         Named signals, one sample per control period; ``event`` says whether
-        the run completed or ended early at a stroke end or by divergence.
+        the run completed or ended early at a stroke end or by divergence;
+        ``parameters`` holds every argument of the run as plain data.
+    """
+    kept: list[np.ndarray] = []
+    res = simulate_chunks(controller, reference, lambda k0, rec: kept.append(rec), actuator=actuator,
+                          duration=duration, dt=dt, substeps=substeps, sensors=sensors, seed=seed,
+                          compiled=compiled, metadata=metadata, chunk_periods=None)
+    rec = kept[0]
+    res.signals = {name: rec[i] for i, name in enumerate(COLUMNS)}
+    return res
+
+
+def simulate_chunks(
+    controller: Controller,
+    reference: Reference | None,
+    sink,
+    *,
+    actuator: Actuator | None = None,
+    duration: float = 20.0,
+    dt: float = 1e-3,
+    substeps: int = 2,
+    sensors: SensorParams | None = None,
+    seed: int = 0,
+    compiled: bool | None = None,
+    metadata: dict | None = None,
+    chunk_periods: int | None = CHUNK_PERIODS,
+) -> SimulationResult:
+    """:func:`simulate`, handing the record to ``sink`` chunk by chunk: memory stays one chunk.
+
+    ``sink(k0, rec)`` receives periods ``k0 … k0 + rec.shape[1] - 1`` as a
+    column-major ``(len(COLUMNS), rows)`` view that is reused for the next
+    chunk (copy what you keep).  The numbers are those of :func:`simulate`
+    bit for bit, whatever ``chunk_periods`` (``None``: one chunk).  Returns the
+    result without signals (``periods`` says how many were simulated).
     """
     n = _check_run(duration, dt, substeps)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -197,18 +257,29 @@ def simulate(
     if not math.isclose(c_dt, dt, rel_tol=1e-12):
         raise ConfigError("controller.dt", c_dt, "s", f"equal to the simulation's control period {dt} s")
 
-    p, load, R, E, sp, noise, rec = prepare_run(reference, actuator, sensors, n, dt, seed)
+    use_compiled = isinstance(controller, CompiledController) if compiled is None else compiled
+    if use_compiled and not isinstance(controller, CompiledController):
+        raise TypeError("compiled=True needs a built-in (CompiledController) controller")
+    chunk = n if chunk_periods is None else max(1, min(int(chunk_periods), n))
+    inp = _Inputs(reference, actuator, sensors, chunk, dt, seed)
+    p, load, sp = inp.p, inp.load, inp.sp
     x = actuator.initial_state()
     controller.reset()
-    use_compiled = isinstance(controller, CompiledController) if compiled is None else compiled
-    if use_compiled:
-        if not isinstance(controller, CompiledController):
-            raise TypeError("compiled=True needs a built-in (CompiledController) controller")
-        rows, ev = _run_compiled(x, p, load, R, E, sp, noise, controller.kind, controller.params,
-                                 controller.state, controller.fuzzy, n, int(substeps), dt, rec)
-        controller.diag[:] = rec[_C_DIAG:_C_DIAG + N_DIAG, rows - 1]
-    else:
-        rows, ev = _run_python(controller, x, p, load, R, E, sp, noise, n, int(substeps), dt, rec)
+    meas, diag, sstate = np.zeros(N_MEAS), np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE)
+    rows, ev, k0 = 0, 0, 0
+    while k0 < n and ev == 0:
+        m = min(chunk, n - k0)
+        R, E, noise, rec = inp.fill(k0, m)
+        if use_compiled:
+            got, ev = _run_compiled(x, p, load, R, E, sp, noise, controller.kind, controller.params,
+                                    controller.state, controller.fuzzy, k0, m, int(substeps), dt, rec,
+                                    meas, diag, sstate)
+            controller.diag[:] = rec[_C_DIAG:_C_DIAG + N_DIAG, got - 1]
+        else:
+            got, ev = _run_python(controller, x, p, load, R, E, sp, noise, k0, m, int(substeps), dt, rec,
+                                  meas, sstate)
+        sink(k0, rec[:, :got])
+        rows, k0 = rows + got, k0 + m
     event = EVENTS[int(ev)]
     t_end = rows * dt
     message = ""
@@ -218,19 +289,32 @@ def simulate(
                    f"({p[PLANT.x_min]:.4g}, {p[PLANT.x_max]:.4g}) m) during the period ending at t = {t_end:.6g} s")
     elif event == "diverged":
         message = f"the plant state became non-finite during the period ending at t = {t_end:.6g} s"
-    signals = {name: rec[i, :rows] for i, name in enumerate(COLUMNS)}
-    return SimulationResult(signals=signals, dt=dt, event=event, event_time=t_end if ev else None,
-                            message=message, seed=seed, metadata=dict(metadata or {}))
+    params = _parameters(controller, reference, actuator, sensors, duration, dt, substeps, seed)
+    return SimulationResult(signals={}, dt=dt, event=event, event_time=t_end if ev else None,
+                            message=message, seed=seed, metadata=dict(metadata or {}), parameters=params,
+                            periods=rows)
 
 
-def _run_python(controller, x, p, load, R, E, sp, noise, n, n_sub, dt, rec):
+def _parameters(controller, reference, actuator, sensors, duration, dt, substeps, seed) -> dict:
+    """The arguments of a run as plain data (``SimulationResult.parameters``)."""
+    from arfic.simulation.config import to_plain
+
+    ctrl: dict = {"type": type(controller).__name__}
+    for name, value in vars(controller).items():
+        if not name.startswith("_") and (dataclasses.is_dataclass(value) or hasattr(value, "to_dict")):
+            ctrl[name] = value.to_dict() if hasattr(value, "to_dict") else to_plain(value)
+    return {"controller": ctrl, "reference": reference.to_dict(), "plant": to_plain(actuator.plant),
+            "load": actuator.load.to_dict(), "disturbance": actuator.disturbance.to_dict(),
+            "sensors": sensors.to_dict(), "duration": float(duration), "dt": float(dt),
+            "substeps": int(substeps), "seed": int(seed)}
+
+
+def _run_python(controller, x, p, load, R, E, sp, noise, k0, n, n_sub, dt, rec, meas, sstate):
     """The same loop as :func:`_run_compiled`, calling a Python controller."""
-    meas = np.zeros(N_MEAS)
-    sstate = np.zeros(N_SENSOR_STATE)
     diag_own = getattr(controller, "diag", None)
     own = isinstance(diag_own, np.ndarray) and diag_own.shape == (N_DIAG,)
     for k in range(n):
-        t = k * dt
+        t = (k0 + k) * dt
         FL = _sense(t, x, p, load, E[k], sp, noise[k], sstate, meas)
         u = float(controller.step(meas.copy(), R[k].copy()))
         if not math.isfinite(u):

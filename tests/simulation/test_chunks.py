@@ -1,0 +1,84 @@
+"""Streamed runs: the same numbers as one whole run, bit for bit, whatever the chunk size."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from arfic.control import ARFIC, ImpedanceParams
+from arfic.plant.dynamics import Actuator
+from arfic.plant.params import PlantParams
+from arfic.plant.sensors import SensorParams
+from arfic.simulation import COLUMNS, Sine, simulate
+from arfic.simulation.metrics import MetricsAccumulator, compute_metrics
+from arfic.simulation.simulate import simulate_chunks
+
+
+def _streamed(ctrl, chunk, **kw):
+    parts = []
+    res = simulate_chunks(ctrl, Sine(), lambda k0, rec: parts.append((k0, rec.copy())), chunk_periods=chunk, **kw)
+    ks = [k0 for k0, _ in parts]
+    assert ks == sorted(ks) and ks[0] == 0
+    return res, np.concatenate([r for _, r in parts], axis=1)
+
+
+class _PythonController:
+    """A user's controller (Python loop): a P law on the measured velocity."""
+
+    def reset(self):
+        pass
+
+    def step(self, m, r):
+        return 40.0 * (r[0] - m[2])
+
+
+@pytest.mark.parametrize("chunk", [1, 777, 10_000])
+def test_chunked_run_is_bit_identical(chunk):
+    kw = dict(duration=1.5, sensors=SensorParams(profile="realistic"), seed=5)
+    ref = simulate(ARFIC(impedance=ImpedanceParams(F_Ln=4000.0)), Sine(), **kw)
+    res, rec = _streamed(ARFIC(impedance=ImpedanceParams(F_Ln=4000.0)), chunk, **kw)
+    assert res.periods == 1500 and res.signals == {} and res.event == ref.event
+    for i, name in enumerate(COLUMNS):
+        np.testing.assert_array_equal(rec[i], ref[name], err_msg=name)
+
+
+def test_chunked_python_loop_and_early_end_are_bit_identical():
+    kw = dict(duration=0.6, sensors=SensorParams(profile="realistic"), seed=1)
+    ref = simulate(_PythonController(), Sine(), **kw)
+    _, rec = _streamed(_PythonController(), 97, **kw)
+    np.testing.assert_array_equal(rec, np.vstack([ref[n] for n in COLUMNS]))
+    # a run that hits the stroke end inside a chunk: the same rows, event and message
+    act = Actuator(plant=PlantParams().replace(stroke=0.06, x_start=0.01))
+    ref = simulate(ARFIC(impedance=ImpedanceParams(F_Ln=4000.0)), Sine(offset=0.05), actuator=act, duration=2.0)
+    parts = []
+    res = simulate_chunks(ARFIC(impedance=ImpedanceParams(F_Ln=4000.0)), Sine(offset=0.05),
+                          lambda k0, r: parts.append(r.copy()), actuator=act, duration=2.0, chunk_periods=64)
+    assert ref.event == "stroke_end" and res.event == ref.event and res.message == ref.message
+    np.testing.assert_array_equal(np.concatenate(parts, axis=1)[1], ref["x_p"])
+
+
+def test_result_carries_its_parameters():
+    res = simulate(ARFIC(impedance=ImpedanceParams(F_Ln=4000.0)), Sine(amplitude=0.01), duration=0.05, seed=3)
+    p = res.parameters
+    assert p["seed"] == 3 and p["dt"] == 1e-3 and p["duration"] == 0.05 and p["substeps"] == 2
+    assert p["reference"]["amplitude"] == 0.01 and p["controller"]["type"] == "ARFIC"
+    assert p["controller"]["impedance"]["F_Ln"] == 4000.0 and "k1" in p["controller"]["arc_params"]
+    assert p["plant"]["m"] == PlantParams().m and p["sensors"]["profile"] == "ideal"
+
+
+@pytest.mark.parametrize("settle", [0.3, 5.0])
+def test_metrics_accumulated_over_chunks_match_one_pass(settle):
+    res = simulate(ARFIC(impedance=ImpedanceParams(F_Ln=4000.0)), Sine(), duration=1.0,
+                   sensors=SensorParams(profile="realistic"))
+    whole = compute_metrics(res, settle_time=settle, force_reference=4000.0)
+    acc = MetricsAccumulator(res.dt, settle_time=settle, force_reference=4000.0)
+    for k0 in range(0, 1000, 93):
+        acc.add({k: v[k0:k0 + 93] for k, v in res.signals.items()})
+    parts = acc.result(res.event, res.event_time)
+    assert parts.keys() == whole.keys()
+    for k, v in whole.items():
+        if isinstance(v, float):
+            assert parts[k] == pytest.approx(v, rel=1e-14, abs=0), k
+        else:
+            assert parts[k] == v, k
+    assert (whole["settle_time"] == 0.0) == (settle > 1.0)
