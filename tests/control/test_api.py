@@ -94,7 +94,7 @@ def _f3(model, x1, P1, P2, sign_pos):
 def test_first_step_matches_eq26_with_exact_sign(v, xs, h3):
     """u = N/(k_qx f3(sign N)) with N of Eq 26 assembled independently (first step: Ḟ_L = 0, ∫z1 = 0)."""
     model = PlantParams()
-    g = ARCParams(include_theta_dot=False, h3=h3, eps3=2e5)
+    g = ARCParams(law="paper", include_theta_dot=False, h3=h3, eps3=2e5)
     c = ARC(model=model, params=g, u_max=1e9)
     x1, P1, P2, FL, acc, jerk = 0.05, 7e6, 9e6, 1.2e4, 0.01, -0.2
     th1, th2, th3 = 1 / model.m, 0.0, model.beta_e
@@ -106,9 +106,15 @@ def test_first_step_matches_eq26_with_exact_sign(v, xs, h3):
     h2 = 1 / (model.V02 - model.A2 * x1)
     f1 = h1 * A1 + ar * h2 * model.A2
     z3 = P1 - ar * P2 - a2
-    n = f1 * v + (a2c - th1 * A1 * z2) / th3 - g.k3s1 * z3 - h3 * math.tanh(z3 / g.eps3)
+    n = f1 * v + (a2c - th1 * A1 * z2) / th3 - g.k3s1_value * z3 - h3 * math.tanh(z3 / g.eps3)
     u = c.step([0.0, x1, v, P1, P2, FL], [xs, acc, jerk])
     assert u == pytest.approx(n / (model.k_qx * _f3(model, x1, P1, P2, n >= 0)), rel=1e-12)
+    # The robust law on its first sample (observers seeded with the measurement, Ḟ̂_L = 0):
+    # the same N with the flow compensation at ẋ_s (desired compensation) and its k3s1.
+    r = ARC(model=model, params=ARCParams(include_theta_dot=False, h3=h3, eps3=2e5), u_max=1e9)
+    n_r = n + f1 * (xs - v) - (r.arc_params.k3s1_value - g.k3s1_value) * z3
+    u_r = r.step([0.0, x1, v, P1, P2, FL], [xs, acc, jerk])
+    assert u_r == pytest.approx(n_r / (model.k_qx * _f3(model, x1, P1, P2, n_r >= 0)), rel=1e-12)
 
 
 def test_factory_accepts_tables_of_fields():

@@ -77,7 +77,7 @@ class _Recorder:
 
 
 def test_alpha2_dot_matches_numerical_derivative_along_trajectory():
-    rec = _Recorder(ARC())
+    rec = _Recorder(ARC(params=ARCParams(law="paper")))   # Eqs 24–25 on the raw signals
     res = simulate(rec, Sine(), duration=4.0, compiled=False)
     assert res.completed
     a = np.array(rec.rows)

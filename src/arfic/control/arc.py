@@ -39,6 +39,9 @@ Discretisation at the control period T (all explicit, one step per call):
 * Ḟ_L: filtered backward difference (NOTES #6), a first-order low-pass of
   (F_L,k − F_L,k−1)/T with time constant ``tau_FL_dot`` (a = e^(−T/τ)); the
   first sample returns 0 and seeds the filter, so there is no start-up spike.
+* Robust law (``law = "robust"``, the default; docs/robustness.md): the law runs on
+  observed pressures and load force (:func:`observe`) and compensates the flow at ẋ_s;
+  ``law = "paper"`` runs it on the raw measurements as written above.
 * Adaptation (Eqs 13–14): θ̂_{k+1} = clip(θ̂_k + T Γτ_k, θ_min, θ_max).  This is
   the discontinuous projection applied over one period: an estimate on a bound
   stays there while Γτ pushes outward, and every estimate is in bounds after
@@ -75,6 +78,11 @@ from arfic.declare import declared, field_values, pack, param, slot_names, slots
 from arfic.errors import ConfigError
 from arfic.plant.params import PLANT, PlantParams
 
+LAWS = ("robust", "paper")
+#: Pressure-loop gain of each law, 1/(Pa·s): Table 5's, and the robust law's (see ARCParams.k3s1).
+K3S1_DEFAULT = {"paper": 5.0e-7, "robust": 1.0e-7}
+
+
 @declared()
 class ARCParams:
     """Gains of the adaptive robust velocity controller (paper Tables 4–5, NOTES #6–#8).
@@ -84,9 +92,16 @@ class ARCParams:
     meaning) is declared below; ``docs/parameters.md`` lists them.
     """
 
+    law: str = param("robust", "", choices=LAWS, doc=(
+        "'robust': the law on observed signals (observer_pressure, observer_force, desired_compensation) "
+        "with the robust default k3s1 (docs/robustness.md); 'paper': the literal law of Sec. 4 on the raw "
+        "measurements (Ḟ_L from the NOTES #6 filter, Table 5's k3s1), ignoring those three fields"))
     k1: float = param(56.0, "1/s", "positive", eq="Eq 16, Table 5", doc="Integral weight of the sliding surface z2 = z1 + k1∫z1")
     k2s1: float = param(1.86e7, "Pa*s/m", "positive", eq="Eq 18, Table 5", doc="Velocity-loop feedback gain in α2s1 = −k2s1 z2")
-    k3s1: float = param(5.0e-7, "1/(Pa*s)", "positive", eq="Eq 26, Table 5", doc="Pressure-loop feedback gain in u_s1 = −k3s1 z3/(k_qx f3)")
+    k3s1: float | None = param(None, "1/(Pa*s)", "positive", optional=True, packed=False, eq="Eq 26, Table 5", doc=(
+        "Pressure-loop feedback gain in u_s1 = −k3s1 z3/(k_qx f3); omitted: the law's default, 5e-7 (Table 5) "
+        "for 'paper', 1e-7 for 'robust' (the z3 loop at θ3·k3s1 = 70 rad/s instead of 350 rad/s no longer "
+        "turns the 20 kPa pressure noise into valve chatter)"))
     gamma: tuple[float, float, float] = param((1.0e-18, 5.0e-12, 1.0e4), "", "nonneg", size=3, eq="Eq 14, Table 4",
                                               doc="Adaptation rates Γ = diag(Γ1, Γ2, Γ3); zeros: DRC")
     w2: float = param(1.0, "", "positive", eq="Eq 21 (NOTES #8)", doc="Lyapunov weight of the velocity loop")
@@ -106,7 +121,27 @@ class ARCParams:
     eps3: float = param(1.0e5, "Pa", "positive", eq="Eq 26", doc="Width of the u_s2 term")
     dp_min: float | None = param(None, "Pa", "positive", optional=True, packed=False,
                                  doc="Floor of the pressure drops under the valve square roots; omitted: 1e-3·(P_s − P_t) of the model")
+    observer_pressure: float = param(2.0, "Hz", "nonneg", packed=False, doc=(
+        "Robust law: bandwidth of the chamber-pressure observer (0 = raw P1, P2). It integrates the nominal "
+        "chamber model (Eqs 2–3 with θ̂3 for β_e, the applied voltage, the measured position change) and "
+        "corrects toward the measurement at this bandwidth: no sensor noise and no filter lag"))
+    observer_force: float = param(3.0, "Hz", "nonneg", packed=False, doc=(
+        "Robust law: bandwidth of the critically damped α-β-γ tracking filter of the load force (0 = raw F_L "
+        "and the NOTES #6 Ḟ_L filter); F̂_L feeds α2, Ḟ̂_L replaces the differentiated measurement in α̇2c "
+        "and in the impedance layer"))
+    desired_compensation: bool = param(True, "", "bool", packed=False, doc=(
+        "Robust law: the flow compensation f1·x2 of Eq 26 uses ẋ_s instead of the measured velocity "
+        "(desired-compensation ARC, Yao 1997); the feedback terms keep the measurement"))
     name: str = field(default="arc", compare=False)
+
+    @property
+    def robust(self) -> bool:
+        return self.law == "robust"
+
+    @property
+    def k3s1_value(self) -> float:
+        """k3s1 in use, 1/(Pa·s): the given one or the law's default."""
+        return self.k3s1 if self.k3s1 is not None else K3S1_DEFAULT[self.law]
 
     def _check(self) -> None:
         n = self.name
@@ -140,10 +175,16 @@ class ARCParams:
 ARC_MODEL = ("A1", "A2", "b", "F_fc0", "eta", "G", "P_s", "P_t", "C_t", "k_qx", "V01", "V02", "x_min", "x_max")
 
 #: Parameter slots of ARC: the common prefix, the nominal model, the gains, and derived entries:
-#: the Ḟ_L filter pole ``FL_a`` = e^(−T/τ) and the pressure floor ``dp_min`` in use [Pa].
-ARC_P = slots("ARC_P", __name__, CTRL_P, ARC_MODEL, slot_names(ARCParams), "FL_a dp_min")
-#: State slots of ARC: ∫z1 [m], θ̂ (1/kg, N/kg, Pa), the Ḟ_L filter (previous F_L [N], Ḟ_L [N/s], seeded flag).
-ARC_S = slots("ARC_S", __name__, CTRL_S, "integ theta1 theta2 theta3 FL_prev FL_dot FL_seeded")
+#: the Ḟ_L filter pole ``FL_a`` = e^(−T/τ), the pressure floor ``dp_min`` in use [Pa], k3s1 in use,
+#: and the robust law's switches: ``robust`` (1/0), the pressure observer's correction gain
+#: ``obs_P_gain`` = 1 − e^(−2π f_P T), the force filter's ``obs_F_wT`` = 2π f_F T, ``dc`` (1/0).
+ARC_P = slots("ARC_P", __name__, CTRL_P, ARC_MODEL, slot_names(ARCParams),
+              "FL_a dp_min k3s1 robust obs_P_gain obs_F_wT dc")
+#: State slots of ARC: ∫z1 [m], θ̂ (1/kg, N/kg, Pa), the Ḟ_L filter (previous F_L [N], Ḟ_L [N/s], seeded
+#: flag), and the robust law's observers: P̂1, P̂2 [Pa], F̂_L [N], its rate [N/s] and acceleration [N/s²],
+#: the previous position [m] and applied voltage [V], and their seeded flag.
+ARC_S = slots("ARC_S", __name__, CTRL_S, "integ theta1 theta2 theta3 FL_prev FL_dot FL_seeded",
+              "obs_P1 obs_P2 obs_F obs_Fd obs_Fdd obs_x_prev obs_u_prev obs_seeded")
 N_ARC_PARAMS = len(ARC_P)
 N_ARC_STATE = len(ARC_S)
 
@@ -153,7 +194,11 @@ def arc_values(model: PlantParams, g: ARCParams, dt: float) -> dict[str, float]:
     plant = dict(zip(PLANT._fields, model.pack()))
     return {**{k: plant[k] for k in ARC_MODEL}, **field_values(g),
             "FL_a": math.exp(-dt / g.tau_FL_dot) if g.tau_FL_dot > 0 else 0.0,   # Ḟ_L filter pole
-            "dp_min": g.dp_min if g.dp_min is not None else 1e-3 * (model.P_s - model.P_t)}
+            "dp_min": g.dp_min if g.dp_min is not None else 1e-3 * (model.P_s - model.P_t),
+            "k3s1": g.k3s1_value, "robust": 1.0 if g.robust else 0.0,
+            "obs_P_gain": 1.0 - math.exp(-2.0 * math.pi * g.observer_pressure * dt) if g.robust else 0.0,
+            "obs_F_wT": 2.0 * math.pi * g.observer_force * dt if g.robust else 0.0,
+            "dc": 1.0 if (g.robust and g.desired_compensation) else 0.0}
 
 
 def init_arc_state(state: np.ndarray, th0: tuple[float, float, float]) -> None:
@@ -233,6 +278,74 @@ def load_rate_update(params, state, F_L):
 
 
 @njit(cache=True, inline="always")
+def _sroot(d):
+    return math.sqrt(d) if d >= 0.0 else -math.sqrt(-d)
+
+
+@njit(cache=True, inline="always")
+def observe(params, state, meas):
+    """The signals the law uses: ``(meas with P̂1, P̂2, F̂_L in place of P1, P2, F_L, Ḟ_L)``.
+
+    Paper law: the raw measurement and the filtered backward-difference Ḟ_L (NOTES #6).
+    Robust law (see :class:`ARCParams`), per period T:
+
+    * pressures: P̂ ← P̂ + T·θ̂3/V·(Q(u_{k−1}, P̂) ∓ A·Δx/T − leakage), then
+      P̂ ← P̂ + l·(P_meas − P̂), l = 1 − e^(−2π f_P T) (prediction from the
+      nominal chamber model, correction toward the measurement);
+    * load force: the α-β-γ filter with gains 3ωT, 3(ωT)², (ωT)³ (all three poles
+      near e^(−ωT), ω = 2π f_F), giving F̂_L and Ḟ̂_L (f_F = 0: the raw F_L and the
+      Ḟ_L filter of NOTES #6).
+
+    The first sample seeds every observer with the measurement.  Arrays are read
+    first and written last (see :func:`arfic.plant.dynamics.derivatives`).
+    """
+    p = params
+    if p[ARC_P.robust] == 0.0:
+        return meas, load_rate_update(params, state, meas[MEAS.F_L])
+    T, lp, wt = p[ARC_P.dt], p[ARC_P.obs_P_gain], p[ARC_P.obs_F_wT]
+    A1, A2, kqx, ps, pt, ct = p[ARC_P.A1], p[ARC_P.A2], p[ARC_P.k_qx], p[ARC_P.P_s], p[ARC_P.P_t], p[ARC_P.C_t]
+    V01, V02, xmin, xmax = p[ARC_P.V01], p[ARC_P.V02], p[ARC_P.x_min], p[ARC_P.x_max]
+    p1, p2, f, fd, fdd = state[ARC_S.obs_P1], state[ARC_S.obs_P2], state[ARC_S.obs_F], state[ARC_S.obs_Fd], state[ARC_S.obs_Fdd]
+    x_prev, u_prev, seeded, th3 = state[ARC_S.obs_x_prev], state[ARC_S.obs_u_prev], state[ARC_S.obs_seeded], state[ARC_S.theta3]
+    xm, P1m, P2m, Fm = meas[MEAS.x_p], meas[MEAS.P1], meas[MEAS.P2], meas[MEAS.F_L]
+    if seeded == 0.0:
+        p1, p2, f, fd, fdd, x_prev = P1m, P2m, Fm, 0.0, 0.0, xm
+    if lp > 0.0:
+        x1 = min(max(xm, xmin), xmax)
+        kq = kqx * u_prev
+        if u_prev >= 0.0:
+            q1, q2 = kq * _sroot(ps - p1), kq * _sroot(p2 - pt)
+        else:
+            q1, q2 = kq * _sroot(p1 - pt), kq * _sroot(ps - p2)
+        dx = xm - x_prev
+        leak = ct * (p1 - p2) * T
+        p1 += th3 / (V01 + A1 * x1) * (q1 * T - A1 * dx - leak)
+        p2 += th3 / (V02 - A2 * x1) * (-q2 * T + A2 * dx + leak)
+        p1 += lp * (P1m - p1)
+        p2 += lp * (P2m - p2)
+    else:
+        p1, p2 = P1m, P2m
+    if wt > 0.0:
+        fp = f + T * fd + 0.5 * T * T * fdd
+        r = Fm - fp
+        f = fp + 3.0 * wt * r
+        fd = fd + T * fdd + 3.0 * wt * wt / T * r
+        fdd = fdd + wt * wt * wt / (T * T) * r
+    else:
+        f, fd = Fm, load_rate_update(params, state, Fm)
+    state[ARC_S.obs_P1], state[ARC_S.obs_P2], state[ARC_S.obs_F], state[ARC_S.obs_Fd], state[ARC_S.obs_Fdd] = p1, p2, f, fd, fdd
+    state[ARC_S.obs_x_prev], state[ARC_S.obs_seeded] = xm, 1.0
+    return (meas[MEAS.t], xm, meas[MEAS.v], p1, p2, f), fd
+
+
+@njit(cache=True, inline="always")
+def remember_output(params, state, u):
+    """Store the voltage the valve gets (limited) for the pressure observer's next prediction."""
+    umax = params[ARC_P.u_max]
+    state[ARC_S.obs_u_prev] = min(max(u, -umax), umax)
+
+
+@njit(cache=True, inline="always")
 def _project_step(th, inc, lo, hi):
     """One period of Proj(Γτ) (Eqs 13–14): the estimate never leaves [lo, hi]."""
     c = th + inc
@@ -284,7 +397,8 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     h2 = 1.0 / (p[ARC_P.V02] - A2 * x1)
     f1 = h1 * A1 + ar * h2 * A2                                                   # Eq 8
     f2 = h1 + ar * h2
-    q = -f1 * x2 - f2 * p[ARC_P.C_t] * (P1 - P2)
+    x2c = xs if p[ARC_P.dc] != 0.0 else x2                                       # desired compensation
+    q = -f1 * x2c - f2 * p[ARC_P.C_t] * (P1 - P2)
     n_a0 = -q + (a2c_dot - w2 / w3 * th1 * A1 * z2) / th3                        # k_qx f3 u_a, Eq 26 …
     n_s = -p[ARC_P.k3s1] * z3                                                        # k_qx f3 u_s
     if p[ARC_P.h3] != 0.0:
@@ -324,8 +438,10 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
 @njit(cache=True, inline="always")
 def _arc_step(params, state, meas, ref, diag):
     """ARC alone: ẋ_s = ẋ_d."""
-    fl_dot = load_rate_update(params, state, meas[MEAS.F_L])
-    return arc_core(params, state, meas, ref[REF.xd_dot], ref[REF.xd_ddot], ref[REF.xd_dddot], fl_dot, diag)
+    obs, fl_dot = observe(params, state, meas)
+    u = arc_core(params, state, obs, ref[REF.xd_dot], ref[REF.xd_ddot], ref[REF.xd_dddot], fl_dot, diag)
+    remember_output(params, state, u)
+    return u
 
 
 # ----------------------------------------------------------------------------- classes

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from arfic.control.arc import (
-    ARC_P, ARC_S, ARCParams, arc_core, arc_values, common_values, init_arc_state, load_rate_update,
+    ARC_P, ARC_S, ARCParams, arc_core, arc_values, common_values, init_arc_state, observe, remember_output,
 )
 from arfic.control.base import DIAG, K_ARFIC, MEAS, REF, CompiledController
 from arfic.control.impedance import (
@@ -70,18 +70,20 @@ def _impedance_gains(params, state, fuzzy, xd):
 @njit(cache=True, inline="always")
 def _arfic_step(params, state, fuzzy, meas, ref, diag):
     """Impedance layer (Eq 9, NOTES #13–#15) feeding the ARC law."""
-    fl_dot = load_rate_update(params, state, meas[MEAS.F_L])
+    obs, fl_dot = observe(params, state, meas)
     xd, xd1, xd2 = ref[REF.xd_dot], ref[REF.xd_ddot], ref[REF.xd_dddot]
     m_c, b_c = _impedance_gains(params, state, fuzzy, xd)
     if meas[MEAS.t] >= params[ARFIC_P.t_enable]:
-        e_f, e_f_dot = force_deviation(meas[MEAS.F_L], fl_dot, params[ARFIC_P.F_Ln], params[ARFIC_P.band])
+        e_f, e_f_dot = force_deviation(obs[MEAS.F_L], fl_dot, params[ARFIC_P.F_Ln], params[ARFIC_P.band])
         w = state[ARFIC_S.w]
         xs, xs1, xs2 = impedance_outputs(w, e_f, e_f_dot, m_c, b_c, xd, xd1, xd2)
         state[ARFIC_S.w] = impedance_advance(w, e_f, m_c, b_c, params[ARFIC_P.dt])
     else:
         xs, xs1, xs2 = xd, xd1, xd2
     diag[DIAG.m_c], diag[DIAG.b_c] = m_c, b_c
-    return arc_core(params, state, meas, xs, xs1, xs2, fl_dot, diag)
+    u = arc_core(params, state, obs, xs, xs1, xs2, fl_dot, diag)
+    remember_output(params, state, u)
+    return u
 
 
 class ARFIC(CompiledController):
