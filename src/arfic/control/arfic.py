@@ -21,6 +21,7 @@ from arfic.control.arc import (
 from arfic.control.base import DIAG, K_ARFIC, MEAS, REF, CompiledController
 from arfic.control.impedance import (
     IMP_FUZZY, IMPEDANCE_SLOTS, ImpedanceParams, force_deviation, impedance_advance, impedance_outputs,
+    limit_command,
 )
 from arfic.declare import pack, slots
 from arfic.errors import ConfigError
@@ -74,10 +75,15 @@ def _arfic_step(params, state, fuzzy, meas, ref, diag):
     xd, xd1, xd2 = ref[REF.xd_dot], ref[REF.xd_ddot], ref[REF.xd_dddot]
     m_c, b_c = _impedance_gains(params, state, fuzzy, xd)
     if meas[MEAS.t] >= params[ARFIC_P.t_enable]:
+        T, v_lim, a_lim = params[ARFIC_P.dt], params[ARFIC_P.v_lim], params[ARFIC_P.a_lim]
         e_f, e_f_dot = force_deviation(obs[MEAS.F_L], fl_dot, params[ARFIC_P.F_Ln], params[ARFIC_P.band])
+        if params[ARFIC_P.excess_only] != 0.0 and e_f < 0.0:    # one-sided band: a deficit is ignored
+            e_f, e_f_dot = 0.0, 0.0
         w = state[ARFIC_S.w]
         xs, xs1, xs2 = impedance_outputs(w, e_f, e_f_dot, m_c, b_c, xd, xd1, xd2)
-        state[ARFIC_S.w] = impedance_advance(w, e_f, m_c, b_c, params[ARFIC_P.dt])
+        xs, xs1, xs2, w_next = limit_command(xs, xs1, xs2, w, impedance_advance(w, e_f, m_c, b_c, T),
+                                             xd, xd1, v_lim, a_lim, T)
+        state[ARFIC_S.w] = w_next
     else:
         xs, xs1, xs2 = xd, xd1, xd2
     diag[DIAG.m_c], diag[DIAG.b_c] = m_c, b_c

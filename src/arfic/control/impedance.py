@@ -13,6 +13,14 @@ the band β·|F_Ln| (β = ``band``, 10 % by default)
 
 and ė_F = Ḟ_L outside the band, 0 inside (Ḟ_L from the controller's filter).
 
+What the paper's scheme does away from its tests (measured, docs/robustness.md): in free
+space (F_L = 0) e_F = −(1 − β)F_Ln, so w settles at e_F/b_c and the command runs toward
+contact at ẋ_d + (1 − β)F_Ln/b_c (0.097 m/s for 0.01 m/s commanded); on retraction against
+the load cylinder the force falls below the band and the layer pushes toward the load, so a
+back-and-forth run ends at the stroke end.  Two options bound this: ``v_max``/``a_max``
+(:func:`limit_command`, |ẋ_s| ≤ 0.05 m/s by default) and ``band_sides = "excess"``, which
+acts only on a force above the band (protection against excess force).
+
 Discretisation (NOTES #15): Eq 9 is integrated exactly over one control period
 T with e_F held (zero-order hold), a = b_c/m_c:
 
@@ -64,6 +72,15 @@ class ImpedanceParams:
                        doc="Fixed impedance damping (mode fixed); default the centre of Table 6's range")
     band: float = param(0.10, "", "fraction", eq="NOTES #14", doc="Relative deadzone half-width β of the force deviation")
     t_enable: float = param(0.0, "s", "nonneg", allowed="a finite time >= 0", doc="Time from which the layer acts")
+    v_max: float | None = param(0.05, "m/s", "positive", optional=True, packed=False, doc=(
+        "Limit of the regulated command, |ẋ_s| ≤ v_max (the impedance state is held so that it does not wind "
+        "up); default the top of Table 6's velocity range; omitted (None): no limit, the paper's scheme"))
+    a_max: float | None = param(None, "m/s^2", "positive", optional=True, packed=False, doc=(
+        "Rate limit of the regulated command, |ẍ_s| ≤ a_max; omitted: none (the paper)"))
+    band_sides: str = param("both", "", choices=("both", "excess"), doc=(
+        "'both': the deadzone acts on both sides of F_Ln (the paper, NOTES #14); 'excess': only a force above "
+        "F_Ln(1 + band) moves the command (protection against excess force; a force deficit, e.g. free space "
+        "or retraction, leaves ẋ_s = ẋ_d)"))
     scaling: ImpedanceScaling = param(None, "", None, packed=False, factory=ImpedanceScaling, eq="Eq 10, Table 6",
                                       doc="Ranges of Eq 10: V_c from ẋ_d, F_c from F_Ln, m_c and b_c from M, B")
     name: str = field(default="impedance", compare=False)
@@ -75,11 +92,17 @@ class ImpedanceParams:
     def values(self) -> dict[str, float]:
         """The entries of :data:`IMPEDANCE_SLOTS`, by name."""
         return {"mode": IMP_FUZZY if self.mode == "fuzzy" else IMP_FIXED, **field_values(self),
-                **field_values(self.scaling)}
+                **field_values(self.scaling),
+                "v_lim": math.inf if self.v_max is None else self.v_max,
+                "a_lim": math.inf if self.a_max is None else self.a_max,
+                "excess_only": 1.0 if self.band_sides == "excess" else 0.0}
 
 
-#: The impedance layer's parameter slots (appended to ARC's by ARFIC).
-IMPEDANCE_SLOTS = ("mode",) + slot_names(ImpedanceParams) + slot_names(ImpedanceScaling)
+#: The impedance layer's parameter slots (appended to ARC's by ARFIC): the declared ones, the mode
+#: (1 fuzzy, 0 fixed), the command limits in use (``v_lim`` [m/s], ``a_lim`` [m/s²], inf = none)
+#: and the one-sided band flag.
+IMPEDANCE_SLOTS = ("mode",) + slot_names(ImpedanceParams) + slot_names(ImpedanceScaling) + (
+    "v_lim", "a_lim", "excess_only")
 
 
 @njit(cache=True, inline="always")
@@ -106,3 +129,24 @@ def impedance_advance(w, e_F, m_c, b_c, T):
     """w after one period T with e_F held: the exact solution of Eq 9 (NOTES #15)."""
     decay = math.exp(-b_c / m_c * T)
     return decay * w + (1.0 - decay) * e_F / b_c
+
+
+@njit(cache=True, inline="always")
+def limit_command(xs, xs1, xs2, w, w_next, xd, xd1, v_lim, a_lim, T):
+    """Command limits: (ẋ_s, ẍ_s, x⃛_s, w_{k+1}) with |ẍ_s| ≤ a_lim and |ẋ_s| ≤ v_lim.
+
+    A limited derivative is held constant (its own derivative set to 0), and the
+    impedance state is clamped the same way (|Δw − T ẍ_d| ≤ T a_lim and
+    |ẋ_d − w| ≤ v_lim), so it does not wind up against a limit.
+    """
+    if xs1 > a_lim:
+        xs1, xs2 = a_lim, 0.0
+    elif xs1 < -a_lim:
+        xs1, xs2 = -a_lim, 0.0
+    w_next = min(max(w_next, w + T * (xd1 - a_lim)), w + T * (xd1 + a_lim))
+    if xs > v_lim:
+        xs, xs1, xs2 = v_lim, 0.0, 0.0
+    elif xs < -v_lim:
+        xs, xs1, xs2 = -v_lim, 0.0, 0.0
+    w_next = min(max(w_next, xd - v_lim), xd + v_lim)
+    return xs, xs1, xs2, w_next
