@@ -9,7 +9,7 @@ OUT    ?= results
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,bench,analysis]'
+	$(PY) -m pip install --quiet -e '.[test,bench,analysis,dask]'
 	touch $@
 
 reproduce: $(VENV)/.installed

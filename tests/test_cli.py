@@ -170,4 +170,4 @@ def test_sweep_with_a_failing_point_exits_1_and_says_so(tmp_path):
                                   "--jobs", "1", "--out", str(tmp_path / "o")])
     assert r.exit_code == 1, r.output
     assert "1 of 2 runs did not complete (stroke_end)" in r.output
-    assert (tmp_path / "o" / "sweep.csv").exists()
+    assert (tmp_path / "o" / "results.parquet").exists()

@@ -28,9 +28,9 @@ noisy: compare ratios across machines, not absolute times).
    single-point latency from Python and the maximum error on a grid of inputs
    against an exact centroid computed here (independently of arfic's kernel)
    from the piecewise-linear aggregate's breakpoints.
-4. **Sweep throughput** (``sweep``): a plant_scale.m × load.u_L grid of the
-   Fig 9 scenario through :func:`arfic.simulation.sweep.run_sweep` on all
-   cores; runs per second including the worker start-up.
+4. **Sweeps** (``sweep``): Monte Carlo sweeps of the Fig 9 scenario on all
+   cores against ``--jobs 1``, first-result latencies, a cold numba cache, Dask
+   (:mod:`arfic.sweep.bench`).
 
 ``size="tiny"`` only checks that everything runs (seconds, not minutes).
 """
@@ -64,15 +64,13 @@ def _fig09(duration: float) -> dict[str, Any]:
 
 
 #: Per size: closed-loop duration and repeats, scipy horizon, controller calls,
-#: fuzzy grid, fuzzy latency calls, sweep grid.
+#: fuzzy grid, fuzzy latency calls (the sweep's sizes: :data:`arfic.sweep.bench.SIZES`).
 SIZES: dict[str, dict[str, Any]] = {
     "full": dict(duration=20.0, repeats=7, horizon=20.0, scipy_repeats=3, ctrl_passes=5, ctrl_repeats=3,
                  fuzzy_grid=61, fuzzy_sk_grid=21, fuzzy_sp_grid=11, fuzzy_calls=2000, fuzzy_sk_calls=100,
-                 fuzzy_repeats=3,
-                 sweep_m=[0.8, 0.9, 1.0, 1.1, 1.2, 1.3], sweep_uL=[-0.8, -1.0, -1.2, -1.5], sweep_duration=20.0),
+                 fuzzy_repeats=3),
     "tiny": dict(duration=1.0, repeats=3, horizon=0.03, scipy_repeats=1, ctrl_passes=1, ctrl_repeats=1,
-                 fuzzy_grid=5, fuzzy_sk_grid=3, fuzzy_sp_grid=2, fuzzy_calls=200, fuzzy_sk_calls=5, fuzzy_repeats=1,
-                 sweep_m=[0.9, 1.1], sweep_uL=[-1.0], sweep_duration=0.3),
+                 fuzzy_grid=5, fuzzy_sk_grid=3, fuzzy_sp_grid=2, fuzzy_calls=200, fuzzy_sk_calls=5, fuzzy_repeats=1),
 }
 
 TARGETS = {
@@ -615,47 +613,9 @@ def bench_fuzzy(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
     return out
 
 
-# --------------------------------------------------------------------------- sweep
-def bench_sweep(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
-    from arfic.simulation.sweep import expand_grid, run_sweep
-
-    base = _fig09(cfg["sweep_duration"])
-    if cfg["sweep_duration"] < 2.0:
-        base = {**base, "calibration": {"start_at_nominal_force": True, "duration": 0.3, "window": 0.1},
-                "metrics": {"settle_time": 0.1}}
-    grid = {"plant_scale.m": cfg["sweep_m"], "load.u_L": cfg["sweep_uL"]}
-    points = expand_grid(base, grid, name="fig09_arfic")
-    jobs = machine_info()["cores"]
-    progress(f"sweep: {len(points)} runs on {jobs} processes")
-    wall, rows = _timed(lambda: run_sweep(points, jobs=jobs, progress=False))
-    progress(f"sweep: {len(points)} runs on {jobs} processes, fork start method")
-    try:
-        wall_fork, _ = _timed(lambda: run_sweep(points, jobs=jobs, progress=False, start_method="fork"))
-    except Exception:  # no fork on this platform
-        wall_fork = math.nan
-    # the same runs in this process, one after the other (already compiled): the per-run cost
-    serial, _ = _timed(lambda: run_sweep(points[:max(1, len(points) // 4)], jobs=1, progress=False))
-    n_serial = max(1, len(points) // 4)
-    events = {}
-    for r in rows:
-        events[r.get("event")] = events.get(r.get("event"), 0) + 1
-    per_run = serial / n_serial
-    return {
-        "runs": len(points), "jobs": jobs, "grid": {k: list(v) for k, v in grid.items()},
-        "simulated_s_per_run": cfg["sweep_duration"] + 8.0 * (cfg["sweep_duration"] >= 2.0)
-        + 0.3 * (cfg["sweep_duration"] < 2.0),
-        "wall_s": wall, "runs_per_s": len(points) / wall, "start_method": "spawn",
-        "fork_wall_s": wall_fork, "fork_runs_per_s": len(points) / wall_fork,
-        "serial_s_per_run": per_run,
-        "ideal_runs_per_s": jobs / per_run,
-        "events": events,
-        "note": "wall time includes starting the worker processes and loading numba's cache",
-    }
-
-
 # --------------------------------------------------------------------------- driver
-def run_benchmarks(size: str = "full", progress: bool = True) -> dict[str, Any]:
-    """Run every benchmark; returns the nested figures (see the module docstring)."""
+def run_benchmarks(size: str = "full", progress: bool = True, only: str | None = None) -> dict[str, Any]:
+    """Run every benchmark (``only="sweep"``: the sweep's alone); returns the nested figures (module docstring)."""
     if size not in SIZES:
         from arfic.errors import ConfigError
 
@@ -671,20 +631,27 @@ def run_benchmarks(size: str = "full", progress: bool = True) -> dict[str, Any]:
 
     out: dict[str, Any] = {"size": size, "machine": machine_info()}
     gc.collect()
-    cl, res, sc = bench_closed_loop(cfg, say)
-    out["closed_loop"] = cl
-    out["controller_step_us"] = bench_controller_step(cfg, res, sc, say)
-    out["fuzzy"] = bench_fuzzy(cfg, say)
-    out["sweep"] = bench_sweep(cfg, say)
+    if only is None:
+        cl, res, sc = bench_closed_loop(cfg, say)
+        out["closed_loop"] = cl
+        out["controller_step_us"] = bench_controller_step(cfg, res, sc, say)
+        out["fuzzy"] = bench_fuzzy(cfg, say)
+    from arfic.sweep.bench import bench_sweeps
+
+    out["sweep"] = bench_sweeps(size, say, out["machine"]["cores"])
     out["targets"] = targets_met(out)
     out["total_wall_s"] = time.perf_counter() - t_start
     return out
 
 
 def targets_met(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    from arfic.sweep.bench import targets as sweep_targets
+
+    if "closed_loop" not in r:  # only="sweep"
+        return sweep_targets(r["sweep"])
     cl, st, fz = r["closed_loop"], r["controller_step_us"]["arfic"], r["fuzzy"]
     T = TARGETS
-    return {
+    return {**sweep_targets(r["sweep"]),
         "realtime_factor": {"target": f">= {T['realtime_factor']:g}", "value": cl["realtime_factor"],
                             "met": cl["realtime_factor"] >= T["realtime_factor"]},
         "speedup_vs_solve_ivp": {"target": f">= {T['speedup_vs_solve_ivp']:g}x, error <= solve_ivp's",
@@ -719,9 +686,13 @@ def _g(v: Any, spec: str = ".3g") -> str:
 
 def format_table(results: dict[str, Any]) -> str:
     """A readable table of the figures, with a target / met column."""
+    from arfic.sweep.bench import rows as sweep_rows
+
     r = results
-    m, cl, cs, fz, sw = r["machine"], r["closed_loop"], r["controller_step_us"], r["fuzzy"], r["sweep"]
     tg = r.get("targets") or targets_met(r)
+    if "closed_loop" not in r:  # only="sweep"
+        return _render(r, "the sweep benchmark alone", sweep_rows(r["sweep"], tg, _g))
+    m, cl, cs, fz, sw = r["machine"], r["closed_loop"], r["controller_step_us"], r["fuzzy"], r["sweep"]
 
     def met(key: str) -> tuple[str, str]:
         t = tg[key]
@@ -772,10 +743,12 @@ def format_table(results: dict[str, Any]) -> str:
     if fz.get("simpful_max_error") is not None:
         add(f"                               simpful ({fz['simpful_grid_points']} pts)",
             _g(fz["simpful_max_error"]))
-    add(f"sweep: {sw['runs']} Fig 9 runs on {sw['jobs']} processes", f"{_g(sw['runs_per_s'])} runs/s")
-    add("  same, fork start method (opt-in)", f"{_g(sw.get('fork_runs_per_s'))} runs/s")
-    add("  serial, in-process, per run (compute only)", f"{_g(sw['serial_s_per_run'] * 1e3)} ms")
+    rows.extend(sweep_rows(sw, tg, _g))
+    return _render(r, cl["note"], rows)
 
+
+def _render(r: dict[str, Any], note: str, rows: list) -> str:
+    m = r["machine"]
     w = [max(len(row[i]) for row in rows + [("benchmark", "value", "target", "met")]) for i in range(4)]
     line = "  ".join("-" * n for n in w)
     head = "  ".join(h.ljust(n) for h, n in zip(("benchmark", "value", "target", "met"), w))
@@ -783,4 +756,4 @@ def format_table(results: dict[str, Any]) -> str:
     v = m["versions"]
     mach = (f"machine: {m['cores']} cores, {m['cpu_model']}; Python {m['python']}; "
             + ", ".join(f"{k} {v[k]}" for k in v if v[k]))
-    return "\n".join([mach, f"size: {r.get('size', '?')}; {cl['note']}", line, head, line, body, line])
+    return "\n".join([mach, f"size: {r.get('size', '?')}; {note}", line, head, line, body, line])

@@ -171,47 +171,51 @@ def reproduce(out: Path, quick: bool) -> None:
               help="Also write the figures as JSON.")
 @click.option("--size", type=click.Choice(["full", "tiny"]), default="full", show_default=True,
               help="'tiny' only checks that every benchmark runs.")
-def bench(json_path: Path | None, size: str) -> None:
+@click.option("--only", type=click.Choice(["sweep"]), default=None, help="Run one section of the benchmark.")
+@click.option("--check", is_flag=True, help="Exit 1 when a target is missed.")
+def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> None:
     """Measure arfic against the tools a user would pick instead (scipy, scikit-fuzzy, simpful)."""
     from arfic.bench import format_table, run_benchmarks
     from arfic.report.files import write_json
 
-    results = run_benchmarks(size=size, progress=True)
+    results = run_benchmarks(size=size, progress=True, only=only)
     click.echo(format_table(results))
     if json_path is not None:
         write_json(json_path, results)
+    missed = [k for k, t in results["targets"].items() if not t["met"]]
+    if check and missed:
+        click.echo(f"arfic: error: missed targets: {', '.join(missed)}", err=True)
+        sys.exit(1)
 
 
 @main.command()
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--vary", "vary", multiple=True, metavar="KEY=V1,V2,...",
-              help="A scenario key (dotted, e.g. plant_scale.m or load.u_L) and its values; repeat to form a grid.")
+              help="A scenario key and its values (KEY=..., KEY:=... to replace a table, KEY*=... to scale); "
+                   "repeat to form a grid.")
+@click.option("--sample", "sample", multiple=True, metavar="KEY=DIST",
+              help="A scenario key drawn from uniform(a,b), normal(mu,sigma), lognormal(mu,sigma) or "
+                   "truncnormal(mu,sigma,a,b) (scipy.stats semantics); KEY*=DIST scales.")
+@click.option("--n", "n", type=int, default=1, show_default=True, help="Samples (and seeds) per grid point.")
+@click.option("--seed", type=int, default=None, help="Root seed of the sweep (default: the scenario's seed).")
+@click.option("--require", "require", multiple=True, metavar="'METRIC<X'",
+              help="A pass criterion (<, <=, >, >=); repeat for several. Gives a yield with a 95 % Wilson interval.")
+@click.option("--min-yield", type=float, default=1.0, show_default=True,
+              help="Exit 1 when a requirement's yield is below this.")
 @click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True)
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              help="An existing Dask scheduler (with --executor dask; default: a LocalCluster on loopback).")
+@click.option("--keep-timeseries", is_flag=True, help="Also store each point's time series under timeseries/.")
+@click.option("--force", is_flag=True, help="Replace an --out folder that holds something else.")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Folder for sweep.csv (one row of metrics per run).")
-def sweep(scenario: Path, vary: tuple[str, ...], jobs: int | None, out: Path) -> None:
-    """Run SCENARIO over a grid of parameter values, in parallel."""
-    from arfic.simulation.sweep import parse_vary, run_sweep_file
+              help="Folder for results.parquet (one row per point), summary.html and manifest.json.")
+def sweep(scenario: Path, out: Path, **options) -> None:
+    """Run SCENARIO over a grid and/or Monte Carlo samples; resumes when rerun over its own --out."""
+    from arfic.sweep.run import sweep_command
 
-    try:
-        grid = parse_vary(vary)
-    except ConfigError as e:
-        _fail(f"{scenario}: {e}")
-    _prepare_out(out)
-    try:
-        path = run_sweep_file(scenario, grid, out, jobs=jobs, progress=True)
-    except ConfigError as e:
-        _fail(f"{scenario}: {e}")
-    import csv
-
-    with open(path, newline="", encoding="utf-8") as f:
-        events = [row.get("event", "") for row in csv.DictReader(f)]
-    bad = [e for e in events if e != "completed"]
-    click.echo(str(path))
-    if bad:
-        click.echo(f"arfic: warning: {len(bad)} of {len(events)} runs did not complete "
-                   f"({', '.join(sorted(set(bad)))}); see the event column", err=True)
-        sys.exit(1)
+    status = sweep_command(scenario, out=out, args=sys.argv[2:], echo=click.echo, **options)
+    sys.exit(status)
 
 
 @main.group()

@@ -1,40 +1,64 @@
-"""Sweeps: grid expansion, --vary errors, CLI end to end, determinism across worker counts."""
+"""Sweeps: keys and operators, distributions, seeds, yields, result folders, resume, workers."""
 
 from __future__ import annotations
 
-import csv
+import json
+import math
+import os
+import signal
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 import tomli_w
 from click.testing import CliRunner
 
 from arfic.cli import main
 from arfic.errors import ConfigError
-from arfic.simulation.sweep import expand_grid, parse_vary, run_sweep
+from arfic.io import read_manifest, read_table
+from arfic.sweep import (
+    LocalEngine, ResumeMismatch, WarmUpError, expand, parse_require, parse_sample, parse_vary, run_plan,
+    run_point, wilson, yields,
+)
+from arfic.sweep import engine as engine_mod
+from arfic.sweep.spec import Requirement, draw, point_seed
 
 ROOT = Path(__file__).resolve().parents[2]
 FIG09 = ROOT / "scenarios" / "paper" / "fig09_arfic.toml"
 
 
-def tiny_base() -> dict:
+def tiny_base(duration: float = 0.3) -> dict:
     """Fig 9 shortened to a fraction of a second (a smoke test, not the paper's numbers)."""
     data = tomllib.loads(FIG09.read_text(encoding="utf-8"))
-    data["duration"] = 0.3
+    data["duration"] = duration
     data["calibration"]["duration"] = 0.3
     data["calibration"]["window"] = 0.1
     data["metrics"]["settle_time"] = 0.1
     return data
 
 
-def test_parse_vary_types_and_order():
-    g = parse_vary(("plant_scale.m=0.7,1.0,1.3", "load.u_L=-1,-2", "controller.kind=arc,'arfic'"))
-    assert list(g) == ["plant_scale.m", "load.u_L", "controller.kind"]
-    assert g["plant_scale.m"] == [0.7, 1.0, 1.3]
-    assert g["load.u_L"] == [-1, -2] and all(isinstance(v, int) for v in g["load.u_L"])
-    assert g["controller.kind"] == ["arc", "arfic"]
-    assert parse_vary(()) == {}
+def same_rows(a, b) -> bool:
+    """Equal rows, NaN equal to NaN (rows read back from Parquet hold new NaN objects)."""
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+@pytest.fixture
+def tiny_file(tmp_path):
+    sc = tmp_path / "tiny.toml"
+    sc.write_text(tomli_w.dumps(tiny_base()), encoding="utf-8")
+    return sc
+
+
+# ------------------------------------------------------------------ parsing
+def test_parse_vary_types_operators_and_order():
+    g = parse_vary(("plant_scale.m=0.7,1.0,1.3", "load.u_L*=0.9,1.1", "controller.kind=arc,'arfic'",
+                    "load.u_L.values[1]:=-0.5"))
+    assert [v.key for v in g] == ["plant_scale.m", "load.u_L", "controller.kind", "load.u_L.values[1]"]
+    assert [v.op for v in g] == ["=", "*=", "=", ":="]
+    assert g[0].values == (0.7, 1.0, 1.3) and g[2].values == ("arc", "arfic")
+    assert g[1].column == "load.u_L*"
+    assert parse_vary(()) == []
 
 
 @pytest.mark.parametrize("bad, key", [
@@ -44,6 +68,7 @@ def test_parse_vary_types_and_order():
     ("plant_scale.m=", "--vary plant_scale.m"),
     ("plant_scale.m=1,,2", "--vary plant_scale.m"),
     ("plant_scale.m=1,nan", "--vary plant_scale.m"),
+    ("load.u_L*=big", "--vary load.u_L"),
 ])
 def test_parse_vary_errors_name_the_key(bad, key):
     with pytest.raises(ConfigError) as e:
@@ -51,75 +76,262 @@ def test_parse_vary_errors_name_the_key(bad, key):
     assert e.value.field == key
 
 
-def test_parse_vary_repeated_key():
-    with pytest.raises(ConfigError, match="plant_scale.m"):
-        parse_vary(("plant_scale.m=1", "plant_scale.m=2"))
+@pytest.mark.parametrize("bad, msg", [
+    ("plant_scale.m=gauss(1,2)", r"uniform\(a, b\)"),
+    ("plant_scale.m=normal(1)", "2 finite numbers"),
+    ("plant_scale.m=normal(1,0)", "sigma > 0"),
+    ("plant_scale.m=uniform(2,1)", "b > a"),
+    ("plant_scale.m=truncnormal(1,0.1,1.2,1.1)", "b > a"),
+    ("plant_scale.m=lognormal(0,x)", "numbers"),
+])
+def test_parse_sample_errors(bad, msg):
+    with pytest.raises(ConfigError, match=msg) as e:
+        parse_sample((bad,))
+    assert e.value.field == "--sample plant_scale.m"
 
 
-def test_expand_grid_sets_dotted_keys_in_copies():
-    base = tiny_base()
-    pts = expand_grid(base, {"plant_scale.m": [0.7, 1.3], "load.u_L": [-1.0, -2.0, -1.6]})
-    assert len(pts) == 6
-    assert [v for v, _ in pts][:3] == [{"plant_scale.m": 0.7, "load.u_L": u} for u in (-1.0, -2.0, -1.6)]
-    varied, data = pts[4]
-    assert data["plant_scale"] == {"m": 1.3}          # table created
-    assert data["load"]["u_L"] == -2.0 and data["load"]["kind"] == "cylinder"
-    assert "plant_scale" not in base                   # base untouched
-    assert isinstance(base["load"]["u_L"], dict)
+def test_parse_require():
+    r = parse_require(["rms_velocity_error<1e-4", "u_rms >= 0.5"], ["rms_velocity_error", "u_rms"])
+    assert r == [Requirement("rms_velocity_error", "<", 1e-4), Requirement("u_rms", ">=", 0.5)]
+    with pytest.raises(ConfigError, match="one of"):
+        parse_require(["rms<1"], ["rms_velocity_error"])
+    with pytest.raises(ConfigError, match="METRIC<NUMBER"):
+        parse_require(["rms_velocity_error"], ["rms_velocity_error"])
+    assert not r[0].passes({"event": "stroke_end", "rms_velocity_error": 1e-6})   # a failed run fails
+    assert not r[0].passes({"event": "completed", "rms_velocity_error": math.nan})
+    assert r[0].passes({"event": "completed", "rms_velocity_error": 1e-6})
 
 
-def test_expand_grid_validates_every_point_first():
+# ------------------------------------------------------------------ distributions and seeds
+def _draws(spec: str, n: int = 4000) -> np.ndarray:
+    s = parse_sample([f"plant_scale.m={spec}"])
+    return draw(s, 7, range(n))[:, 0]
+
+
+def test_distributions_follow_their_definitions():
+    from scipy import stats
+
+    u = _draws("uniform(0.7,1.3)")
+    assert u.min() >= 0.7 and u.max() <= 1.3 and stats.kstest((u - 0.7) / 0.6, "uniform").pvalue > 1e-3
+    z = _draws("normal(1.0,0.1)")
+    assert stats.kstest((z - 1.0) / 0.1, "norm").pvalue > 1e-3
+    ln = _draws("lognormal(0.1,0.2)")            # log of it is normal(mu, sigma), as numpy's lognormal
+    assert stats.kstest((np.log(ln) - 0.1) / 0.2, "norm").pvalue > 1e-3
+    t = _draws("truncnormal(1.0,0.2,0.9,1.3)")
+    assert t.min() >= 0.9 and t.max() <= 1.3
+    ref = np.random.default_rng(0).normal(1.0, 0.2, 40000)   # rejection sampling, independently
+    ref = ref[(ref >= 0.9) & (ref <= 1.3)]
+    assert stats.ks_2samp(t, ref).pvalue > 1e-3
+
+
+def test_quantiles_are_scipy_stats_ppf():
+    u = np.linspace(1e-9, 1 - 1e-9, 101)
+    for spec in ("uniform(0.7,1.3)", "normal(1.0,0.1)", "lognormal(0.1,0.2)", "truncnormal(1.0,0.2,0.9,1.3)"):
+        s = parse_sample([f"plant_scale.m={spec}"])[0]
+        assert np.allclose(s.ppf(u), s.frozen().ppf(u), rtol=1e-14, atol=0), spec
+
+
+def test_seeds_are_spawned_children_and_samples_independent_of_other_keys():
+    assert point_seed(5, 3) == int(np.random.SeedSequence(5, spawn_key=(3,)).generate_state(1, np.uint32)[0])
+    one = parse_sample(["plant_scale.m=uniform(0,1)"])
+    two = parse_sample(["plant_scale.m=uniform(0,1)", "plant_scale.A1=normal(1,0.01)"])
+    assert draw(one, 1, range(5))[:, 0].tolist() == draw(two, 1, range(5))[:, 0].tolist()
+    assert draw(two, 1, [3])[0].tolist() == draw(two, 1, range(5))[3].tolist()        # a point alone
+    plan = expand(tiny_base(), parse_vary(["plant_scale.m=0.9,1.1"]), parse_sample(["load.u_L*=uniform(0.9,1.1)"]),
+                  n=3, seed=11)
+    assert len(plan) == 6 and [p["seed"] for p in plan.inputs] == [point_seed(11, i) for i in range(6)]
+    assert [s["seed"] for s in plan.scenarios] == [point_seed(11, i) for i in range(6)]
+    assert [p["plant_scale.m"] for p in plan.inputs] == [0.9] * 3 + [1.1] * 3
+    default_root = expand(tiny_base(), n=2)                           # --seed defaults to the scenario's
+    assert default_root.seed == 0 and default_root.inputs[1]["seed"] == point_seed(0, 1)
+
+
+# ------------------------------------------------------------------ no silent meaning changes
+def test_a_schedule_is_not_silently_replaced():
+    with pytest.raises(ConfigError, match=r"holds \{times = \[0.0, 6.0, 13.0\].*load.u_L\*=") as e:
+        expand(tiny_base(), parse_vary(["load.u_L=-1,-2"]))
+    assert e.value.field == "--vary load.u_L"
+    plan = expand(tiny_base(), parse_vary(["load.u_L:=-1.5"]))
+    assert plan.scenarios[0]["load"]["u_L"] == -1.5
+    assert plan.notices == ["--vary load.u_L:= replaces {times = [0.0, 6.0, 13.0], values = [-1.0, -0.7, -1.0]} "
+                            "with a constant"]
+    scaled = expand(tiny_base(), parse_vary(["load.u_L*=2"])).scenarios[0]["load"]["u_L"]
+    assert scaled == {"times": [0.0, 6.0, 13.0], "values": [-2.0, -1.4, -2.0]}
+    one = expand(tiny_base(), parse_vary(["load.u_L.values[1]=-0.5"])).scenarios[0]["load"]["u_L"]
+    assert one["values"] == [-1.0, -0.5, -1.0]
+    from arfic.plant.params import PlantParams
+
+    default = expand(tiny_base(), parse_vary(["plant_scale.m*=1.2", "plant.m*=0.5"])).scenarios[0]
+    assert default["plant_scale"] == {"m": 1.2} and default["plant"]["m"] == 0.5 * PlantParams().m  # defaults
+    with pytest.raises(ConfigError, match="existing list entry"):
+        expand(tiny_base(), parse_vary(["load.u_L.values[7]=1"]))
+
+
+def test_every_point_is_validated_before_any_work():
     with pytest.raises(ConfigError) as e:
-        expand_grid(tiny_base(), {"plant_scale.m": [1.0, -1.0]})
-    assert e.value.field == "plant_scale.m" and "sweep point" in str(e.value)
+        expand(tiny_base(), parse_vary(["plant_scale.m=1.0,-1.0"]))
+    assert e.value.field == "plant_scale.m" and "sweep point 1" in str(e.value)
+    with pytest.raises(ConfigError, match="sweep point"):   # a normal tail below zero
+        expand(tiny_base(), [], parse_sample(["plant_scale.m=normal(0,1)"]), n=20)
     with pytest.raises(ConfigError) as e:
-        expand_grid(tiny_base(), {"plant_scale.bogus": [1.0]})
-    assert "plant_scale.bogus" in e.value.field
-    with pytest.raises(ConfigError) as e:
-        expand_grid(tiny_base(), {"duration.x": [1.0]})     # duration is not a table
-    assert e.value.field == "duration.x"
+        expand(tiny_base(), parse_vary(["duration.x=1"]))
+    assert e.value.field == "--vary duration.x"
 
 
-def test_cli_bad_vary_fails_before_running(tmp_path):
-    sc = tmp_path / "tiny.toml"
-    sc.write_text(tomli_w.dumps(tiny_base()), encoding="utf-8")
-    r = CliRunner().invoke(main, ["sweep", str(sc), "--vary", "plant_scale.m=1,-2", "--out", str(tmp_path / "o")])
-    assert r.exit_code == 2
-    assert "plant_scale.m" in r.output
-    assert not (tmp_path / "o" / "sweep.csv").exists()
+# ------------------------------------------------------------------ yield
+def test_wilson_interval_known_values():
+    # Wilson (1927) score interval, z = 1.959964: 8 of 10 -> [0.4902, 0.9433]; 0 of 20 -> [0, 0.1611]
+    assert wilson(8, 10) == pytest.approx((0.49016, 0.94332), abs=1e-5)
+    assert wilson(0, 20) == pytest.approx((0.0, 0.16113), abs=1e-5)
+    from scipy.stats import binomtest
+
+    for k, n in [(0, 1), (1, 1), (3, 7), (50, 200), (199, 200), (1000, 1000)]:
+        ci = binomtest(k, n).proportion_ci(method="wilson")
+        assert wilson(k, n) == pytest.approx((ci.low, ci.high), abs=1e-12)
+    rows = [{"event": "completed", "a": v} for v in (1, 2, 3, 4)] + [{"event": "stroke_end", "a": 0}]
+    y = yields(rows, [Requirement("a", "<", 3.5), Requirement("a", ">", 1.5)])
+    assert [(r["requirement"], r["passed"], r["n"]) for r in y] == [("a<3.5", 3, 5), ("a>1.5", 3, 5), ("all", 2, 5)]
 
 
-def test_cli_tiny_sweep_writes_csv(tmp_path):
-    sc = tmp_path / "tiny.toml"
-    sc.write_text(tomli_w.dumps(tiny_base()), encoding="utf-8")
+# ------------------------------------------------------------------ result folders
+def test_cli_sweep_writes_results_summary_manifest(tiny_file, tmp_path):
     out = tmp_path / "out"
-    r = CliRunner().invoke(main, ["sweep", str(sc), "--vary", "plant_scale.m=0.8,1.2", "--jobs", "1",
+    r = CliRunner().invoke(main, ["sweep", str(tiny_file), "--vary", "plant_scale.m=0.8,1.2", "--sample",
+                                  "load.u_L*=uniform(0.9,1.1)", "--n", "2", "--seed", "3", "--jobs", "1",
+                                  "--require", "rms_velocity_error<1", "--require", "u_rms<0", "--min-yield", "0",
                                   "--out", str(out)])
     assert r.exit_code == 0, r.output
-    with open(out / "sweep.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert [row["run"] for row in rows] == ["0", "1"]
-    assert [float(row["plant_scale.m"]) for row in rows] == [0.8, 1.2]
-    assert all(row["event"] == "completed" for row in rows)
-    assert all(float(row["rms_velocity_error"]) >= 0 for row in rows)
-    assert rows[0]["rms_velocity_error"] != rows[1]["rms_velocity_error"]
+    assert "yield u_rms<0: 0/4 = 0 (95 % Wilson [0, 0.4899])" in r.output
+    t = read_table(out / "results.parquet")
+    assert list(t["point"]) == [0, 1, 2, 3] and list(t["plant_scale.m"]) == [0.8, 0.8, 1.2, 1.2]
+    assert list(t["seed"]) == [point_seed(3, i) for i in range(4)]
+    assert all(e == "completed" for e in t["event"]) and t.units["rms_velocity_error"] == "m/s"
+    assert len(set(t["rms_velocity_error"])) == 4
+    assert t.provenance["sweep"]["n"] == 2
+    m = read_manifest(out)
+    assert m["status"] == "complete" and m["command"] == "sweep"
+    names = {f["path"] for f in m["files"]}
+    assert {"results.parquet", "summary.html", "summary.json"} <= names and not (out / "results").exists()
+    assert "<img" in (out / "summary.html").read_text()
+    # a requirement below --min-yield exits 1; bad input exits 2 with one line, before any work
+    r = CliRunner().invoke(main, ["sweep", str(tiny_file), "--vary", "plant_scale.m=0.8,1.2", "--sample",
+                                  "load.u_L*=uniform(0.9,1.1)", "--n", "2", "--seed", "3", "--jobs", "1",
+                                  "--require", "u_rms<0", "--out", str(out)])
+    assert r.exit_code == 1 and "< --min-yield 1" in r.output
+    r = CliRunner().invoke(main, ["sweep", str(tiny_file), "--vary", "load.u_L=-1,-2", "--out", str(tmp_path / "x")])
+    assert r.exit_code == 2 and r.output.count("arfic: error:") == 1 and not (tmp_path / "x").exists()
 
 
-def test_early_end_is_a_row_not_a_crash():
+def test_early_end_is_a_row_not_a_crash(tmp_path):
     base = tiny_base()
     base["duration"] = 10.0
     base["controller"] = {"kind": "open_loop", "schedule": 10.0}   # full valve: runs into the rod-end stop
     base["load"] = {"kind": "none"}
     base["metrics"] = {"settle_time": 0.0, "force_reference": "none"}
     base.pop("calibration")
-    rows = run_sweep(expand_grid(base, {"plant_scale.m": [1.0, 1.2]}), jobs=1, progress=False)
-    assert len(rows) == 2 and all(r["event"] == "stroke_end" for r in rows)
-    assert all("stop" in r["error"] for r in rows)
+    res = run_plan(expand(base, parse_vary(["plant_scale.m=1.0,1.2"])), tmp_path / "o", jobs=1, progress=False)
+    assert [r["event"] for r in res.rows] == ["stroke_end"] * 2 and all("stop" in r["error"] for r in res.rows)
 
 
-def test_jobs_1_and_2_identical():
-    pts = expand_grid(tiny_base(), {"plant_scale.m": [0.8, 1.2], "load.u_L": [-1.0, -2.0]})
-    a = run_sweep(pts, jobs=1, progress=False)
-    b = run_sweep(pts, jobs=2, progress=False)
-    assert a == b
-    assert [r["plant_scale.m"] for r in a] == [0.8, 0.8, 1.2, 1.2]
+def test_results_do_not_depend_on_workers_and_a_point_reruns_alone(tmp_path):
+    plan = expand(tiny_base(), parse_vary(["plant_scale.m=0.8,1.2"]), parse_sample(["load.u_L*=uniform(0.9,1.1)"]),
+                  n=2, seed=1)
+    a = run_plan(plan, tmp_path / "a", jobs=1, progress=False).rows
+    b = run_plan(plan, tmp_path / "b", jobs=2, progress=False).rows
+    assert same_rows(a, b)
+    alone = run_point(plan.scenarios[3], plan.name)
+    assert alone["rms_velocity_error"] == a[3]["rms_velocity_error"]
+
+
+def test_interrupted_sweep_keeps_rows_and_resumes(tmp_path):
+    plan = expand(tiny_base(), parse_vary(["plant_scale.m=0.8,0.9,1.0,1.1,1.2"]))
+    full = run_plan(plan, tmp_path / "full", jobs=1, progress=False).rows
+    out = tmp_path / "o"
+    seen = []
+
+    def stop(i, row):
+        seen.append(i)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_plan(plan, out, jobs=2, progress=False, flush_s=0.0, on_row=stop)
+    m = read_manifest(out)
+    assert m["status"] == "incomplete" and "SIGINT" in m["error"]
+    kept = read_table(next((out / "results").glob("part-*.parquet")))
+    assert len(kept) >= 1 and not (out / "results.parquet").exists()
+    res = run_plan(plan, out, jobs=2, progress=False)
+    assert res.resumed >= 1 and res.ran == len(plan) - res.resumed
+    assert same_rows(res.rows, full) and read_manifest(out)["status"] == "complete"
+    assert read_manifest(out)["resume_check_point"] == min(seen)
+
+
+def test_resume_refuses_rows_it_cannot_reproduce(tmp_path):
+    from arfic.io import write_table
+
+    plan = expand(tiny_base(), parse_vary(["plant_scale.m=0.8,1.2"]))
+    out = tmp_path / "o"
+    run_plan(plan, out, jobs=1, progress=False)
+    t = read_table(out / "results.parquet")
+    cols = dict(t.columns)
+    cols["rms_velocity_error"] = cols["rms_velocity_error"] * 1.001
+    write_table(out / "results.parquet", cols, t.units, t.provenance)
+    with pytest.raises(ResumeMismatch, match="rerun of point 0 gives rms_velocity_error"):
+        run_plan(plan, out, jobs=1, progress=False)
+
+
+# ------------------------------------------------------------------ workers
+def _killing_run_point(marker: str, victim: int):
+    real = engine_mod.run_point
+
+    def run(data, name="scenario", timeseries=None):
+        if data.get("plant_scale", {}).get("m") == victim and not os.path.exists(marker):
+            Path(marker).write_text("killed once")
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(data, name, timeseries)
+    return run
+
+
+@pytest.mark.skipif(engine_mod.default_start_method() != "fork", reason="patches the forked workers")
+def test_a_dead_workers_point_is_retried_once_and_reported(tmp_path, monkeypatch):
+    plan = expand(tiny_base(), parse_vary(["plant_scale.m=0.8,0.9,1.1,1.2"]))
+    monkeypatch.setattr(engine_mod, "run_point", _killing_run_point(str(tmp_path / "marker"), 0.9))
+    res = run_plan(plan, tmp_path / "o", jobs=2, progress=False)
+    assert [r["event"] for r in res.rows] == ["completed"] * 4
+    assert [r["attempts"] for r in res.rows] == [1, 2, 1, 1]
+    assert "worker died on attempt 1 (killed by SIGKILL); retried" == res.rows[1]["worker_error"]
+    assert read_manifest(tmp_path / "o")["worker_restarts"] == 1
+    # dying every time: reported in its row, never a traceback
+
+    def always(data, name="scenario", timeseries=None):
+        if data.get("plant_scale", {}).get("m") == 0.9:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return run_point(data, name, timeseries)  # the real one (imported above)
+
+    monkeypatch.setattr(engine_mod, "run_point", always)
+    res = run_plan(plan, tmp_path / "p", jobs=2, progress=False)
+    assert res.rows[1]["event"] == "worker_died" and "died twice (killed by SIGKILL)" in res.rows[1]["error"]
+    assert [r["event"] for i, r in enumerate(res.rows) if i != 1] == ["completed"] * 3
+
+
+def test_a_failing_worker_warm_up_is_loud(monkeypatch):
+    def broken(points, name="scenario"):
+        raise WarmUpError("no luck")
+
+    monkeypatch.setattr(engine_mod, "warm_up", broken)
+    with pytest.raises(WarmUpError, match="no luck"):
+        LocalEngine(jobs=2, warm=[tiny_base()], warm_here=False, start_method="fork")
+
+
+def test_python_api_warm_engine(tmp_path):
+    with LocalEngine(jobs=2, warm=[tiny_base()]) as eng:
+        rows = [f.result() for f in [eng.submit(tiny_base(), i) for i in range(3)]]
+    assert [r["event"] for r in rows] == ["completed"] * 3 and eng.warm_s > 0
+
+
+def test_keep_timeseries(tmp_path):
+    plan = expand(tiny_base(), parse_vary(["plant_scale.m=0.8,1.2"]))
+    run_plan(plan, tmp_path / "o", jobs=2, progress=False, keep_timeseries=True)
+    t = read_table(tmp_path / "o" / "timeseries" / "point-00001.parquet")
+    assert len(t) == 300 and t.units["v"] == "m/s" and t.provenance["seed"] == point_seed(0, 1)
+    assert json.loads(json.dumps(t.provenance))["scenario"]["plant_scale"] == {"m": 1.2}

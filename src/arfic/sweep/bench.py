@@ -1,0 +1,216 @@
+"""The sweep benchmark of ``arfic bench`` (section ``sweep``): every figure a ratio from one run.
+
+* ``points_200`` / ``points_24``: a Monte Carlo sweep of the Fig 9 scenario
+  (``plant_scale.m`` uniform on [0.8, 1.3]) through :func:`arfic.sweep.run_plan`
+  into a fresh folder, end to end (warm-up, workers, part files,
+  results.parquet, summary, manifest), with ``jobs`` = the machine's cores and
+  with ``jobs = 1``, interleaved (1, all, 1, all) and the median of each
+  taken; the ratio is the speed-up.
+* ``first_result_cli_s``: ``arfic sweep`` in a fresh process (warm numba
+  cache): time from starting the process to the first finished point.
+* ``first_result_api_s``: a warm :class:`~arfic.sweep.LocalEngine`: time from
+  ``submit`` of one Fig 9 point to its row (median of 5).
+* ``cold_run_s``: ``arfic run`` of Fig 9 (its ARC calibration and its ARFIC
+  run) in a fresh process with an empty numba cache, wall time.
+* ``cold_sweep``: a 24-point sweep in a fresh process with an empty cache:
+  how many signatures the parent compiled and how many each worker compiled
+  (0: every loop compiled once, before the workers start).
+* ``dask``: the 200-point sweep on a 2-worker :class:`distributed.LocalCluster`;
+  the cluster's start-up (and warm-up) is reported and left out of the ratio.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+TARGETS = {
+    "sweep_200_speedup": 1.7,
+    "sweep_24_speedup": 1.5,
+    "first_result_cli_s": 1.0,
+    "first_result_api_s": 0.1,
+    "cold_run_s": 10.0,
+    "dask_200_speedup": 1.4,
+}
+
+SIZES = {
+    "full": dict(duration=20.0, n_large=200, n_small=24, repeats=2, cold=True, dask=True),
+    "tiny": dict(duration=0.3, n_large=8, n_small=4, repeats=1, cold=False, dask=False),
+}
+
+
+def _base(duration: float) -> dict[str, Any]:
+    from arfic.bench import _fig09
+
+    base = _fig09(duration)
+    if duration < 2.0:
+        base = {**base, "calibration": {"start_at_nominal_force": True, "duration": 0.3, "window": 0.1},
+                "metrics": {"settle_time": 0.1}}
+    return base
+
+
+def _plan(base: dict, n: int):
+    from arfic.sweep import expand, parse_sample
+
+    return expand(base, [], parse_sample(["plant_scale.m=uniform(0.8,1.3)"]), n=n, seed=1, name="fig09_arfic")
+
+
+def _sweep_wall(plan, jobs: int, executor: str = "local") -> tuple[float, dict[str, float]]:
+    from arfic.sweep import run_plan
+
+    with tempfile.TemporaryDirectory(prefix="arfic-bench-") as d:
+        t0 = time.perf_counter()
+        res = run_plan(plan, Path(d) / "o", jobs=jobs, executor=executor, progress=False)
+        wall = time.perf_counter() - t0
+    bad = [r["event"] for r in res.rows if r["event"] != "completed"]
+    if bad:
+        raise RuntimeError(f"benchmark sweep: {len(bad)} points did not complete ({sorted(set(bad))})")
+    return wall, res.timings
+
+
+def _cli(args: list[str], env: dict[str, str] | None = None) -> tuple[float, subprocess.CompletedProcess]:
+    exe = Path(sys.executable).with_name("arfic")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "arfic.cli"]
+    t0 = time.time()
+    r = subprocess.run(cmd + args, capture_output=True, text=True, env={**os.environ, **(env or {})})
+    if r.returncode not in (0, 1):
+        raise RuntimeError(f"arfic {' '.join(args)} exited {r.returncode}: {r.stderr.strip()[-500:]}")
+    return t0, r
+
+
+def bench_sweeps(size: str, progress: Callable[[str], None], cores: int) -> dict[str, Any]:
+    """The figures of the module docstring (``None`` where a size leaves a part out)."""
+    import tomli_w
+
+    cfg = SIZES[size]
+    base = _base(cfg["duration"])
+    out: dict[str, Any] = {"cores": cores, "scenario": "fig09_arfic", "duration_s": cfg["duration"],
+                           "sample": "plant_scale.m=uniform(0.8,1.3)"}
+    for key, n in (("points_200", cfg["n_large"]), ("points_24", cfg["n_small"])):
+        plan = _plan(base, n)
+        one, many = [], []
+        for _ in range(cfg["repeats"]):
+            progress(f"sweep: {n} Fig 9 points, --jobs 1")
+            one.append(_sweep_wall(plan, 1)[0])
+            progress(f"sweep: {n} Fig 9 points, --jobs {cores}")
+            many.append(_sweep_wall(plan, cores)[0])
+        w1, wn = statistics.median(one), statistics.median(many)
+        out[key] = {"points": n, "jobs_1_wall_s": w1, f"jobs_{cores}_wall_s": wn, "wall_s_all": [one, many],
+                    "speedup": w1 / wn, "runs_per_s": n / wn, "jobs_1_runs_per_s": n / w1}
+    out["runs_per_s"] = out["points_200"]["runs_per_s"]
+
+    with tempfile.TemporaryDirectory(prefix="arfic-bench-") as d:
+        sc = Path(d) / "fig09_arfic.toml"
+        sc.write_text(tomli_w.dumps(base), encoding="utf-8")
+        progress("sweep: first result of `arfic sweep` in a fresh process (warm cache)")
+        firsts = []
+        for k in range(3):
+            t0, r = _cli(["sweep", str(sc), "--sample", "plant_scale.m=uniform(0.8,1.3)", "--n",
+                          str(cfg["n_small"]), "--jobs", str(cores), "--out", f"{d}/first{k}"])
+            m = json.loads((Path(d) / f"first{k}" / "manifest.json").read_text())
+            firsts.append(m["first_result_unix_s"] - t0)
+        out["first_result_cli_s"] = statistics.median(firsts)
+        out["first_result_cli_s_all"] = firsts
+
+        from arfic.sweep import LocalEngine
+
+        progress("sweep: first result from a warm LocalEngine (Python API)")
+        pt = _plan(base, 1).scenarios[0]
+        with LocalEngine(jobs=cores, warm=[pt]) as eng:
+            lat = []
+            for i in range(5):
+                t0 = time.perf_counter()
+                eng.submit(pt, i).result()
+                lat.append(time.perf_counter() - t0)
+        out["first_result_api_s"] = statistics.median(lat)
+        out["first_result_api_s_all"] = lat
+
+        out["cold_run_s"] = out["cold_sweep"] = None
+        if cfg["cold"]:
+            progress("sweep: cold numba cache, `arfic run` of Fig 9")
+            t0, r = _cli(["run", str(sc), "--out", f"{d}/cold_run"], env={"XDG_CACHE_HOME": f"{d}/cache1"})
+            out["cold_run_s"] = time.time() - t0
+            progress("sweep: cold numba cache, a 24-point sweep")
+            t0, r = _cli(["sweep", str(sc), "--sample", "plant_scale.m=uniform(0.8,1.3)", "--n", "24", "--jobs",
+                          str(cores), "--out", f"{d}/cold_sweep"], env={"XDG_CACHE_HOME": f"{d}/cache2"})
+            m = json.loads((Path(d) / "cold_sweep" / "manifest.json").read_text())
+            out["cold_sweep"] = {"wall_s": time.time() - t0, "compiled_in_parent": m["compiled"]["here"],
+                                 "compiled_in_workers": m["compiled"].get("workers"),
+                                 "warm_up_s": m["timings"]["warm_up_s"]}
+
+    out["dask"] = None
+    if cfg["dask"]:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            out["dask"] = {"skipped": "distributed is not installed (the 'dask' extra)"}
+        else:
+            plan = _plan(base, cfg["n_large"])
+            progress(f"sweep: {cfg['n_large']} points on a 2-worker Dask LocalCluster, and --jobs 1 again")
+            w1 = _sweep_wall(plan, 1)[0]
+            wd, tim = _sweep_wall(plan, 2, executor="dask")
+            start = tim.get("engine_start_s", 0.0)
+            out["dask"] = {"points": cfg["n_large"], "workers": 2, "wall_s": wd, "cluster_start_s": start,
+                           "wall_without_start_s": wd - start, "jobs_1_wall_s": w1,
+                           "speedup": w1 / (wd - start)}
+    return out
+
+
+def targets(sw: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The sweep targets of issue 12, met or not (``None`` values: not measured at this size)."""
+    T = TARGETS
+
+    def at_least(v, t):
+        return {"target": f">= {t:g}x", "value": v, "met": v is not None and v >= t}
+
+    def at_most(v, t):
+        return {"target": f"<= {t:g} s", "value": v, "met": v is not None and v <= t}
+
+    cold = sw.get("cold_sweep") or {}
+    workers = cold.get("compiled_in_workers")
+    dask = sw.get("dask") or {}
+    return {
+        "sweep_200_speedup": at_least(sw["points_200"]["speedup"], T["sweep_200_speedup"]),
+        "sweep_24_speedup": at_least(sw["points_24"]["speedup"], T["sweep_24_speedup"]),
+        "first_result_cli_s": at_most(sw["first_result_cli_s"], T["first_result_cli_s"]),
+        "first_result_api_s": at_most(sw["first_result_api_s"], T["first_result_api_s"]),
+        "cold_run_s": at_most(sw.get("cold_run_s"), T["cold_run_s"]),
+        "cold_sweep_compiles_once": {"target": "0 compiled in every worker", "value": workers,
+                                     "met": bool(workers) and all(w == 0 for w in workers)},
+        "dask_200_speedup": at_least(dask.get("speedup"), T["dask_200_speedup"]),
+    }
+
+
+def rows(sw: dict[str, Any], tg: dict[str, dict[str, Any]], g: Callable[..., str]) -> list[tuple[str, ...]]:
+    """Rows ``(benchmark, value, target, met)`` for :func:`arfic.bench.format_table`."""
+    def met(k):
+        return tg[k]["target"], "yes" if tg[k]["met"] else ("-" if tg[k]["value"] is None else "NO")
+
+    c = sw["cores"]
+    out = []
+    for key, tk in (("points_200", "sweep_200_speedup"), ("points_24", "sweep_24_speedup")):
+        s = sw[key]
+        out.append((f"sweep: {s['points']} Fig 9 points, --jobs {c} / --jobs 1",
+                    f"{g(s['runs_per_s'])} / {g(s['jobs_1_runs_per_s'])} runs/s", "", ""))
+        out.append(("  speed-up (end to end, same engine)", f"{g(s['speedup'])}x", *met(tk)))
+    out.append(("  first result after `arfic sweep` starts", f"{g(sw['first_result_cli_s'])} s",
+                *met("first_result_cli_s")))
+    out.append(("  first result after submit, warm engine", f"{g(sw['first_result_api_s'] * 1e3)} ms",
+                *met("first_result_api_s")))
+    out.append(("cold cache: `arfic run` Fig 9", f"{g(sw['cold_run_s'])} s", *met("cold_run_s")))
+    cold = sw.get("cold_sweep") or {}
+    out.append(("cold cache: 24-point sweep, signatures compiled in parent / workers",
+                f"{cold.get('compiled_in_parent', '-')} / {cold.get('compiled_in_workers', '-')}",
+                *met("cold_sweep_compiles_once")))
+    d = sw.get("dask") or {}
+    if "speedup" in d:
+        out.append((f"dask: {d['points']} points, 2-worker LocalCluster (start-up {g(d['cluster_start_s'])} s "
+                    "excluded)", f"{g(d['speedup'])}x vs --jobs 1", *met("dask_200_speedup")))
+    return out

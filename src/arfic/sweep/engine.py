@@ -1,0 +1,472 @@
+"""Running sweep points: in this process, in warm worker processes, or on a Dask cluster.
+
+* :func:`run_point` runs one scenario mapping and returns its row (metrics,
+  ``event``, ``error``); a run that ends early or a point that cannot run is a
+  row, never an exception.
+* :class:`LocalEngine` is a :class:`concurrent.futures.ProcessPoolExecutor`
+  whose workers are started once and warmed up before the first point: every
+  distinct point structure (:func:`arfic.sweep.spec.structure`) is run for a
+  few control periods in this process first (a cold numba cache compiles each
+  loop once, here), then in every worker; a failing warm-up raises
+  :class:`WarmUpError` with the worker's message.  On Linux the workers are
+  forked from the warm parent (they start in milliseconds with the compiled
+  code in memory); elsewhere they are spawned and load numba's disk cache.
+  No worker outlives this process (``PR_SET_PDEATHSIG`` on Linux and a
+  parent watchdog everywhere).  :meth:`LocalEngine.map` retries the point of
+  a worker that died (signal, crash, out of memory) once, on a fresh pool, and
+  reports it in the row (``attempts``, ``worker_error``).
+* :class:`DaskEngine` submits the same :func:`run_point` to a
+  ``distributed`` cluster: a :class:`distributed.LocalCluster` on loopback by
+  default, or an existing scheduler.
+"""
+
+from __future__ import annotations
+
+import copy
+import ctypes
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+from typing import Any, Iterable, Iterator, Mapping, Sequence
+
+from arfic.errors import ConfigError
+
+
+class WarmUpError(RuntimeError):
+    """A worker could not run the sweep's warm-up (the message says where and why)."""
+
+
+def default_jobs() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+# ------------------------------------------------------------------ one point
+def run_point(data: Mapping[str, Any], name: str = "scenario", timeseries: str | None = None) -> dict[str, Any]:
+    """Parse and run one scenario mapping: ``{metrics..., "event", "error"}``.
+
+    ``timeseries``: a path to write the run's signals to (Parquet, one column
+    per signal, units in the field metadata).
+    """
+    from arfic.simulation.scenario import parse_scenario
+
+    try:
+        sc = parse_scenario(data, name=name)
+        res, metrics = sc.run()
+    except ConfigError as e:  # e.g. a calibration run that hits a stroke end
+        return {"event": "config_error", "error": str(e)}
+    except Exception as e:  # a bug or a numerical failure: a row that says what, not a traceback
+        return {"event": "error", "error": f"{type(e).__name__}: {e}"}
+    row = dict(metrics)
+    row["error"] = res.message
+    if timeseries is not None:
+        from arfic.sweep.store import write_timeseries
+
+        write_timeseries(Path(timeseries), res)
+    return row
+
+
+def warm_scenario(data: Mapping[str, Any]) -> dict[str, Any]:
+    """``data`` shortened to 20 control periods (calibration too, metrics over the whole run).
+
+    It takes the same code paths as the full point (the calibration ARC loop,
+    the controller's loop, the metrics), so running it compiles or loads every
+    loop the point needs.
+    """
+    short = copy.deepcopy(dict(data))
+    rate = float(short.get("control_rate", 1000.0))
+    short["duration"] = 20.0 / rate
+    cal = short.get("calibration")
+    if isinstance(cal, dict):
+        cal["duration"], cal["window"] = 20.0 / rate, 5.0 / rate
+    metrics = short.setdefault("metrics", {})
+    if isinstance(metrics, dict):
+        metrics["settle_time"] = 0.0
+    return short
+
+
+def warm_up(points: Sequence[Mapping[str, Any]], name: str = "scenario") -> tuple[float, list[dict[str, Any]]]:
+    """Run each of ``points`` shortened (:func:`warm_scenario`); returns ``(wall time [s], metrics rows)``.
+
+    Raises
+    ------
+    WarmUpError
+        A warm-up run failed (the message names the point's controller and why).
+    """
+    from arfic.simulation.scenario import parse_scenario
+
+    t0 = time.perf_counter()
+    rows = []
+    for data in points:
+        try:
+            res, metrics = parse_scenario(warm_scenario(data), name=name).run()
+        except Exception as e:
+            kind = (data.get("controller") or {}).get("kind", "arfic") if isinstance(data, Mapping) else "?"
+            raise WarmUpError(f"the warm-up run (20 control periods of a {kind} point) failed: "
+                              f"{type(e).__name__}: {e}") from e
+        rows.append({**metrics, "error": res.message})
+    return time.perf_counter() - t0, rows
+
+
+def compiled_here() -> int:
+    """Signatures numba compiled (not loaded from its cache) in this process, over arfic's kernels."""
+    try:
+        from numba.core.registry import CPUDispatcher
+    except ImportError:  # pragma: no cover
+        return 0
+    seen: dict[int, Any] = {}
+    for name, mod in list(sys.modules.items()):
+        if name == "arfic" or name.startswith("arfic."):
+            for obj in list(vars(mod).values()):
+                if isinstance(obj, CPUDispatcher):
+                    seen[id(obj)] = obj
+    return sum(sum(d.stats.cache_misses.values()) for d in seen.values())
+
+
+# ------------------------------------------------------------------ workers
+_SLOTS = None   # worker: shared array [pid, point] per slot
+_SLOT = -1
+_COMPILED_BEFORE = 0  # worker: compiled_here() inherited from the parent (fork)
+
+
+def _die_with_parent(parent: int) -> None:
+    """End this worker when its parent ends (Linux: at once; elsewhere: within 0.2 s)."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):  # pragma: no cover - no prctl
+            pass
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.2)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="arfic-parent-watchdog", daemon=True).start()
+
+
+def _init_worker(parent: int, warm: list, name: str, slots, counter, barrier, errors, info) -> None:
+    global _SLOTS, _SLOT, _COMPILED_BEFORE
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what an interrupt does
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent(parent)
+    try:
+        import numba
+
+        numba.set_num_threads(1)  # one process per core already
+    except Exception:  # pragma: no cover - best effort only
+        pass
+    with counter.get_lock():
+        _SLOT = counter.value
+        counter.value += 1
+    _SLOTS = slots
+    if _SLOT < len(slots) // 2:
+        slots[2 * _SLOT], slots[2 * _SLOT + 1] = os.getpid(), -1
+    try:
+        _COMPILED_BEFORE = compiled_here()
+        warm_up(warm, name)
+    except BaseException as e:
+        errors.put(f"worker {os.getpid()}: {e}")
+        barrier.abort()
+        raise
+    info.put((os.getpid(), compiled_here() - _COMPILED_BEFORE))
+    barrier.wait()
+
+
+def _worker_run(index: int, data: dict, name: str, timeseries: str | None) -> dict[str, Any]:
+    if _SLOTS is not None and 0 <= _SLOT < len(_SLOTS) // 2:
+        _SLOTS[2 * _SLOT + 1] = index
+    try:
+        return run_point(data, name, timeseries)
+    finally:
+        if _SLOTS is not None and 0 <= _SLOT < len(_SLOTS) // 2:
+            _SLOTS[2 * _SLOT + 1] = -1
+
+
+def _ping() -> int:
+    return os.getpid()
+
+
+def default_start_method() -> str:
+    """``fork`` on Linux (workers start warm, in milliseconds), else ``spawn``."""
+    return "fork" if sys.platform.startswith("linux") else "spawn"
+
+
+class LocalEngine:
+    """Warm worker processes on this machine (see the module docstring).
+
+    Parameters
+    ----------
+    jobs : int, optional
+        Worker processes (default: all cores).
+    warm : sequence of mappings
+        One point per distinct structure the sweep will run (warmed up in this
+        process, unless ``warm_here`` is false because it already was, and in
+        every worker, before the constructor returns).
+    start_method : {"fork", "spawn", "forkserver"}, optional
+        How workers start (default :func:`default_start_method`).
+
+    Use as a context manager; :meth:`submit` returns a
+    :class:`concurrent.futures.Future` of the point's row.
+    """
+
+    def __init__(self, jobs: int | None = None, warm: Sequence[Mapping[str, Any]] = (), name: str = "scenario",
+                 start_method: str | None = None, warm_here: bool = True, warm_timeout: float = 600.0) -> None:
+        jobs = default_jobs() if jobs is None else jobs
+        if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+            raise ConfigError("--jobs", jobs, "", "an integer >= 1")
+        method = start_method or default_start_method()
+        if method not in multiprocessing.get_all_start_methods():
+            raise ConfigError("start_method", method, "", f"one of {multiprocessing.get_all_start_methods()}")
+        self.jobs, self.name, self.method, self.warm_timeout = jobs, name, method, warm_timeout
+        self.warm = [copy.deepcopy(dict(w)) for w in warm]
+        self.ctx = multiprocessing.get_context(method)
+        # compiles (cold cache) or loads each loop once, here, before any worker starts
+        self.warm_s, self.warm_rows = warm_up(self.warm, name) if warm_here else (0.0, [])
+        self.start_s = 0.0
+        self.restarts = 0
+        self._ex: ProcessPoolExecutor | None = None
+        self._start()
+
+    # pool ----------------------------------------------------------------
+    def _start(self) -> None:
+        t0 = time.perf_counter()
+        self._slots = self.ctx.Array("q", [-1] * (2 * self.jobs), lock=False)
+        counter = self.ctx.Value("i", 0)
+        barrier = self.ctx.Barrier(self.jobs + 1)
+        errors, info = self.ctx.Queue(), self.ctx.Queue()
+        self._ex = ProcessPoolExecutor(
+            max_workers=self.jobs, mp_context=self.ctx, initializer=_init_worker,
+            initargs=(os.getpid(), self.warm, self.name, self._slots, counter, barrier, errors, info))
+        pings = [self._ex.submit(_ping) for _ in range(self.jobs)]  # launches the workers
+        try:
+            barrier.wait(timeout=self.warm_timeout)
+        except threading.BrokenBarrierError:
+            try:
+                msg = errors.get(timeout=5.0)
+            except Exception:
+                msg = f"a worker did not finish its warm-up within {self.warm_timeout:g} s"
+            self._kill()
+            raise WarmUpError(msg) from None
+        for p in pings:
+            p.result()
+        #: signatures each worker compiled itself (0: it got every loop from the parent or the cache)
+        self.worker_compiles = dict(info.get(timeout=5.0) for _ in range(self.jobs))
+        self._procs = dict(getattr(self._ex, "_processes", {}) or {})
+        self.start_s += time.perf_counter() - t0
+
+    def _kill(self) -> None:
+        """Stop every worker now (pending points are dropped)."""
+        ex, self._ex = self._ex, None
+        if ex is None:
+            return
+        procs = list((getattr(ex, "_processes", None) or {}).values())
+        ex.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            try:
+                p.kill()
+            except Exception:
+                pass
+        for p in procs:
+            p.join(timeout=5.0)
+
+    def close(self) -> None:
+        """Stop the workers (running points are abandoned)."""
+        self._kill()
+
+    def __enter__(self) -> "LocalEngine":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # running ------------------------------------------------------------
+    def submit(self, data: Mapping[str, Any], index: int = -1, timeseries: str | None = None) -> Future:
+        """Run one point in a worker; a Future of its row."""
+        if self._ex is None:
+            raise RuntimeError("the engine is closed")
+        return self._ex.submit(_worker_run, index, dict(data), self.name, timeseries)
+
+    def _dead_points(self, inflight: Mapping[Any, int]) -> list[int]:
+        """The points that were running on a worker that died by itself (not stopped by the pool)."""
+        running = {int(self._slots[2 * s]): int(self._slots[2 * s + 1]) for s in range(self.jobs)}
+        dead, culprit = [], False
+        self._procs.update(getattr(self._ex, "_processes", {}) or {})
+        for pid, p in self._procs.items():
+            p.join(timeout=2.0)
+            code = p.exitcode
+            if code is not None and code not in (0, -signal.SIGTERM):
+                culprit = True
+                if running.get(pid, -1) >= 0:
+                    dead.append((running[pid], code))
+        if not culprit:  # a worker ended by SIGTERM, like those the pool stops: every running point is a suspect
+            dead = [(i, -signal.SIGTERM) for i in running.values() if i >= 0 and i in inflight.values()]
+        return dead
+
+    def map(self, items: Iterable[tuple[int, dict, str | None]]) -> Iterator[tuple[int, dict[str, Any]]]:
+        """Run ``(index, scenario mapping, timeseries path or None)`` items; yields ``(index, row)``.
+
+        Rows come back as they finish.  A point whose worker dies is retried
+        once on a fresh pool; a second death is its row (``event`` =
+        ``"worker_died"``).  Closing the generator (or an exception in the
+        caller, e.g. KeyboardInterrupt) stops the workers.
+        """
+        queue = list(items)[::-1]
+        attempts: dict[int, int] = {}
+        notes: dict[int, str] = {}
+        inflight: dict[Future, int] = {}
+        by_index = {}
+        limit = 2 * self.jobs
+        try:
+            while queue or inflight:
+                while queue and len(inflight) < limit:
+                    idx, data, ts = queue.pop()
+                    by_index[idx] = (idx, data, ts)
+                    attempts[idx] = attempts.get(idx, 0) + 1
+                    inflight[self.submit(data, idx, ts)] = idx
+                done, _ = wait(inflight, timeout=1.0, return_when=FIRST_COMPLETED)
+                broken = False
+                for f in done:
+                    idx = inflight.pop(f)
+                    try:
+                        row = f.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        inflight[f] = idx
+                        continue
+                    row = dict(row)
+                    row["attempts"] = attempts[idx]
+                    row["worker_error"] = notes.get(idx, "")
+                    by_index.pop(idx, None)
+                    yield idx, row
+                if broken:
+                    dead = dict(self._dead_points(inflight))
+                    lost = list(inflight.values())
+                    inflight.clear()
+                    self._kill()
+                    self.restarts += 1
+                    retry = []
+                    for idx in lost:
+                        if idx in dead:
+                            why = _signal_text(dead[idx])
+                            if attempts[idx] >= 2:
+                                yield idx, {"event": "worker_died", "attempts": attempts[idx],
+                                            "error": f"the worker running this point died twice ({why})",
+                                            "worker_error": f"{notes.get(idx, '')}; {why}".lstrip("; ")}
+                                by_index.pop(idx, None)
+                                continue
+                            notes[idx] = f"worker died on attempt {attempts[idx]} ({why}); retried"
+                        else:
+                            attempts[idx] -= 1  # not its fault: run again without counting
+                        retry.append(by_index[idx])
+                    queue.extend(retry[::-1])
+                    if queue:
+                        self._start()
+        finally:
+            if inflight:
+                for f in inflight:
+                    f.cancel()
+
+
+def _signal_text(code: int) -> str:
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit status {code}"
+
+
+# ------------------------------------------------------------------ dask
+def _dask_warm(warm: list, name: str) -> float:
+    """Runs on every Dask worker (``Client.run``)."""
+    return warm_up(warm, name)[0]
+
+
+class DaskEngine:
+    """Points on a Dask cluster: a loopback :class:`distributed.LocalCluster` or ``scheduler``.
+
+    Every worker runs the warm-up (``Client.run``) before the first point, so
+    a worker that cannot run arfic fails loudly.  ``start_s`` is the time to
+    start (or connect to) the cluster and warm it up.
+    """
+
+    def __init__(self, jobs: int | None = None, warm: Sequence[Mapping[str, Any]] = (), name: str = "scenario",
+                 scheduler: str | None = None) -> None:
+        try:
+            import dask
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise ConfigError("--executor", "dask", "", "installed with the 'dask' extra "
+                              "(pip install 'arfic[dask]')") from None
+        self.name = name
+        self.warm = [copy.deepcopy(dict(w)) for w in warm]
+        t0 = time.perf_counter()
+        dask.config.set({"distributed.scheduler.allowed-failures": 1})
+        self.cluster = None
+        if scheduler is None:
+            jobs = default_jobs() if jobs is None else jobs
+            self.cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                        dashboard_address=None, silence_logs=40)
+            self.client = Client(self.cluster)
+        else:
+            self.client = Client(scheduler, timeout="30s")
+        self.jobs = len(self.client.scheduler_info()["workers"])
+        try:
+            self.client.run(_dask_warm, self.warm, name)
+        except Exception as e:
+            self.close()
+            raise WarmUpError(f"a Dask worker failed its warm-up: {e}") from e
+        self.start_s = time.perf_counter() - t0
+        self.warm_s = 0.0
+        self.restarts = 0
+
+    def close(self) -> None:
+        try:
+            self.client.close()
+        finally:
+            if self.cluster is not None:
+                self.cluster.close()
+
+    def __enter__(self) -> "DaskEngine":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def map(self, items: Iterable[tuple[int, dict, str | None]]) -> Iterator[tuple[int, dict[str, Any]]]:
+        """As :meth:`LocalEngine.map`; a point whose worker died twice is its row (KilledWorker)."""
+        from distributed import as_completed
+        from distributed.client import FutureCancelledError
+
+        futs = {}
+        for idx, data, ts in items:
+            f = self.client.submit(run_point, data, self.name, ts, pure=False, key=f"arfic-point-{idx}-{os.getpid()}")
+            futs[f] = idx
+        try:
+            for f in as_completed(futs):
+                idx = futs[f]
+                try:
+                    row = dict(f.result())
+                    row.setdefault("attempts", 1)
+                    row.setdefault("worker_error", "")
+                except FutureCancelledError:
+                    continue
+                except Exception as e:  # KilledWorker: its worker died on every attempt
+                    row = {"event": "worker_died", "attempts": 2, "error": f"{type(e).__name__}: {e}",
+                           "worker_error": type(e).__name__}
+                yield idx, row
+        finally:
+            self.client.cancel([f for f in futs if not f.done()])

@@ -1,0 +1,505 @@
+"""What a sweep runs: grids (``--vary``), distributions (``--sample``), seeds and pass criteria.
+
+A sweep is a list of *points*, each a complete scenario mapping.  The grid of
+``--vary`` keys is expanded in ``itertools.product`` order (first key slowest);
+each grid point gets ``n`` samples (sample index fastest), so point ``i`` is
+grid point ``i // n``, sample ``i % n``.
+
+Seeds (``docs/sweeps.md``): the sweep's root seed (``--seed``, default the
+scenario's ``seed``) seeds :class:`numpy.random.SeedSequence`; point ``i`` uses
+the child with spawn key ``(i,)``.  Its scenario ``seed`` (the sensor noise) is
+the child's first 32-bit state word, and the value of the ``k``-th ``--sample``
+key is the distribution's ``ppf`` of one uniform draw of a PCG64 generator
+seeded by the grandchild with spawn key ``(i, k)`` (inverse-transform sampling).
+So a point is reproducible alone, and no result depends on the number of
+workers or the order in which points finish.
+
+Operators (item "no silent meaning changes"):
+
+``KEY=V``
+    set the value; refused when ``KEY`` holds a table or a list (a schedule such
+    as ``load.u_L = {times, values}``), with what it would replace;
+``KEY:=V``
+    replace whatever is there (the notice says what was replaced);
+``KEY*=F``
+    multiply the number, or every value of the schedule or list, by ``F``.
+
+Keys are dotted (``plant_scale.m``) and may index lists (``load.u_L.values[1]``).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import itertools
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from arfic.errors import ConfigError
+
+_PART = r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*"
+_KEY = re.compile(rf"^{_PART}(\.{_PART})*$")
+_INT = re.compile(r"^[+-]?\d+$")
+_OP = re.compile(r"^(?P<key>[^=:*]*?)\s*(?P<op>:=|\*=|=)(?P<rhs>.*)$", re.S)
+_DIST = re.compile(r"^\s*(?P<name>[a-z]+)\s*\((?P<args>[^()]*)\)\s*$")
+
+#: Distributions of ``--sample``: name -> (parameter names, scipy.stats mapping as text).
+DISTRIBUTIONS: dict[str, tuple[tuple[str, ...], str]] = {
+    "uniform": (("a", "b"), "scipy.stats.uniform(loc=a, scale=b - a): uniform on [a, b]"),
+    "normal": (("mu", "sigma"), "scipy.stats.norm(loc=mu, scale=sigma)"),
+    "lognormal": (("mu", "sigma"), "scipy.stats.lognorm(s=sigma, scale=exp(mu)): log of it is normal(mu, sigma)"),
+    "truncnormal": (("mu", "sigma", "a", "b"),
+                    "scipy.stats.truncnorm((a - mu)/sigma, (b - mu)/sigma, loc=mu, scale=sigma): "
+                    "normal(mu, sigma) cut to [a, b]"),
+}
+
+#: Pass-criterion comparison operators.
+_CMP = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "<": lambda a, b: a < b, ">": lambda a, b: a > b}
+_REQ = re.compile(r"^\s*(?P<metric>[A-Za-z_][A-Za-z0-9_]*)\s*(?P<op><=|>=|<|>)\s*(?P<num>\S+)\s*$")
+
+
+def parse_value(text: str) -> Any:
+    """``"3"`` -> 3, ``"-0.7"``/``"1e-3"`` -> float, ``"true"``/``"false"`` -> bool, else the string."""
+    s = text.strip()
+    if len(s) >= 2 and s[0] == s[-1] and s[0] in "'\"":
+        return s[1:-1]
+    if _INT.match(s):
+        return int(s)
+    try:
+        return float(s)
+    except ValueError:
+        pass
+    if s.lower() in ("true", "false"):
+        return s.lower() == "true"
+    return s
+
+
+def _split(option: str, item: str, example: str) -> tuple[str, str, str]:
+    m = _OP.match(item) if isinstance(item, str) else None
+    if m is None:
+        raise ConfigError(option, item, "", f"KEY=..., KEY:=... or KEY*=... (e.g. {example})")
+    key, op, rhs = m["key"].strip(), m["op"], m["rhs"].strip()
+    if not _KEY.match(key):
+        raise ConfigError(f"{option} {key or '(empty key)'}", item, "",
+                          "a dotted scenario key such as plant_scale.m, load.u_L or load.u_L.values[1]")
+    return key, op, rhs
+
+
+@dataclass(frozen=True)
+class Vary:
+    """One ``--vary`` key: its operator and grid values."""
+
+    key: str
+    op: str
+    values: tuple
+
+    @property
+    def column(self) -> str:
+        """The results column: the key, with ``*`` for a scale factor."""
+        return self.key + "*" if self.op == "*=" else self.key
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One ``--sample`` key: its operator and distribution."""
+
+    key: str
+    op: str
+    dist: str
+    params: tuple[float, ...]
+
+    @property
+    def column(self) -> str:
+        return self.key + "*" if self.op == "*=" else self.key
+
+    def frozen(self):
+        """The scipy.stats frozen distribution (see :data:`DISTRIBUTIONS`)."""
+        return _frozen(self.dist, self.params)
+
+    def ppf(self, u: np.ndarray) -> np.ndarray:
+        """Quantiles at ``u`` (:func:`ppf`)."""
+        return ppf(self.dist, self.params, u)
+
+    def text(self) -> str:
+        return f"{self.key}{self.op}{self.dist}({', '.join(repr(v) for v in self.params)})"
+
+
+@functools.lru_cache(maxsize=64)
+def _frozen(dist: str, p: tuple[float, ...]):
+    from scipy import stats
+
+    if dist == "uniform":
+        return stats.uniform(loc=p[0], scale=p[1] - p[0])
+    if dist == "normal":
+        return stats.norm(loc=p[0], scale=p[1])
+    if dist == "lognormal":
+        return stats.lognorm(s=p[1], scale=math.exp(p[0]))
+    mu, sigma, a, b = p
+    return stats.truncnorm((a - mu) / sigma, (b - mu) / sigma, loc=mu, scale=sigma)
+
+
+def ppf(dist: str, p: tuple[float, ...], u: np.ndarray) -> np.ndarray:
+    """The quantile function of ``dist`` at ``u``: scipy.stats' ``ppf`` (:data:`DISTRIBUTIONS`).
+
+    uniform, normal and lognormal evaluate the very expressions scipy.stats
+    does (``scipy.special.ndtri`` for the normal quantile) without importing
+    scipy.stats (a second of start-up); truncnormal calls scipy.stats.truncnorm.
+    """
+    if dist == "uniform":
+        return p[0] + (p[1] - p[0]) * u
+    if dist in ("normal", "lognormal"):
+        from scipy.special import ndtri
+
+        z = p[0] + p[1] * ndtri(u)
+        return z if dist == "normal" else np.exp(z)
+    return _frozen(dist, p).ppf(u)
+
+
+def parse_vary(vary: Sequence[str]) -> list[Vary]:
+    """The ``--vary KEY=V1,V2,...`` options, in order.
+
+    Numbers become int or float, ``true``/``false`` booleans, anything else a
+    string (quotes optional, e.g. ``controller.kind=arc,arfic``).
+
+    Raises
+    ------
+    ConfigError
+        No operator, an empty or malformed key, a repeated key, an empty value,
+        a non-finite number or a non-numeric scale factor; the error names the key.
+    """
+    out: list[Vary] = []
+    for item in vary:
+        key, op, rhs = _split("--vary", item, "plant_scale.m=0.7,1.0,1.3")
+        if any(v.key == key for v in out):
+            raise ConfigError(f"--vary {key}", item, "", "each key given once")
+        parts = [p.strip() for p in rhs.split(",")]
+        if not rhs or any(p == "" for p in parts):
+            raise ConfigError(f"--vary {key}", rhs, "", "a comma-separated list of values, none empty")
+        vals = tuple(parse_value(p) for p in parts)
+        for v in vals:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ConfigError(f"--vary {key}", v, "", "finite numbers")
+            if op == "*=" and (isinstance(v, (bool, str)) or not math.isfinite(v)):
+                raise ConfigError(f"--vary {key}", v, "", "finite numbers (scale factors)")
+        out.append(Vary(key, op, vals))
+    return out
+
+
+def parse_sample(sample: Sequence[str]) -> list[Sample]:
+    """The ``--sample KEY=DIST`` options (see :data:`DISTRIBUTIONS`), in order.
+
+    Raises
+    ------
+    ConfigError
+        An unknown distribution, a wrong number of parameters, sigma <= 0,
+        b <= a, or a repeated key; the error names the key.
+    """
+    out: list[Sample] = []
+    allowed = ", ".join(f"{n}({', '.join(p)})" for n, (p, _) in DISTRIBUTIONS.items())
+    for item in sample:
+        key, op, rhs = _split("--sample", item, "plant_scale.m=uniform(0.7,1.3)")
+        if any(s.key == key for s in out):
+            raise ConfigError(f"--sample {key}", item, "", "each key given once")
+        m = _DIST.match(rhs)
+        if m is None or m["name"] not in DISTRIBUTIONS:
+            raise ConfigError(f"--sample {key}", rhs, "", f"one of {allowed}")
+        names = DISTRIBUTIONS[m["name"]][0]
+        try:
+            params = tuple(float(a) for a in m["args"].split(",")) if m["args"].strip() else ()
+        except ValueError:
+            raise ConfigError(f"--sample {key}", rhs, "", f"numbers as parameters: {allowed}") from None
+        if len(params) != len(names) or not all(math.isfinite(v) for v in params):
+            raise ConfigError(f"--sample {key}", rhs, "",
+                              f"{m['name']}({', '.join(names)}) with {len(names)} finite numbers")
+        d = dict(zip(names, params))
+        if "sigma" in d and not d["sigma"] > 0:
+            raise ConfigError(f"--sample {key}", rhs, "", "sigma > 0")
+        if "b" in d and not d["b"] > d["a"]:
+            raise ConfigError(f"--sample {key}", rhs, "", "b > a")
+        out.append(Sample(key, op, m["name"], params))
+    return out
+
+
+@dataclass(frozen=True)
+class Requirement:
+    """A pass criterion ``metric OP number`` (``--require 'rms_velocity_error<1e-4'``)."""
+
+    metric: str
+    op: str
+    threshold: float
+
+    def passes(self, row: Mapping[str, Any]) -> bool:
+        """True when the run completed and its metric is a finite number that satisfies the criterion."""
+        v = row.get(self.metric)
+        if row.get("event") != "completed" or v is None or isinstance(v, (str, bool)):
+            return False
+        v = float(v)
+        return math.isfinite(v) and _CMP[self.op](v, self.threshold)
+
+    def text(self) -> str:
+        return f"{self.metric}{self.op}{self.threshold:g}"
+
+
+def parse_require(require: Sequence[str], metrics: Sequence[str]) -> list[Requirement]:
+    """The ``--require`` options; ``metrics`` are the numeric metric names allowed."""
+    out = []
+    for item in require:
+        m = _REQ.match(item) if isinstance(item, str) else None
+        if m is None:
+            raise ConfigError("--require", item, "", "METRIC<NUMBER (or <=, >, >=), e.g. 'rms_velocity_error<1e-4'")
+        if m["metric"] not in metrics:
+            raise ConfigError(f"--require {m['metric']}", item, "", f"a metric; one of {', '.join(metrics)}")
+        try:
+            x = float(m["num"])
+        except ValueError:
+            raise ConfigError(f"--require {m['metric']}", m["num"], "", "a number") from None
+        if not math.isfinite(x):
+            raise ConfigError(f"--require {m['metric']}", m["num"], "", "a finite number")
+        out.append(Requirement(m["metric"], m["op"], x))
+    return out
+
+
+# ------------------------------------------------------------------ setting keys
+def _path(key: str) -> list[str | int]:
+    """``"load.u_L.values[1]"`` -> ``["load", "u_L", "values", 1]``."""
+    out: list[str | int] = []
+    for part in key.split("."):
+        name, *idx = re.split(r"\[", part)
+        out.append(name)
+        out.extend(int(i.rstrip("]")) for i in idx)
+    return out
+
+
+_MISSING = object()
+
+
+def _get(data: Any, path: list) -> Any:
+    node = data
+    for p in path:
+        if isinstance(p, int):
+            if not isinstance(node, list) or p >= len(node):
+                return _MISSING
+            node = node[p]
+        else:
+            if not isinstance(node, Mapping) or p not in node:
+                return _MISSING
+            node = node[p]
+    return node
+
+
+def _scaled(key: str, old: Any, factor: float) -> Any:
+    """``old`` times ``factor``: a number, every number of a list, or a schedule's ``values``."""
+    def num(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if num(old):
+        return old * factor
+    if isinstance(old, list) and old and all(num(v) for v in old):
+        return [v * factor for v in old]
+    if isinstance(old, Mapping) and isinstance(old.get("values"), list) and all(num(v) for v in old["values"]):
+        return {**old, "values": [v * factor for v in old["values"]]}
+    raise ConfigError(key, old, "", "a number, a list of numbers or a schedule {times, values} to scale")
+
+
+def _short(v: Any) -> str:
+    return json.dumps(v, separators=(", ", " = ")).replace('"', "") if isinstance(v, (dict, list)) else repr(v)
+
+
+def apply(data: dict, key: str, op: str, value: Any, defaults: Mapping[str, Any] | None = None,
+          option: str = "--vary") -> str | None:
+    """Set ``key`` in ``data`` (in place) by ``op``; returns a notice for ``:=`` over a table, else None.
+
+    ``defaults`` (the resolved scenario) gives the value a scale factor
+    multiplies when ``data`` does not set the key.
+    """
+    path = _path(key)
+    old = _get(data, path)
+    if op == "*=":
+        base = old if old is not _MISSING else (_get(defaults, path) if defaults is not None else _MISSING)
+        if base is _MISSING and len(path) == 2 and path[0] == "plant_scale":
+            base = 1.0  # an absent factor is 1
+        if base is _MISSING:
+            raise ConfigError(f"{option} {key}", None, "", "a key the scenario sets or has a default for (to scale)")
+        try:
+            value = _scaled(f"{option} {key}", copy.deepcopy(base), value)
+        except ConfigError as e:
+            raise ConfigError(e.field, e.value, "", e.allowed) from None
+    notice = None
+    if isinstance(old, (dict, list)) and not isinstance(value, (dict, list)) and op != "*=":
+        if op == "=":
+            raise ConfigError(
+                f"{option} {key}", value, "",
+                f"a value of the same kind: {key} holds {_short(old)}, which {value!r} would replace with a "
+                f"constant; scale it ({key}*=...), set one entry (e.g. {key}.values[0]=...), or say that "
+                f"it replaces the table ({key}:=...)")
+        notice = f"{option} {key}:= replaces {_short(old)} with a constant"
+    node: Any = data
+    for i, p in enumerate(path[:-1]):
+        nxt = node[p] if (isinstance(p, int) and isinstance(node, list) and p < len(node)) else (
+            node.get(p, _MISSING) if isinstance(node, dict) else _MISSING)
+        if nxt is _MISSING or nxt is None:
+            if isinstance(p, int) or isinstance(path[i + 1], int):
+                raise ConfigError(f"{option} {key}", value, "", f"an existing list entry ({_fmt(path[:i + 2])} "
+                                                                "is not in the scenario)")
+            nxt = node[p] = {}
+        elif not isinstance(nxt, (dict, list)):
+            raise ConfigError(f"{option} {key}", value, "",
+                              f"a key inside a table, but {_fmt(path[:i + 1])} is {nxt!r}, not a table")
+        node = nxt
+    last = path[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise ConfigError(f"{option} {key}", value, "", f"an existing list entry ({_fmt(path)})")
+    elif not isinstance(node, dict):
+        raise ConfigError(f"{option} {key}", value, "", f"a key inside a table ({_fmt(path[:-1])} is a list)")
+    node[last] = copy.deepcopy(value)
+    return notice
+
+
+def _fmt(path: list) -> str:
+    s = ""
+    for p in path:
+        s += f"[{p}]" if isinstance(p, int) else (("." if s else "") + p)
+    return s
+
+
+# ------------------------------------------------------------------ points
+def point_seed(root: int, i: int) -> int:
+    """The scenario seed of point ``i``: first 32-bit word of ``SeedSequence(root, spawn_key=(i,))``."""
+    return int(np.random.SeedSequence(root, spawn_key=(i,)).generate_state(1, np.uint32)[0])
+
+
+def uniforms(root: int, i: int, k: int, size: int | None = None):
+    """The uniform draw(s) in [0, 1) of sample key ``k`` at point ``i``: grandchild ``(i, k)`` of the root."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(root, spawn_key=(i, k)))).random(size)
+
+
+def draw(samples: Sequence[Sample], root: int, points: Sequence[int]) -> np.ndarray:
+    """The value of each ``--sample`` key at each point, shape ``(len(points), len(samples))``.
+
+    Inverse-transform sampling: ``dist.ppf(u)`` of the point's own uniform
+    draw (:func:`uniforms`), so each value follows the scipy.stats distribution
+    exactly and depends only on the root seed, the point and the key.
+    """
+    out = np.empty((len(points), len(samples)))
+    for k, s in enumerate(samples):
+        u = np.array([uniforms(root, i, k) for i in points])
+        out[:, k] = s.ppf(u)
+    return out
+
+
+@dataclass
+class Plan:
+    """The expanded sweep: every point's inputs and scenario mapping, validated."""
+
+    base: dict
+    name: str
+    vary: list[Vary]
+    sample: list[Sample]
+    n: int
+    seed: int
+    inputs: list[dict[str, Any]] = field(default_factory=list)
+    scenarios: list[dict[str, Any]] = field(default_factory=list)
+    notices: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.scenarios)
+
+    @property
+    def columns(self) -> list[str]:
+        return [v.column for v in self.vary] + [s.column for s in self.sample]
+
+    def identity(self) -> dict[str, Any]:
+        """What makes two sweeps the same (for resuming): scenario, keys, values, n and seed."""
+        return {"scenario": self.base, "name": self.name,
+                "vary": [[v.key, v.op, list(v.values)] for v in self.vary],
+                "sample": [[s.key, s.op, s.dist, list(s.params)] for s in self.sample],
+                "n": self.n, "seed": self.seed}
+
+
+def structure(data: Mapping[str, Any]) -> str:
+    """A point's structure: its mapping with every number replaced by its type (one warm-up each)."""
+    def strip(v):
+        if isinstance(v, Mapping):
+            return {k: strip(x) for k, x in sorted(v.items()) if k not in ("name", "description")}
+        if isinstance(v, list):
+            return [strip(x) for x in v] if len(v) < 1 or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in v) else "list"
+        if isinstance(v, bool) or isinstance(v, str):
+            return v
+        return type(v).__name__
+    return json.dumps(strip(data), sort_keys=True)
+
+
+def expand(base: Mapping[str, Any], vary: Sequence[Vary] = (), sample: Sequence[Sample] = (), n: int = 1,
+           seed: int | None = None, name: str = "scenario", validate: bool = True) -> Plan:
+    """Every point of the sweep, each a full scenario mapping, validated before this returns.
+
+    Raises
+    ------
+    ConfigError
+        A key that cannot be set, an operator that would silently replace a
+        schedule, or a point that is not a valid scenario (the message names
+        the point and its inputs).
+    """
+    from arfic.simulation.scenario import parse_scenario
+
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ConfigError("--n", n, "", "an integer >= 1 (samples per grid point)")
+    base = copy.deepcopy(dict(base))
+    root = base.get("seed", 0) if seed is None else seed
+    if isinstance(root, bool) or not isinstance(root, int) or root < 0:
+        raise ConfigError("--seed" if seed is not None else "seed", root, "", "an integer >= 0")
+    keys = [v.key for v in vary] + [s.key for s in sample]
+    for k in keys:
+        if keys.count(k) > 1:
+            raise ConfigError(f"--sample {k}", k, "", "a key not also given to --vary")
+    if "seed" in [s.key for s in sample]:
+        raise ConfigError("--sample seed", "seed", "", "a numeric scenario key (seeds come from --seed)")
+    try:
+        defaults = parse_scenario(base, name=name).resolved()
+    except ConfigError as e:
+        raise ConfigError(e.field, e.value, e.unit, f"{e.allowed} (the scenario itself)") from None
+    plan = Plan(base=base, name=name, vary=list(vary), sample=list(sample), n=n, seed=root)
+    seen: set[str] = set()
+    n_points = n * math.prod(len(v.values) for v in vary)
+    drawn = draw(sample, root, range(n_points))
+    i = 0
+    for combo in itertools.product(*(v.values for v in vary)):
+        for _ in range(n):
+            data = copy.deepcopy(base)
+            inputs: dict[str, Any] = {}
+            try:
+                for v, val in zip(vary, combo):
+                    note = apply(data, v.key, v.op, val, defaults, "--vary")
+                    if note and note not in seen:
+                        seen.add(note)
+                        plan.notices.append(note)
+                    inputs[v.column] = val
+                for s, val in zip(sample, drawn[i].tolist()):
+                    note = apply(data, s.key, s.op, val, defaults, "--sample")
+                    if note and note not in seen:
+                        seen.add(note)
+                        plan.notices.append(note)
+                    inputs[s.column] = val
+            except ConfigError:
+                raise
+            if "seed" not in [v.key for v in vary]:
+                data["seed"] = point_seed(root, i)
+            inputs["seed"] = data["seed"]
+            plan.inputs.append(inputs)
+            plan.scenarios.append(data)
+            i += 1
+    if validate:
+        for i, data in enumerate(plan.scenarios):
+            try:
+                parse_scenario(data, name=name)
+            except ConfigError as e:
+                where = ", ".join(f"{k}={v!r}" for k, v in plan.inputs[i].items())
+                raise ConfigError(e.field, e.value, e.unit, f"{e.allowed} (sweep point {i}: {where})") from None
+    return plan
