@@ -42,6 +42,21 @@ class _Group(click.Group):
     command's :class:`~arfic.io.ResultFolder` has already left ``--out`` as it was.
     """
 
+    def main(self, *args, **kwargs):
+        # Click's own refusals (unknown option, missing argument) as one line too.
+        kwargs["standalone_mode"] = False
+        try:
+            super().main(*args, **kwargs)
+        except click.exceptions.Exit as e:
+            sys.exit(e.exit_code)
+        except click.ClickException as e:
+            click.echo(f"arfic: error: {e.format_message()}", err=True)
+            sys.exit(e.exit_code)
+        except click.exceptions.Abort:
+            click.echo("arfic: error: aborted", err=True)
+            sys.exit(1)
+        sys.exit(0)
+
     def invoke(self, ctx):
         from arfic.io.folders import FolderError, describe_error
 
@@ -87,7 +102,7 @@ def _wrote(out: Path, files: list[str]) -> None:
 
 
 @main.command()
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenario", type=click.Path(path_type=Path))
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for timeseries.parquet, metrics.json, scenario.toml and manifest.json.")
 @click.option("--record", "record", default=None, metavar="NAMES",
@@ -105,10 +120,16 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
     t0 = time.perf_counter()
     clock = {"startup_s": _process_age()}
     from arfic.io import ResultFolder, provenance
-    from arfic.simulation.record import SeriesRecorder, record_names, record_stride
-    from arfic.simulation.scenario import load_scenario
+    from arfic.io.bounded import read_toml
 
-    sc = load_scenario(scenario)
+    data = read_toml(scenario)  # bounded, before the simulator is imported
+    from arfic.simulation.record import SeriesRecorder, record_names, record_stride
+    from arfic.simulation.scenario import parse_scenario
+
+    try:
+        sc = parse_scenario(data, name=scenario.stem)
+    except ConfigError as e:
+        _fail(f"{scenario}: {e}")
     names = record_names(record)
     every = record_stride(record_every, sc.dt)
     folder = ResultFolder(out, command="run", args=sys.argv[2:], identity={"scenario": str(scenario.absolute())},

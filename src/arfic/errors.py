@@ -18,7 +18,10 @@ class ConfigError(ValueError):
         self.unit = unit
         self.allowed = allowed
         unit_txt = f" {unit}" if unit else ""
-        super().__init__(f"{field} = {value!r}{unit_txt}: must be {allowed}")
+        text = repr(value)
+        if len(text) > 120:  # a pasted megabyte stays one readable line
+            text = text[:100] + f"… ({len(text)} characters)"
+        super().__init__(f"{field} = {text}{unit_txt}: must be {allowed}")
 
 
 class StrokeEndError(RuntimeError):

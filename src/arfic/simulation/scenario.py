@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -93,6 +92,18 @@ def _number(path: str, value: Any, unit: str, *, positive: bool = False, nonneg:
     return float(value)
 
 
+def _table(path: str, value: Any) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ConfigError(path, value, "", "a table of settings")
+    return value
+
+
+def _kind(path: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise ConfigError(path, value, "", "a name (a string)")
+    return value
+
+
 def _check_keys(path: str, table: Mapping[str, Any], allowed: set[str]) -> None:
     if not isinstance(table, Mapping):
         raise ConfigError(path, table, "", "a table of settings")
@@ -116,7 +127,8 @@ def _schedule(path: str, value: Any, unit: str, default_interp: str = "previous"
 
 
 def _reference(t: Mapping[str, Any]):
-    kind = t.get("kind", "sine")
+    _table("reference", t)
+    kind = _kind("reference.kind", t.get("kind", "sine"))
     fields = {"sine": {"offset", "amplitude", "frequency", "phase"}, "constant": {"value"},
               "steps": {"times", "values"}, "trapezoid": {"peak", "start", "ramp", "hold"},
               "table": {"times", "values", "interpolation"}}
@@ -137,7 +149,8 @@ def _reference(t: Mapping[str, Any]):
 
 
 def _load(t: Mapping[str, Any]):
-    kind = t.get("kind", "cylinder")
+    _table("load", t)
+    kind = _kind("load.kind", t.get("kind", "cylinder"))
     fields = {"cylinder": {"u_L"}, "spring_damper": {"stiffness", "damping", "contact_position"},
               "force": {"force"}, "none": set()}
     if kind not in fields:
@@ -381,8 +394,8 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     else:
         disturbance = _schedule("disturbance", dist_tbl, "N")
 
-    ctrl = dict(data.get("controller", {}))
-    kind = ctrl.pop("kind", "arfic")
+    ctrl = dict(_table("controller", data.get("controller", {})))
+    kind = _kind("controller.kind", ctrl.pop("kind", "arfic"))
     from arfic.control import CONTROLLERS
 
     if kind not in CONTROLLERS:
@@ -400,13 +413,13 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         if key in ctrl:
             args[key] = _number(f"controller.{key}", ctrl[key], "V", positive=key == "u_max")
     if "model" in allowed:
-        args["model"] = build(PlantParams, {**{k: v for k, v in to_plain(plant).items()}, **ctrl.get("model", {})},
+        args["model"] = build(PlantParams, {**{k: v for k, v in to_plain(plant).items()}, **_table("controller.model", ctrl.get("model", {}))},
                               "controller.model", PLANT_UNITS)
     if "params" in allowed:
         args["params"] = build(PIParams if kind == "pi" else ARCParams, ctrl.get("params"), "controller.params")
     F_cal = False
     if kind in IMPEDANCE:
-        imp = dict(ctrl.get("impedance", {}))
+        imp = dict(_table("controller.impedance", ctrl.get("impedance", {})))
         F_cal = imp.get("F_Ln", "calibrate") == "calibrate"
         if F_cal:
             imp.pop("F_Ln", None)
@@ -420,6 +433,9 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     metrics = build(MetricsSpec, data.get("metrics"), "metrics")
     if metrics.settle_time >= duration:
         raise ConfigError("metrics.settle_time", metrics.settle_time, "s", f"shorter than duration = {duration} s")
+    for key in ("name", "description"):
+        if key in data and not isinstance(data[key], str):
+            raise ConfigError(key, data[key], "", "a string")
     sc = Scenario(name=str(data.get("name", name)), description=str(data.get("description", "")),
                   duration=duration, dt=dt, substeps=substeps, seed=seed, plant=plant, true_plant=true_plant,
                   plant_scale=scale, reference=reference, load=load, disturbance=disturbance,
@@ -431,16 +447,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise ConfigError("scenario", str(p), "", f"a readable file ({e.strerror})") from None
-    except UnicodeDecodeError:
-        raise ConfigError("scenario", str(p), "", "a UTF-8 text file (TOML)") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError("scenario", str(p), "", f"valid TOML ({e})") from None
-    return parse_scenario(data, name=p.stem)
+    """Read (bounded: :func:`arfic.io.bounded.read_toml`) and validate a scenario TOML file."""
+    from arfic.io.bounded import read_toml
+
+    return parse_scenario(read_toml(path), name=Path(path).stem)
