@@ -10,7 +10,7 @@ ARFIC and baselines), :mod:`arfic.simulation` (simulator, scenarios),
 from __future__ import annotations
 
 
-_NOT_COMPILED = {"experiments", "report", "io", "sweep", "cli.py", "bench.py"}
+_NOT_COMPILED = {"experiments", "report", "io", "sweep", "rt", "cli.py", "bench.py"}
 
 
 def _numba_cache_dir() -> None:

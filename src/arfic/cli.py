@@ -287,5 +287,10 @@ def fuzzy_eval(system_file: Path, inputs: tuple[float, ...]) -> None:
         click.echo(f"flags = {int(flags)} (1: input clamped, 2: no rule fired, fallback used)", err=True)
 
 
+from arfic.rt.cli import control, rig  # noqa: E402  (arfic rig serve, arfic control)
+
+main.add_command(rig)
+main.add_command(control)
+
 if __name__ == "__main__":
     main()

@@ -67,9 +67,16 @@ class Controller(Protocol):
 
 
 def _as_f64(a: Any, n: int, what: str) -> np.ndarray:
-    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,):
+    """``a`` as the one array type the kernel is compiled for: float64, C-contiguous, writable.
+
+    A read-only or strided array (``np.frombuffer`` of a packet, a column of a
+    table) is copied: passed as it is, it would compile a new specialisation of
+    the kernel for seconds inside the call.
+    """
+    if (type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,) and a.flags.c_contiguous
+            and a.flags.writeable and a.flags.aligned):
         return a
-    arr = np.asarray(a, dtype=np.float64).reshape(-1)
+    arr = np.array(a, dtype=np.float64).reshape(-1)
     if arr.shape != (n,):
         raise ValueError(f"{what} must have {n} entries, got shape {np.shape(a)}")
     return arr

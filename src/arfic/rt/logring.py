@@ -1,0 +1,179 @@
+"""The control log: a shared-memory ring written by the loop, Parquet parts written by another process.
+
+The loop writes one row per period into a float64 ring in shared memory and
+then bumps a counter; nothing else happens in its thread.  A separate process
+(:func:`writer_main`, started before the loop) reads the finished rows and
+writes them as closed Parquet part files ``log/part-NNNNN.parquet`` (each
+written to a hidden temporary and renamed) every ``interval`` s, and prints a
+one-line live status at a few Hz when stderr is a terminal.  A row's round
+trip is reported by the rig one period later, so the writer leaves the newest
+row open until the loop stops.
+
+Header (int64): ``[rows written, rows stored, stop requested, rows overwritten unread]``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from multiprocessing import shared_memory
+from pathlib import Path
+
+import numpy as np
+
+#: (name, unit) of every log column, in ring order.
+COLUMNS: tuple[tuple[str, str], ...] = (
+    ("period", ""), ("seq", ""), ("deadline", "s"), ("lateness", "s"), ("arrival", "s"), ("compute", "s"),
+    ("rtt", "s"), ("t", "s"), ("x_p", "m"), ("v", "m/s"), ("P1", "Pa"), ("P2", "Pa"), ("F_L", "N"),
+    ("xd_dot", "m/s"), ("xd_ddot", "m/s^2"), ("xd_dddot", "m/s^3"), ("u", "V"), ("u_applied", "V"),
+    ("flags", ""),
+    ("xs_dot", "m/s"), ("xs_ddot", "m/s^2"), ("xs_dddot", "m/s^3"), ("theta1", "1/kg"), ("theta2", "N/kg"),
+    ("theta3", "Pa"), ("fault", ""), ("u_raw", "V"), ("FL_dot", "N/s"), ("m_c", "kg"), ("b_c", "N*s/m"),
+    ("z1", "m/s"),
+)
+NAMES = tuple(c[0] for c in COLUMNS)
+UNITS = dict(COLUMNS)
+INT_COLUMNS = {"period", "seq", "flags"}
+C = {name: i for i, name in enumerate(NAMES)}
+N_COL = len(COLUMNS)
+C_DIAG = C["xs_dot"]
+
+#: Row flags (the ``flags`` column).
+F_NO_MEAS = 1       # no new measurement in this period
+F_LATE_MEAS = 2     # the measurement came after half a period: the rig held the previous command
+F_NONFINITE = 4     # a non-finite measurement (the controller latches its fault)
+F_FAULT = 8         # the controller's fault latch is set
+F_RIG_HELD = 16     # the rig held the previous command in the period before this measurement
+F_RIG_WATCHDOG = 32  # the rig's watchdog had centred the valve
+F_SAFE = 64         # the runtime sent its safe output and stopped
+F_MISS = 128        # woke more than 100 us after the deadline
+F_OVERRUN = 256     # woke more than a period after the deadline
+FLAG_NAMES = {F_NO_MEAS: "no_measurement", F_LATE_MEAS: "late_measurement", F_NONFINITE: "nonfinite_measurement",
+              F_FAULT: "fault", F_RIG_HELD: "rig_held_command", F_RIG_WATCHDOG: "rig_watchdog", F_SAFE: "safe_output",
+              F_MISS: "miss", F_OVERRUN: "overrun"}
+
+H_WRITTEN, H_STORED, H_STOP, H_OVERWRITTEN = range(4)
+PART_FMT = "part-{:05d}.parquet"
+
+
+class LogRing:
+    """The ring in shared memory (the loop's side: ``rows``, ``header``)."""
+
+    def __init__(self, capacity: int = 1 << 16, name: str | None = None) -> None:
+        self.capacity = int(capacity)
+        size = 8 * (4 + self.capacity * N_COL)
+        if name is None:
+            self.shm = shared_memory.SharedMemory(create=True, size=size)
+            self.owner = True
+        else:
+            self.shm = shared_memory.SharedMemory(name=name)
+            self.owner = False
+            # The creator unlinks it: this process's own resource tracker must not (nor warn) at its exit.
+            from multiprocessing import resource_tracker
+
+            resource_tracker.unregister(self.shm._name, "shared_memory")
+        self.header = np.ndarray((4,), dtype=np.int64, buffer=self.shm.buf)
+        self.rows = np.ndarray((self.capacity, N_COL), dtype=np.float64, buffer=self.shm.buf, offset=32)
+        if self.owner:
+            self.header[:] = 0
+
+    @property
+    def name(self) -> str:
+        return self.shm.name
+
+    def close(self) -> None:
+        del self.header, self.rows
+        self.shm.close()
+        if self.owner:
+            self.shm.unlink()
+
+
+def write_part(path: Path, block: np.ndarray, provenance: dict) -> None:
+    """One closed Parquet file of log rows (units in field metadata, provenance under ``arfic``)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    arrays, fields = [], []
+    for i, (name, unit) in enumerate(COLUMNS):
+        col = block[:, i]
+        if name in INT_COLUMNS:
+            col = np.where(np.isfinite(col), col, -1).astype(np.int64)
+        arr = pa.array(np.ascontiguousarray(col))
+        fields.append(pa.field(name, arr.type, metadata={b"unit": unit.encode()} if unit else None))
+        arrays.append(arr)
+    schema = pa.schema(fields, metadata={b"arfic": json.dumps(provenance, default=str).encode()})
+    tmp = path.with_name(f".{path.name}.tmp")
+    pq.write_table(pa.Table.from_arrays(arrays, schema=schema), tmp)
+    with open(tmp, "rb+") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _status_line(block: np.ndarray, total: int, periods: int) -> str:
+    late = block[:, C["lateness"]] * 1e6
+    rtt = block[:, C["rtt"]] * 1e6
+    rtt = rtt[np.isfinite(rtt)]
+    flags = block[:, C["flags"]].astype(np.int64)
+    last = block[-1]
+    return (f"\rarfic control: period {total}/{periods}  t {last[C['t']]:.3f} s  lateness p99 "
+            f"{np.percentile(late, 99):.0f} us  rtt p99 {np.percentile(rtt, 99) if rtt.size else math.nan:.0f} us  "
+            f"missing {int(np.count_nonzero(flags & F_NO_MEAS))}  u {last[C['u']]:+.3f} V  "
+            f"F_L {last[C['F_L']]:.0f} N   ")
+
+
+def writer_main(shm_name: str, capacity: int, folder: str, provenance: dict, interval: float, periods: int,
+                status: bool) -> None:
+    """The writer process: parts every ``interval`` s until the loop asks it to stop, then the rest."""
+    ring = LogRing(capacity, name=shm_name)
+    folder_p = Path(folder)
+    folder_p.mkdir(parents=True, exist_ok=True)
+    part = 0
+    next_part = time.monotonic() + interval
+    next_status = time.monotonic() + 0.25
+    try:
+        while True:
+            stop = bool(ring.header[H_STOP])
+            written = int(ring.header[H_WRITTEN])
+            stored = int(ring.header[H_STORED])
+            now = time.monotonic()
+            if status and now >= next_status and written > 1:
+                lo = max(stored, written - 250, written - capacity + 1)
+                idx = np.arange(lo, written) % capacity
+                sys.stderr.write(_status_line(ring.rows[idx], written, periods))
+                sys.stderr.flush()
+                next_status = now + 0.25
+            upto = written if stop else written - 1  # the newest row waits for its round trip
+            if (stop or now >= next_part) and upto > stored:
+                if upto - stored > capacity:  # the loop lapped the writer: those rows are gone
+                    ring.header[H_OVERWRITTEN] += upto - stored - capacity
+                    stored = upto - capacity
+                idx = np.arange(stored, upto) % capacity
+                write_part(folder_p / PART_FMT.format(part), ring.rows[idx].copy(), provenance)
+                part += 1
+                ring.header[H_STORED] = upto
+                next_part = now + interval
+            if stop and int(ring.header[H_STORED]) >= int(ring.header[H_WRITTEN]):
+                break
+            time.sleep(0.02)
+    finally:
+        if status:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+        ring.close()
+
+
+def start_writer(ring: LogRing, folder: Path, provenance: dict, interval: float, periods: int, status: bool):
+    """Start :func:`writer_main` in its own Python process (``python -m arfic.rt.logring``)."""
+    import subprocess
+
+    args = [sys.executable, "-m", "arfic.rt.logring", ring.name, str(ring.capacity), str(folder),
+            json.dumps(provenance, default=str), repr(interval), str(periods), "1" if status else "0"]
+    return subprocess.Popen(args, stdin=subprocess.DEVNULL)
+
+
+if __name__ == "__main__":
+    _name, _cap, _folder, _prov, _interval, _periods, _status = sys.argv[1:8]
+    writer_main(_name, int(_cap), _folder, json.loads(_prov), float(_interval), int(_periods), _status == "1")

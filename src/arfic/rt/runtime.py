@@ -1,0 +1,604 @@
+"""``arfic control``: the scenario's controller at its control rate against a rig.
+
+Order of work (everything that can be refused is refused first, exit 2):
+
+1. the rig URL, the options, the scenario and ``--out``;
+2. the handshake (protocol version, control period) within ``--connect-timeout``;
+3. ``F_Ln = "calibrate"`` calibrated in simulation (said so), the controller
+   built, every compiled function called once with the exact argument types of
+   the loop, then compilation disabled for the loop (a new type would raise,
+   never compile for seconds while the valve holds its last command);
+4. the log writer process, then real-time set-up (SCHED_FIFO, CPU affinity,
+   mlockall unless ``--no-rt``; a refusal is recorded and the loop runs degraded);
+5. the loop, garbage collection frozen, one measurement per period:
+
+   * absolute deadlines ``D_j = anchor + j·T``, the anchor set by the arrival of
+     measurement 0 (minus a guard) and nudged towards later arrivals, so the
+     loop is paced by the rig and checks itself against its own clock;
+   * wait: sleep until ``spin`` before ``D_j``, then spin; wake-up lateness
+     ``= woken − D_j``; then receive until ``D_{j+1}``;
+   * sequence checks: packets with a sequence number not above the last one
+     used (stale, duplicate, out of order) are dropped, of several queued the
+     newest is used; skipped numbers count as lost;
+   * the controller's compiled step, the command sent, the period's row
+     written to the shared-memory log ring;
+   * watchdog: ``watchdog`` periods in a row without a timely measurement →
+     the safe output is sent, and the run stops (exit 1);
+
+6. ``timing.json``, ``metrics.json``, ``log.parquet`` (a clean end only), and
+   ``manifest.json`` last.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import math
+import os
+import shutil
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from arfic.control.base import N_MEAS, N_REF, S_FAULT
+from arfic.errors import ConfigError
+from arfic.rt import logring as lg
+from arfic.rt import protocol as pr
+from arfic.rt.osrt import default_cpu, not_requested, release_realtime, setup_realtime
+from arfic.rt.transport import (
+    FaultyLink, Faults, HandshakeError, LinkError, PacketTransport, UDPLink, clock, parse_url,
+)
+
+MISS_S = 100e-6
+EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+
+class Refusal(Exception):
+    """Bad input, refused before any work: exit 2, one line."""
+
+
+@dataclass
+class ControlOptions:
+    scenario: Path
+    rig: str
+    out: Path
+    duration: float | None = None
+    connect_timeout: float = 5.0
+    no_rt: bool = False
+    watchdog: int = 20
+    cpu: int | None = None
+    faults: str | None = None
+    force: bool = False
+    spin_s: float = 3.0e-4
+    guard_s: float = 5.0e-5
+    argv: list = field(default_factory=list)
+
+
+def _percentiles(x_s: np.ndarray) -> dict:
+    x = x_s[np.isfinite(x_s)] * 1e6
+    if not x.size:
+        return {"p50": None, "p99": None, "p999": None, "max": None}
+    p = np.percentile(x, [50, 99, 99.9])
+    return {"p50": float(p[0]), "p99": float(p[1]), "p999": float(p[2]), "max": float(x.max())}
+
+
+def check_options(o: ControlOptions):
+    """Everything checkable without the rig; returns the parsed scenario.  Raises Refusal."""
+    from arfic.simulation.scenario import load_scenario
+
+    try:
+        parse_url(o.rig)
+    except ValueError as e:
+        raise Refusal(f"--rig {e}") from None
+    if not (math.isfinite(o.connect_timeout) and o.connect_timeout > 0):
+        raise Refusal(f"--connect-timeout {o.connect_timeout!r} s: must be a finite number > 0")
+    if o.duration is not None and not (math.isfinite(o.duration) and o.duration > 0):
+        raise Refusal(f"--duration {o.duration!r} s: must be a finite number > 0")
+    if not 1 <= o.watchdog <= 100000:
+        raise Refusal(f"--watchdog {o.watchdog!r} periods: must be an integer in [1, 100000]")
+    if o.cpu is not None and o.cpu not in os.sched_getaffinity(0):
+        raise Refusal(f"--cpu {o.cpu}: must be one of the CPUs this process may use {sorted(os.sched_getaffinity(0))}")
+    if o.faults:
+        try:
+            Faults.parse(o.faults)
+        except ValueError as e:
+            raise Refusal(f"--faults {e}") from None
+    try:
+        sc = load_scenario(o.scenario)
+    except ConfigError as e:
+        raise Refusal(f"{o.scenario}: {e}") from None
+    if o.duration is not None and o.duration < sc.dt:
+        raise Refusal(f"--duration {o.duration!r} s: must be at least one control period ({sc.dt} s)")
+    _check_out(o.out, o.force)
+    return sc
+
+
+def _check_out(out: Path, force: bool) -> None:
+    """``--out``: created, or an earlier ``arfic control`` folder (replaced), else needs --force."""
+    if out.exists() and not out.is_dir():
+        raise Refusal(f"--out {out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        try:
+            ours = json.loads((out / "manifest.json").read_text(encoding="utf-8")).get("command") == "control"
+        except (OSError, ValueError, AttributeError):
+            ours = False
+        if not ours:
+            raise Refusal(f"--out {out}: the folder holds files not written by arfic control (use --force to replace them)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise Refusal(f"--out {out}: cannot create the folder ({e.strerror})") from None
+    if not os.access(out, os.W_OK):
+        raise Refusal(f"--out {out}: the folder is not writable")
+
+
+def _clear_out(out: Path) -> None:
+    for p in out.iterdir():
+        if p.is_dir():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+
+
+class Compiled:
+    """The controller's compiled step and the reference, warmed for the loop's exact types."""
+
+    def __init__(self, ctrl, reference) -> None:
+        from arfic.control.kernel import controller_step
+        from arfic.simulation.references import reference_eval
+
+        self.kernel, self.ref_eval = controller_step, reference_eval
+        self.ctrl = ctrl
+        self.kind = int(ctrl.kind)
+        self.ref = reference.pack()
+        self.meas = np.zeros(N_MEAS)
+        self.R = np.zeros(N_REF)
+        self.diag = ctrl.diag
+
+    def warm(self) -> None:
+        """One call of each with the loop's argument types; the controller state is untouched."""
+        c = self.ctrl
+        self.ref_eval(self.ref, 0.0, self.R.copy())
+        self.kernel(self.kind, c.params, c.state.copy(), c.fuzzy, self.meas.copy(), self.R.copy(), self.diag.copy())
+
+    def dispatchers(self):
+        return (self.kernel, self.ref_eval)
+
+
+def freeze_compilation(dispatchers, frozen: bool) -> None:
+    """Forbid (or allow again) numba compiling a new specialisation of these functions."""
+    for d in dispatchers:
+        d.disable_compile(frozen)
+
+
+@dataclass
+class LoopResult:
+    reason: str = "done"   # done | duration | watchdog | rig_stopped | event | signal | no_start
+    periods: int = 0
+    used: int = 0
+    lost: int = 0
+    dropped: int = 0
+    late_measurements: int = 0
+    empty_periods: int = 0
+    nonfinite: int = 0
+    rig_late_commands: int = 0
+    rig_watchdog: int = 0
+    last_seq: int = -1
+    signal: int | None = None
+    message: str = ""
+
+
+def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *, watchdog: int, spin_s: float,
+                 guard_s: float, stop: list, start_timeout: float = 2.0) -> LoopResult:
+    """The real-time loop (see the module docstring).  ``stop[0]`` set by a signal handler ends it."""
+    res = LoopResult()
+    T = dt
+    half = 0.5 * T
+    kern, ref_eval = comp.kernel, comp.ref_eval
+    kind, params, state, fuzzy, diag = comp.kind, comp.ctrl.params, comp.ctrl.state, comp.ctrl.fuzzy, comp.diag
+    u_safe = float(params[2])
+    meas, R, ref = comp.meas, comp.R, comp.ref
+    recv, send = tr.recv_measurement, tr.send_command
+    rows, header, cap = ring.rows, ring.header, ring.capacity
+    isfinite = math.isfinite
+    C_RTT = lg.C["rtt"]
+    ST_LAST, ST_HELD, ST_WD = pr.ST_LAST, pr.ST_HELD, pr.ST_WATCHDOG
+    t_arr = 0.0
+    nan = math.nan
+
+    tr.start()
+    m0 = recv(clock() + start_timeout)
+    if m0 is None:
+        res.reason = "no_start"
+        res.message = "the rig accepted the handshake but sent no measurement"
+        return res
+    t_arr = clock()
+    anchor = anchor0 = t_arr - guard_s  # the deadline of measurement 0; that of k is anchor + k·T
+    sleep = time.sleep
+    j = 0            # periods (log rows)
+    last_seq = -1    # the last measurement used
+    expect = 0       # the measurement due next
+    last_cmd_seq, last_cmd_row = -1, -1
+    bad_in_row = 0
+    first = m0
+    while True:
+        if stop[0]:
+            res.reason, res.signal = "signal", stop[0]
+            break
+        D = anchor + expect * T
+        window_end = D + T
+        best = first
+        first = None
+        lateness = 0.0
+        early = True
+        dropped = 0
+        if best is None:
+            rem = D - spin_s - clock()
+            if rem > 0:
+                sleep(rem)
+            now = clock()
+            early = now < D
+            noted = not early
+            if not early:
+                lateness = now - D
+            while True:  # spin on the transport until a new measurement or the window's end
+                m = recv(0.0)
+                if m is not None:
+                    t_arr = clock()
+                    while m is not None:  # drain: keep the newest above the last used
+                        if m.seq <= last_seq or (best is not None and m.seq <= best.seq):
+                            dropped += 1
+                        else:
+                            if best is not None:
+                                dropped += 1
+                            best = m
+                        m = recv(0.0)
+                    if best is not None:
+                        break
+                now = clock()
+                if not noted and now >= D:
+                    lateness = now - D
+                    noted = True
+                if now >= window_end or tr.bye is not None:
+                    break
+        res.dropped += dropped
+        flags = lg.F_MISS if lateness > MISS_S else 0
+        if lateness > T:
+            flags |= lg.F_OVERRUN
+        r = j % cap
+        row = rows[r]
+        if best is None:
+            res.empty_periods += 1
+            bad_in_row += 1
+            flags |= lg.F_NO_MEAS
+            row[:] = nan
+            row[0], row[2], row[3], row[18] = j, D - anchor0, lateness, flags
+            header[0] = j + 1
+            j += 1
+            expect += 1
+            if tr.bye is not None:
+                res.reason = "rig_stopped"
+                res.message = f"the rig ended the session: {pr.BYE_REASONS.get(tr.bye, tr.bye)}"
+                break
+            if bad_in_row >= watchdog:
+                res.reason = "watchdog"
+                break
+            if j >= n_max:
+                res.reason = "duration"
+                break
+            continue
+        seq = best.seq
+        expect = seq + 1
+        D = anchor + seq * T
+        if seq > last_seq + 1:
+            res.lost += seq - last_seq - 1
+        last_seq = seq
+        st = best.status
+        if best.applied_seq == last_cmd_seq and last_cmd_seq >= 0:
+            rows[last_cmd_row, C_RTT] = best.rtt_ns * 1e-9
+        res.rig_late_commands = best.late_commands
+        if st & ST_HELD:
+            flags |= lg.F_RIG_HELD
+        if st & ST_WD:
+            flags |= lg.F_RIG_WATCHDOG
+            res.rig_watchdog += 1
+        arrival = t_arr - D
+        if st & ST_LAST:
+            res.reason = "event" if st & pr.ST_EVENT else "done"
+            break
+        late = arrival > half
+        if late:
+            flags |= lg.F_LATE_MEAS
+            res.late_measurements += 1
+            bad_in_row += 1
+        else:
+            bad_in_row = 0
+        meas[0], meas[1], meas[2], meas[3], meas[4], meas[5] = best.t, best.x_p, best.v, best.P1, best.P2, best.F_L
+        if not (isfinite(best.t) and isfinite(best.x_p) and isfinite(best.v) and isfinite(best.P1)
+                and isfinite(best.P2) and isfinite(best.F_L)):
+            flags |= lg.F_NONFINITE
+            res.nonfinite += 1
+        ref_eval(ref, seq * T, R)
+        u = kern(kind, params, state, fuzzy, meas, R, diag)
+        if not isfinite(u):  # the kernel never returns one; a command on the wire is always a number
+            u = u_safe
+        if state[S_FAULT] != 0.0:
+            flags |= lg.F_FAULT
+        send(seq, best.t, u, pr.CF_FAULT if flags & lg.F_FAULT else 0)
+        t_sent = clock()
+        res.used += 1
+        row[0], row[1], row[2], row[3], row[4], row[5], row[6] = j, seq, D - anchor0, lateness, arrival, t_sent - t_arr, nan
+        row[7:13] = meas
+        row[13:16] = R
+        row[16], row[17], row[18] = u, best.u_applied, flags
+        row[19:] = diag
+        last_cmd_seq, last_cmd_row = seq, r
+        header[0] = j + 1
+        j += 1
+        if bad_in_row >= watchdog:
+            res.reason = "watchdog"
+            break
+        if j >= n_max:
+            res.reason = "duration"
+            break
+        # Follow the rig's clock: nudge the anchor towards arrivals one guard after their deadline
+        # (only from arrivals the loop was already waiting for, whose times are exact).
+        if early and 0.0 < arrival < half:
+            anchor += (arrival - guard_s) * (1.0 / 64.0)
+    res.periods = j
+    res.last_seq = last_seq
+    if res.reason in ("watchdog", "signal"):
+        # The safe output, for the periods the rig may be in now (it applies the one matching its own).
+        k_est = last_seq + 1 + int(max(0.0, clock() - t_arr) / T)
+        for k in range(max(k_est - 1, 0), k_est + 3):
+            send(k, k * T, u_safe, pr.CF_SAFE)
+        row = rows[j % cap]
+        row[:] = nan
+        row[0], row[2], row[3], row[16] = j, clock() - anchor0, 0.0, u_safe
+        row[18] = lg.F_SAFE | (lg.F_FAULT if state[S_FAULT] != 0.0 else 0)
+        header[0] = j + 1
+    return res
+
+
+def _write_json(path: Path, data) -> None:
+    from arfic.report.files import write_json
+
+    write_json(path, data)
+
+
+def _read_log(folder: Path) -> dict[str, np.ndarray]:
+    """The part files of a log folder as columns (in period order)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    parts = sorted(folder.glob("part-*.parquet"))
+    if not parts:
+        return {name: np.empty(0) for name in lg.NAMES}
+    t = pa.concat_tables([pq.read_table(p) for p in parts])
+    return {name: t.column(name).to_numpy() for name in lg.NAMES}
+
+
+def consolidate_log(out: Path, provenance: dict) -> Path:
+    """``log/part-*.parquet`` → ``log.parquet`` (atomically), then the parts are removed."""
+    cols = _read_log(out / "log")
+    block = np.column_stack([cols[n].astype(np.float64) for n in lg.NAMES]) if len(cols["period"]) else \
+        np.empty((0, lg.N_COL))
+    lg.write_part(out / "log.parquet", block, provenance)
+    shutil.rmtree(out / "log")
+    return out / "log.parquet"
+
+
+def log_metrics(cols: dict[str, np.ndarray], sc) -> dict:
+    """The metrics of ``arfic run`` from the periods with a measurement (measured v and F_L: a rig has no truth)."""
+    from arfic.simulation.metrics import compute_metrics
+    from arfic.simulation.result import SimulationResult
+
+    ok = (cols["seq"] >= 0) & np.isfinite(cols["u"])
+    if not np.any(ok):
+        return {"scenario": sc.name, "controller": sc.controller_kind, "signals": "measured", "periods_used": 0}
+    sig = {"t": cols["t"][ok], "v": cols["v"][ok], "F_L": cols["F_L"][ok], "u": cols["u"][ok]}
+    for n in ("xs_dot", "xd_dot", "theta1", "theta2", "theta3", "fault"):
+        sig[n] = cols[n][ok]
+    res = SimulationResult(signals=sig, dt=sc.dt)
+    fr = sc.metrics.force_reference
+    settle = sc.metrics.settle_time if sig["t"][-1] >= sc.metrics.settle_time else 0.0
+    m = compute_metrics(res, settle_time=settle, band=sc.metrics.band,
+                        force_reference=None if fr == "none" else float(fr),
+                        u_limit=float(sc.controller_args.get("u_max", 10.0)))
+    m.pop("event", None)
+    m.pop("event_time", None)
+    m["simulated_time"] = None
+    return {"scenario": sc.name, "controller": sc.controller_kind, "sensors": sc.sensors.profile,
+            "signals": "measured (x_p, v, P1, P2, F_L as the rig sent them)", "periods_used": int(ok.sum()),
+            "run_time": float(ok.sum() * sc.dt), **{k: v for k, v in m.items() if k != "simulated_time"}}
+
+
+def timing_summary(cols: dict[str, np.ndarray], res: LoopResult, granted: dict, stats, dt: float) -> dict:
+    """``timing.json``: lateness and round trip percentiles [us] and the counters."""
+    flags = cols["flags"].astype(np.int64)
+    real = (flags & lg.F_SAFE) == 0
+    late = cols["lateness"][real]
+    malformed = {k[len("malformed_"):]: v for k, v in stats.items() if k.startswith("malformed_")}
+    return {
+        "lateness_us": _percentiles(late),
+        "rtt_us": _percentiles(cols["rtt"]),
+        "periods": int(real.sum()),
+        "misses": int(np.count_nonzero(late > MISS_S)),
+        "overruns": int(np.count_nonzero(late > dt)),
+        "lost": int(res.lost),
+        "dropped": int(res.dropped),
+        "late_commands": int(res.rig_late_commands),
+        "late_measurements": int(res.late_measurements),
+        "empty_periods": int(res.empty_periods),
+        "malformed": int(sum(malformed.values())),
+        "malformed_by_reason": malformed,
+        "nonfinite_measurements": int(res.nonfinite),
+        "rig_watchdog_periods": int(res.rig_watchdog),
+        "fifo": bool(granted.get("fifo")),
+        "affinity": granted.get("affinity"),
+        "mlock": bool(granted.get("mlock")),
+        "degraded": [*granted.get("refused", [])] + ([] if granted.get("requested", True) else ["--no-rt"]),
+        "control_period_s": dt,
+        "miss_threshold_us": MISS_S * 1e6,
+    }
+
+
+def write_manifest(out: Path, argv: list, status: str, start: str, sc, extra: dict) -> None:
+    """``manifest.json``, last: the command, versions, status and every file with size and sha256."""
+    import hashlib
+    import platform
+    import subprocess
+
+    import numba
+
+    from arfic import __version__
+
+    files = []
+    for p in sorted(q for q in out.rglob("*") if q.is_file() and q.name != "manifest.json" and not q.name.startswith(".")):
+        h = hashlib.sha256(p.read_bytes()).hexdigest()
+        files.append({"path": p.relative_to(out).as_posix(), "size": p.stat().st_size, "sha256": h})
+    commit = None
+    try:
+        r = subprocess.run(["git", "-C", str(Path(__file__).parent), "rev-parse", "HEAD"], capture_output=True,
+                           text=True, timeout=5)
+        commit = r.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        pass
+    digest = hashlib.sha256(json.dumps(sc.resolved(), sort_keys=True, default=str).encode()).hexdigest()
+    man = {"command": "control", "args": list(argv), "scenario_digest": "sha256:" + digest,
+           "versions": {"arfic": __version__, "python": platform.python_version(), "numpy": np.__version__,
+                        "numba": numba.__version__},
+           "git_commit": commit, "start": start, "end": _now(), "status": status, **extra, "files": files}
+    _write_json(out / "manifest.json", man)
+
+
+def _now() -> str:
+    import datetime as dt
+
+    return dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def run_control(o: ControlOptions, transport=None, say: Callable[[str], None] | None = None) -> int:
+    """``arfic control``; returns the exit status.  ``transport``: instead of ``--rig`` (tests)."""
+    say = say or (lambda s: print(s, flush=True))
+    start = _now()
+    sc = check_options(o)  # Refusal → exit 2 (the caller prints it)
+    if transport is None:
+        host, port = parse_url(o.rig)
+        try:
+            link = UDPLink.connect(host, port)
+        except LinkError as e:
+            raise Refusal(str(e)) from None
+        if o.faults:
+            link = FaultyLink(link, recv=Faults.parse(o.faults))
+        transport = PacketTransport(link, describe=o.rig)
+    try:
+        info = transport.open(sc.dt, o.connect_timeout)
+    except HandshakeError as e:
+        link = getattr(transport, "link", None)
+        if link is not None:
+            link.close()
+        raise Refusal(str(e)) from None
+    _clear_out(o.out)
+    n_rig = info.periods if info.periods > 0 else 10**12
+    n_max = min(n_rig, int(round(o.duration / sc.dt)) if o.duration else int(round(sc.duration / sc.dt)))
+
+    calibrated = None
+    if sc.F_Ln_calibrate or sc.calibration.start_at_nominal_force:
+        r = sc.resolve()
+        calibrated = float(r.controller_args["impedance"].F_Ln) if "impedance" in r.controller_args else None
+        if calibrated is not None and sc.F_Ln_calibrate:
+            say(f"arfic control: F_Ln calibrated in simulation (ARC, {sc.calibration.duration:g} s at the reference, "
+                f"first load command): {calibrated:.6g} N")
+        sc_r = r
+    else:
+        sc_r = sc.resolve()
+    ctrl = sc_r.make_controller()
+    ctrl.reset()
+    comp = Compiled(ctrl, sc_r.reference)
+    comp.warm()
+
+    provenance = {"command": "control", "scenario": sc.name, "seed": sc.seed, "rig": o.rig, "rig_scenario": info.scenario,
+                  "control_period_s": sc.dt, "F_Ln_calibrated_N": calibrated}
+    ring = lg.LogRing()
+    writer = lg.start_writer(ring, o.out / "log", provenance, 0.5, n_max, sys.stderr.isatty())
+
+    stop = [0]
+    old = {s: signal.signal(s, lambda signum, frame: stop.__setitem__(0, signum)) for s in EXIT_SIGNAL}
+    cpu = o.cpu if o.cpu is not None else default_cpu("controller")
+    granted = not_requested() if o.no_rt else setup_realtime(cpu)
+    if not o.no_rt:
+        granted["requested"] = True
+        for msg in granted["refused"]:
+            print(f"arfic: warning: real-time set-up refused, running degraded: {msg}", file=sys.stderr)
+    freeze_compilation(comp.dispatchers(), True)
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    res = None
+    try:
+        res = control_loop(transport, comp, sc.dt, n_max, ring, watchdog=o.watchdog, spin_s=o.spin_s,
+                           guard_s=o.guard_s, stop=stop)
+    finally:
+        gc.enable()
+        gc.unfreeze()
+        freeze_compilation(comp.dispatchers(), False)
+        release_realtime(granted)
+        transport.close({"signal": pr.BYE_STOPPED, "watchdog": pr.BYE_WATCHDOG}.get(res and res.reason, pr.BYE_DONE))
+        ring.header[lg.H_STOP] = 1
+        try:
+            writer.wait(60)
+        except Exception:
+            writer.kill()
+        overwritten = int(ring.header[lg.H_OVERWRITTEN])
+        ring.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+
+    cols = _read_log(o.out / "log")
+    timing = timing_summary(cols, res, granted, transport.stats, sc.dt)
+    timing["log_rows_overwritten"] = overwritten
+    fault = bool(ctrl.state[S_FAULT] != 0.0)
+    timing["fault"] = fault
+    timing["end"] = res.reason
+    _write_json(o.out / "timing.json", timing)
+    metrics = log_metrics(cols, sc_r)
+    metrics["fault"] = fault
+    if calibrated is not None:
+        metrics["F_Ln_calibrated_in_simulation"] = calibrated
+    _write_json(o.out / "metrics.json", metrics)
+    clean = res.reason in ("done", "duration") and writer.returncode == 0
+    if clean:
+        consolidate_log(o.out, provenance)
+    status = "complete" if clean else "incomplete"
+    write_manifest(o.out, o.argv, status, start, sc,
+                   {"end_reason": res.reason, "rig": o.rig, "message": res.message})
+    lat, rtt = timing["lateness_us"], timing["rtt_us"]
+    say(f"arfic control: {res.periods} periods ({res.reason}); lateness p99.9 {_f(lat['p999'])} us, "
+        f"misses {timing['misses']}, rtt p99 {_f(rtt['p99'])} us, lost {timing['lost']}, late commands "
+        f"{timing['late_commands']}; results in {o.out}")
+    if res.reason == "signal":
+        return EXIT_SIGNAL.get(res.signal, 1)
+    msg = None
+    if res.reason == "watchdog":
+        msg = (f"watchdog: {o.watchdog} periods in a row without a timely measurement from {o.rig}; "
+               f"safe output {float(ctrl.params[2]):g} V sent, stopped after {res.periods} periods")
+    elif res.reason in ("rig_stopped", "no_start"):
+        msg = res.message
+    elif res.reason == "event":
+        msg = "the rig reported a plant event (stroke end or divergence); the session ended"
+    elif fault:
+        msg = "the controller latched a fault (non-finite measurement or output): its output went to u_safe"
+    if msg:
+        print(f"arfic: error: {msg}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _f(v) -> str:
+    return "n/a" if v is None else f"{v:.0f}"

@@ -1,0 +1,440 @@
+"""The boundary between the runtime and a rig: datagram links and the controller-side transport.
+
+Two layers:
+
+* a :class:`Transport` is what the runtime sees: ``open`` (handshake),
+  ``start``, ``send_command``, ``recv_measurement(deadline)``, ``close``.
+  A DAQ card or a fieldbus driver implements this directly (docs/rig-protocol.md);
+* a :class:`Link` moves datagrams: :class:`UDPLink` (non-blocking socket, spin
+  poll near the deadline and ``select`` for long waits; never ``settimeout``,
+  which rounds sub-millisecond timeouts up to 1 ms), :class:`LoopbackLink`
+  (in-process, to a rig object, for tests) and :class:`FaultyLink` (drop,
+  delay, duplicate, reorder, corrupt any other link).  :class:`PacketTransport`
+  speaks :mod:`arfic.rt.protocol` over any link.
+
+Deadlines are absolute times of :func:`time.perf_counter` (CLOCK_MONOTONIC).
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import random
+import select
+import socket
+import time
+from collections import Counter, deque
+from dataclasses import dataclass
+from typing import Callable, Protocol
+from urllib.parse import urlsplit
+
+from arfic.rt import protocol as pr
+
+clock = time.perf_counter
+
+#: Waits longer than this go to select() (the rest is spun).
+SPIN_S = 1.0e-3
+
+
+class LinkError(OSError):
+    """A link cannot be opened (bad address, port in use): one line for the user."""
+
+
+def parse_url(url: str) -> tuple[str, int]:
+    """``udp://HOST:PORT`` → ``(host, port)``; raises ValueError with what is allowed."""
+    parts = urlsplit(url)
+    if parts.scheme != "udp" or not parts.hostname or parts.path not in ("", "/") or parts.query:
+        raise ValueError(f"{url!r}: must be udp://HOST:PORT")
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if port is None or not 1 <= port <= 65535:
+        raise ValueError(f"{url!r}: must be udp://HOST:PORT with a port in 1..65535")
+    return parts.hostname, port
+
+
+def parse_listen(addr: str) -> tuple[str, int]:
+    """``HOST:PORT`` (``--listen``) → ``(host, port)``; port 0 picks a free one."""
+    host, sep, port = addr.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(f"{addr!r}: must be HOST:PORT with a port in 0..65535")
+    return host.strip("[]"), int(port)
+
+
+class Link(Protocol):
+    """A datagram link (one peer)."""
+
+    def send(self, data: bytes) -> None: ...
+
+    def recv_into(self, buf: bytearray, deadline: float) -> int:
+        """Receive one datagram into ``buf`` by ``deadline``; its length, or 0 at the deadline."""
+
+    def close(self) -> None: ...
+
+
+class UDPLink:
+    """A UDP socket in non-blocking mode: spin-polls the last millisecond, ``select`` before.
+
+    :meth:`connect` makes the controller's end (a connected socket, so only the
+    rig's datagrams arrive); :meth:`listen` the rig's end, whose peer is the
+    sender of the last datagram received (``peer``) once :meth:`accept_peer` is called.
+    """
+
+    def __init__(self, sock: socket.socket, peer=None) -> None:
+        sock.setblocking(False)
+        self.sock = sock
+        self.peer = peer
+        self.last_addr = None
+        self.refused = 0
+
+    @classmethod
+    def connect(cls, host: str, port: int) -> "UDPLink":
+        try:
+            infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+        except socket.gaierror as e:
+            raise LinkError(f"udp://{host}:{port}: cannot resolve the host ({e.strerror})") from None
+        fam, typ, proto, _, addr = infos[0]
+        s = socket.socket(fam, typ, proto)
+        try:
+            s.connect(addr)
+        except OSError as e:
+            s.close()
+            raise LinkError(f"udp://{host}:{port}: {e.strerror}") from None
+        return cls(s, addr)
+
+    @classmethod
+    def listen(cls, host: str, port: int) -> "UDPLink":
+        try:
+            infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM, flags=socket.AI_PASSIVE)
+        except socket.gaierror as e:
+            raise LinkError(f"{host}:{port}: cannot resolve the host ({e.strerror})") from None
+        fam, typ, proto, _, addr = infos[0]
+        s = socket.socket(fam, typ, proto)
+        try:
+            s.bind(addr)
+        except OSError as e:
+            s.close()
+            what = "the port is in use" if e.errno == errno.EADDRINUSE else e.strerror
+            raise LinkError(f"{host}:{port}: cannot listen ({what})") from None
+        return cls(s)
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.sock.getsockname()[:2]
+
+    def accept_peer(self) -> None:
+        """Answer the sender of the last datagram from now on."""
+        self.peer = self.last_addr
+
+    def send(self, data: bytes) -> None:
+        if self.peer is None:
+            return
+        try:
+            self.sock.sendto(data, self.peer)
+        except (BlockingIOError, ConnectionRefusedError, InterruptedError):
+            pass  # a full buffer or an absent peer loses the datagram, as the wire would
+
+    def recv_into(self, buf: bytearray, deadline: float) -> int:
+        sock = self.sock
+        while True:
+            try:
+                n, self.last_addr = sock.recvfrom_into(buf)
+                return n
+            except (BlockingIOError, InterruptedError):
+                pass
+            except ConnectionRefusedError:  # ICMP port unreachable from an earlier send
+                self.refused += 1
+            now = clock()
+            if now >= deadline:
+                return 0
+            if deadline - now > SPIN_S:
+                try:
+                    select.select([sock], [], [], deadline - now - 0.5 * SPIN_S)
+                except InterruptedError:
+                    pass
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class LoopbackLink:
+    """An in-process link to a rig object: ``rig.handle(datagram)`` returns its replies.
+
+    Used by the tests with :class:`arfic.rt.rig.SimRig`: no sockets, no
+    threads.  ``recv_into`` polls the rig until the deadline when nothing is
+    queued, as a silent wire would.
+    """
+
+    def __init__(self, rig) -> None:
+        self.rig = rig
+        self.inbox: deque[bytes] = deque()
+
+    def send(self, data: bytes) -> None:
+        self.inbox.extend(self.rig.handle(bytes(data)))
+
+    def recv_into(self, buf: bytearray, deadline: float) -> int:
+        while True:
+            if not self.inbox:
+                self.inbox.extend(self.rig.poll())
+            if self.inbox:
+                d = self.inbox.popleft()
+                buf[:len(d)] = d
+                return len(d)
+            rem = deadline - clock()
+            if rem <= 0:
+                return 0
+            time.sleep(min(rem, 1e-4))
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Probabilities of each fault per datagram (independent draws) and the delay, s."""
+
+    drop: float = 0.0
+    delay: float = 0.0
+    duplicate: float = 0.0
+    reorder: float = 0.0
+    corrupt: float = 0.0
+    delay_s: float = 2.0e-3
+
+    def __post_init__(self) -> None:
+        for k in ("drop", "delay", "duplicate", "reorder", "corrupt"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
+                raise ValueError(f"faults {k} = {v!r}: must be a probability in [0, 1]")
+        if not (math.isfinite(self.delay_s) and self.delay_s >= 0):
+            raise ValueError(f"faults delay_s = {self.delay_s!r} s: must be a finite number >= 0")
+
+    @classmethod
+    def parse(cls, spec: str) -> "Faults":
+        """``"drop=0.01,duplicate=0.01,delay_s=0.003"`` → Faults."""
+        kw = {}
+        for item in filter(None, (s.strip() for s in spec.split(","))):
+            key, sep, val = item.partition("=")
+            if not sep or key not in cls.__dataclass_fields__:
+                raise ValueError(f"faults {item!r}: must be KEY=VALUE with KEY one of "
+                                 f"{', '.join(cls.__dataclass_fields__)}")
+            try:
+                kw[key] = float(val)
+            except ValueError:
+                raise ValueError(f"faults {key} = {val!r}: must be a number") from None
+        return cls(**kw)
+
+
+class FaultyLink:
+    """Inject faults into the datagrams received from (and sent to) another link.
+
+    Received datagrams may be dropped, delayed by ``delay_s``, duplicated,
+    reordered (held back until the next one has been delivered) or corrupted
+    (one byte flipped: the CRC rejects it).  Sent datagrams may be dropped,
+    duplicated or corrupted.  ``injected`` counts what was done.
+    """
+
+    def __init__(self, inner: Link, recv: Faults = Faults(), send: Faults = Faults(), seed: int = 0) -> None:
+        self.inner = inner
+        self.fr, self.fs = recv, send
+        self.rng = random.Random(seed)
+        self.pending: list[tuple[float, int, bytes]] = []  # (release time, order, datagram)
+        self.held: bytes | None = None
+        self.order = 0
+        self.injected: Counter = Counter()
+        self._buf = bytearray(pr.MAX_SIZE + 64)
+
+    def _corrupt(self, d: bytes) -> bytes:
+        b = bytearray(d)
+        i = self.rng.randrange(len(b))
+        b[i] ^= 1 << self.rng.randrange(8)
+        return bytes(b)
+
+    def send(self, data: bytes) -> None:
+        f, r = self.fs, self.rng.random
+        if r() < f.drop:
+            self.injected["send_drop"] += 1
+            return
+        if r() < f.corrupt:
+            self.injected["send_corrupt"] += 1
+            data = self._corrupt(data)
+        self.inner.send(data)
+        if r() < f.duplicate:
+            self.injected["send_duplicate"] += 1
+            self.inner.send(data)
+
+    def _queue(self, d: bytes, at: float) -> None:
+        self.order += 1
+        self.pending.append((at, self.order, d))
+
+    def _ingest(self, d: bytes, now: float) -> None:
+        f, r = self.fr, self.rng.random
+        if r() < f.drop:
+            self.injected["drop"] += 1
+            return
+        if r() < f.corrupt:
+            self.injected["corrupt"] += 1
+            d = self._corrupt(d)
+        at = now
+        if r() < f.delay:
+            self.injected["delay"] += 1
+            at = now + f.delay_s
+        copies = 2 if r() < f.duplicate else 1
+        if copies == 2:
+            self.injected["duplicate"] += 1
+        if self.held is None and r() < f.reorder:
+            self.injected["reorder"] += 1
+            self.held = d
+            return
+        for _ in range(copies):
+            self._queue(d, at)
+        if self.held is not None:  # the held one goes after this one
+            self._queue(self.held, at)
+            self.held = None
+
+    def recv_into(self, buf: bytearray, deadline: float) -> int:
+        while True:
+            now = clock()
+            n = self.inner.recv_into(self._buf, now if self.pending else min(deadline, now + 1e-4))
+            if n:
+                self._ingest(bytes(self._buf[:n]), clock())
+                continue
+            if self.pending:
+                at, _, d = min(self.pending)
+                if at <= clock():
+                    self.pending.remove((at, _, d))
+                    buf[:len(d)] = d
+                    return len(d)
+            if clock() >= deadline:
+                return 0
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+@dataclass
+class RigInfo:
+    """What the rig said in the handshake."""
+
+    period_s: float
+    periods: int
+    scenario: str
+    rig_version: int
+
+
+class HandshakeError(RuntimeError):
+    """The rig did not answer the handshake, or refused it: one line for the user."""
+
+
+class Transport(Protocol):
+    """What the runtime needs from a rig (see docs/rig-protocol.md for writing one)."""
+
+    stats: Counter
+    bye: int | None
+
+    def open(self, period_s: float, timeout: float) -> RigInfo:
+        """Handshake: agree on the protocol and the control period, within ``timeout`` s."""
+
+    def start(self) -> None:
+        """Ask the rig to start its session (measurement 0 follows)."""
+
+    def send_command(self, seq: int, t: float, u: float, flags: int) -> None:
+        """Send the valve voltage ``u`` [V] answering measurement ``seq``."""
+
+    def recv_measurement(self, deadline: float) -> pr.Measurement | None:
+        """The next valid measurement received by ``deadline`` (None at the deadline)."""
+
+    def close(self, reason: int = pr.BYE_DONE) -> None: ...
+
+
+class PacketTransport:
+    """The controller's side of :mod:`arfic.rt.protocol` over any :class:`Link`.
+
+    Malformed datagrams are counted in ``stats`` under ``malformed_<reason>``
+    and skipped; a BYE from the rig sets ``bye`` and ends ``recv_measurement``.
+    """
+
+    def __init__(self, link: Link, describe: str = "rig") -> None:
+        self.link = link
+        self.describe = describe
+        self.stats: Counter = Counter()
+        self.bye: int | None = None
+        self._buf = bytearray(pr.MAX_SIZE + 64)
+        self._closed = False
+
+    def open(self, period_s: float, timeout: float) -> RigInfo:
+        hello = pr.encode(pr.HELLO, 0, int(round(period_s * 1e9)), 0, 0)
+        t_end = clock() + timeout
+        next_send = 0.0
+        while True:
+            now = clock()
+            if now >= t_end:
+                refused = getattr(self.link, "refused", 0)
+                why = " (connection refused: nothing listens there)" if refused else ""
+                raise HandshakeError(f"{self.describe}: no answer to the handshake within {timeout:g} s{why}")
+            if now >= next_send:
+                self.link.send(hello)
+                next_send = now + 0.1
+            n = self.link.recv_into(self._buf, min(t_end, next_send))
+            if not n:
+                continue
+            try:
+                kind, ack = pr.decode(self._buf, n, expect=pr.ACK)
+            except pr.ProtocolError as e:
+                self.stats[f"malformed_{e.reason}"] += 1
+                continue
+            if ack.status != pr.ACK_OK:
+                raise HandshakeError(f"{self.describe}: the rig refused the handshake: "
+                                     f"{pr.ACK_STATUS.get(ack.status, ack.status)} (rig period "
+                                     f"{ack.period_ns * 1e-9:g} s, protocol {ack.rig_version}, ours {pr.VERSION} "
+                                     f"at {period_s:g} s)")
+            return RigInfo(ack.period_ns * 1e-9, ack.periods, ack.scenario.hex(), ack.rig_version)
+
+    def start(self) -> None:
+        self.link.send(pr.encode(pr.START, 0))
+
+    def send_command(self, seq: int, t: float, u: float, flags: int) -> None:
+        self.link.send(pr.encode_command(seq, t, u, flags))
+
+    def recv_measurement(self, deadline: float) -> pr.Measurement | None:
+        buf, link, stats = self._buf, self.link, self.stats
+        while True:
+            n = link.recv_into(buf, deadline)
+            if not n:
+                return None
+            try:
+                kind, m = pr.decode(buf, n)
+            except pr.ProtocolError as e:
+                stats["malformed_" + e.reason] += 1
+                continue
+            if kind == pr.MEAS:
+                return m
+            if kind == pr.BYE:
+                self.bye = m[0]
+                return None
+            stats["unexpected_" + pr.KIND_NAMES[kind]] += 1
+
+    def close(self, reason: int = pr.BYE_DONE) -> None:
+        if not self._closed:
+            self._closed = True
+            try:
+                self.link.send(pr.encode(pr.BYE, 0, reason))
+            finally:
+                self.link.close()
+
+
+def udp_transport(url: str) -> PacketTransport:
+    """The transport to ``udp://HOST:PORT``."""
+    host, port = parse_url(url)
+    return PacketTransport(UDPLink.connect(host, port), describe=url)
+
+
+def wait_until(deadline: float, spin_s: float, sleep: Callable[[float], None] = time.sleep) -> float:
+    """Hybrid wait: sleep until ``spin_s`` before ``deadline``, then spin; returns the time woken."""
+    rem = deadline - spin_s - clock()
+    if rem > 0:
+        sleep(rem)
+    now = clock()
+    while now < deadline:
+        now = clock()
+    return now

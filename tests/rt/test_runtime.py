@@ -1,0 +1,231 @@
+"""The runtime against an in-process rig: bit-identical to simulation, no compilation in the loop,
+sequence checks, injected faults, a rig that dies, malformed and non-finite measurements."""
+
+import json
+import math
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from numba.core import event
+
+from arfic.rt import logring as lg
+from arfic.rt import protocol as pr
+from arfic.rt import runtime as rtm
+from arfic.rt.rig import RigPlant, SimRig
+from arfic.rt.runtime import ControlOptions, run_control
+from arfic.rt.transport import FaultyLink, Faults, LoopbackLink, PacketTransport
+from arfic.simulation.scenario import load_scenario
+
+FIG09 = Path(__file__).resolve().parents[2] / "src/arfic/experiments/scenarios/fig09_arfic.toml"
+URL = "udp://127.0.0.1:9"  # not contacted: the tests hand run_control their transport
+
+
+def _scenario(tmp_path: Path, profile: str = "ideal") -> Path:
+    p = tmp_path / f"fig09_{profile}.toml"
+    p.write_text(FIG09.read_text() + f'\n[sensors]\nprofile = "{profile}"\n')
+    return p
+
+
+def _opts(scenario: Path, out: Path, duration: float, **kw) -> ControlOptions:
+    return ControlOptions(scenario=scenario, rig=URL, out=out, duration=duration, no_rt=True, **kw)
+
+
+def _transport(scenario: Path, n: int, *, link_wrap=None, **rig_kw):
+    sc = load_scenario(scenario).resolve()
+    rig = SimRig(RigPlant(sc, n), sc.dt, **rig_kw)
+    link = LoopbackLink(rig)
+    return PacketTransport(link_wrap(link) if link_wrap else link, describe="loopback"), rig, sc
+
+
+def _log(out: Path) -> dict:
+    if (out / "log.parquet").exists():
+        t = pq.read_table(out / "log.parquet")
+    else:
+        t = pa.concat_tables([pq.read_table(p) for p in sorted((out / "log").glob("part-*.parquet"))])
+    return {n: t.column(n).to_numpy() for n in t.column_names}
+
+
+def _json(p: Path) -> dict:
+    return json.loads(p.read_text())
+
+
+class _CompileCounter(event.Listener):
+    def __init__(self):
+        self.n = 0
+
+    def on_start(self, ev):
+        self.n += 1
+
+    def on_end(self, ev):
+        pass
+
+
+@pytest.fixture
+def loop_compiles(monkeypatch):
+    """Counts numba compilations inside control_loop only."""
+    counter = _CompileCounter()
+    inner = rtm.control_loop
+
+    def counted(*a, **kw):
+        with event.install_listener("numba:compile", counter):
+            return inner(*a, **kw)
+
+    monkeypatch.setattr(rtm, "control_loop", counted)
+    return counter
+
+
+@pytest.mark.parametrize("profile", ["ideal", "realistic"])
+def test_closed_loop_is_bit_identical_to_run(tmp_path, profile, loop_compiles):
+    scen = _scenario(tmp_path, profile)
+    n = 400
+    tr, rig, sc = _transport(scen, n)
+    out = tmp_path / "out"
+    assert run_control(_opts(scen, out, n * 1e-3), transport=tr, say=lambda s: None) == 0
+    import dataclasses
+
+    res, _ = dataclasses.replace(sc, duration=n * sc.dt).run()
+    log = _log(out)
+    assert len(log["u"]) == n and np.array_equal(log["seq"], np.arange(n))
+    np.testing.assert_array_equal(log["u"], res["u"])
+    np.testing.assert_array_equal(log["x_p"], res["meas_x_p"])
+    np.testing.assert_array_equal(log["theta1"], res["theta1"])
+    assert loop_compiles.n == 0
+    man = _json(out / "manifest.json")
+    assert man["status"] == "complete" and not (out / "log").exists()
+    assert {f["path"] for f in man["files"]} == {"log.parquet", "timing.json", "metrics.json"}
+    timing = _json(out / "timing.json")
+    assert timing["periods"] == n and timing["lost"] == 0 and timing["dropped"] == 0
+    for key in ("lateness_us", "rtt_us"):
+        assert set(timing[key]) == {"p50", "p99", "p999", "max"}
+    for key in ("misses", "overruns", "late_commands", "fifo", "affinity", "mlock"):
+        assert key in timing
+    meta = pq.read_schema(out / "log.parquet")
+    assert meta.field("u").metadata[b"unit"] == b"V" and json.loads(meta.metadata[b"arfic"])["command"] == "control"
+    m = _json(out / "metrics.json")
+    assert m["rms_velocity_error"] is not None and m["F_Ln_calibrated_in_simulation"] > 0
+
+
+def test_compilation_is_frozen_in_the_loop(fig09_resolved):
+    """After warm-up the loop's functions cannot compile: a new argument type raises at once."""
+    ctrl = fig09_resolved.make_controller()
+    comp = rtm.Compiled(ctrl, fig09_resolved.reference)
+    comp.warm()
+    ro = np.zeros(6)
+    ro.flags.writeable = False  # what np.frombuffer of a packet gives
+    rtm.freeze_compilation(comp.dispatchers(), True)
+    try:
+        with pytest.raises(TypeError):
+            comp.kernel(comp.kind, ctrl.params, ctrl.state, ctrl.fuzzy, ro, comp.R, comp.diag)
+        comp.kernel(comp.kind, ctrl.params, ctrl.state.copy(), ctrl.fuzzy, comp.meas, comp.R, comp.diag.copy())
+    finally:
+        rtm.freeze_compilation(comp.dispatchers(), False)
+
+
+def test_controller_step_copies_read_only_and_strided_inputs(fig09_resolved):
+    """Controller.step with np.frombuffer or strided arrays reuses the compiled kernel (no new compile)."""
+    ctrl = fig09_resolved.make_controller()
+    ctrl.step(np.zeros(6), np.zeros(3))
+    counter = _CompileCounter()
+    buf = struct.pack("<6d", 0.0, 0.0, 0.02, 3e6, 1e6, 1.8e4)
+    with event.install_listener("numba:compile", counter):
+        u1 = ctrl.step(np.frombuffer(buf), np.frombuffer(struct.pack("<3d", 0.02, 0, 0)))
+        u2 = ctrl.step(np.zeros(12)[::2], np.zeros(6)[::2])
+    assert counter.n == 0 and math.isfinite(u1) and math.isfinite(u2)
+
+
+def test_injected_faults_are_counted_never_fatal(tmp_path, loop_compiles):
+    scen = _scenario(tmp_path)
+    n = 800
+    faults = Faults(drop=0.02, delay=0.02, duplicate=0.05, reorder=0.05, corrupt=0.02, delay_s=3e-4)
+    tr, rig, sc = _transport(scen, n, link_wrap=lambda l: FaultyLink(l, recv=faults, seed=3), lockstep=False)
+    out = tmp_path / "out"
+    code = run_control(_opts(scen, out, n * 1e-3, watchdog=1000), transport=tr, say=lambda s: None)
+    assert code in (0, 1)
+    t = _json(out / "timing.json")
+    inj = tr.link.injected
+    assert inj["corrupt"] > 0 and inj["drop"] > 0 and inj["duplicate"] > 0 and inj["reorder"] > 0
+    assert t["malformed_by_reason"].get("crc", 0) >= 1
+    assert t["dropped"] >= 1 and t["lost"] >= 1
+    assert all(math.isfinite(u) for _, u in rig.commands) and len(rig.commands) > n // 2
+    log = _log(out)
+    sent = log["u"][log["seq"] >= 0]
+    assert np.all(np.isfinite(sent))
+    assert np.all(np.diff(log["seq"][log["seq"] >= 0]) > 0)  # only ever newer measurements used
+    assert loop_compiles.n == 0
+
+
+def test_rig_killed_mid_run_safe_output_within_watchdog(tmp_path):
+    scen = _scenario(tmp_path)
+    tr, rig, sc = _transport(scen, 2000, kill_after=150, lockstep=False)
+    out = tmp_path / "out"
+    code = run_control(_opts(scen, out, 2.0, watchdog=20), transport=tr, say=lambda s: None)
+    assert code == 1
+    log = _log(out)  # the parts, whole
+    assert _json(out / "manifest.json")["status"] == "incomplete"
+    used = log["seq"] >= 0
+    seqs = log["seq"][used]  # a late loop (no real-time here) may use the newest of several
+    assert seqs[-1] == 149 and np.all(np.diff(seqs) > 0) and used.sum() > 50
+    last = len(log["u"]) - 1
+    assert log["flags"][last] & lg.F_SAFE and log["u"][last] == 0.0
+    assert last - np.flatnonzero(used)[-1] <= 21  # the safe output within the watchdog's 20 periods
+    assert _json(out / "timing.json")["end"] == "watchdog"
+
+
+class _Tamper:
+    """A link that corrupts chosen measurements on the way in (with a valid CRC) and adds garbage."""
+
+    def __init__(self, inner, nan_at: int):
+        self.inner, self.nan_at = inner, nan_at
+        self.queue = []
+        self.sent = []
+
+    def send(self, data):
+        self.sent.append(bytes(data))
+        self.inner.send(data)
+
+    def recv_into(self, buf, deadline):
+        if self.queue:
+            d = self.queue.pop(0)
+            buf[:len(d)] = d
+            return len(d)
+        n = self.inner.recv_into(buf, deadline)
+        if n == pr.SIZES[pr.MEAS]:
+            seq = struct.unpack_from("<I", buf, 8)[0]
+            if seq == self.nan_at:
+                struct.pack_into("<d", buf, pr.MEAS_SIGNALS_OFFSET + 8, math.nan)
+                struct.pack_into("<I", buf, n - 4, zlib.crc32(bytes(buf[:n - 4])))
+            if seq % 10 == 5:  # garbage after it: short, long, another version, NaN in a HELLO
+                good = bytes(buf[:n])
+                self.queue += [good[:40], good + b"\0" * 8, good[:4] + b"\x07\x00" + good[6:], b"\xff" * 88]
+        return n
+
+    def close(self):
+        self.inner.close()
+
+
+def test_malformed_and_nonfinite_measurements(tmp_path):
+    scen = _scenario(tmp_path)
+    holder = {}
+
+    def wrap(link):
+        holder["t"] = _Tamper(link, nan_at=120)
+        return holder["t"]
+
+    tr, rig, sc = _transport(scen, 300, link_wrap=wrap)
+    out = tmp_path / "out"
+    code = run_control(_opts(scen, out, 0.3), transport=tr, say=lambda s: None)
+    assert code == 1  # the controller latched its fault
+    t = _json(out / "timing.json")
+    assert t["nonfinite_measurements"] == 1 and t["fault"] is True
+    assert t["malformed"] == 4 * 30
+    assert set(t["malformed_by_reason"]) <= {"size", "version", "magic", "crc"}
+    cmds = [pr.decode(d)[1] for d in holder["t"].sent if pr.peek(d)[1] == pr.CMD]
+    assert all(math.isfinite(c.u) for c in cmds)
+    assert all(c.u == 0.0 and c.flags & pr.CF_FAULT for c in cmds if c.seq >= 120)
+    log = _log(out)
+    assert log["flags"][120] & lg.F_NONFINITE and log["flags"][120] & lg.F_FAULT
