@@ -9,7 +9,7 @@ one-line live status at a few Hz when stderr is a terminal.  A row's round
 trip is reported by the rig one period later, so the writer leaves the newest
 row open until the loop stops.
 
-Header (int64): ``[rows written, rows stored, stop requested, rows overwritten unread]``.
+Header (int64): ``[rows written, rows stored, stop requested, rows overwritten unread, writer ready]``.
 """
 
 from __future__ import annotations
@@ -55,7 +55,8 @@ FLAG_NAMES = {F_NO_MEAS: "no_measurement", F_LATE_MEAS: "late_measurement", F_NO
               F_FAULT: "fault", F_RIG_HELD: "rig_held_command", F_RIG_WATCHDOG: "rig_watchdog", F_SAFE: "safe_output",
               F_MISS: "miss", F_OVERRUN: "overrun"}
 
-H_WRITTEN, H_STORED, H_STOP, H_OVERWRITTEN = range(4)
+H_WRITTEN, H_STORED, H_STOP, H_OVERWRITTEN, H_READY = range(5)
+N_HEADER = 8
 PART_FMT = "part-{:05d}.parquet"
 
 
@@ -64,7 +65,7 @@ class LogRing:
 
     def __init__(self, capacity: int = 1 << 16, name: str | None = None) -> None:
         self.capacity = int(capacity)
-        size = 8 * (4 + self.capacity * N_COL)
+        size = 8 * (N_HEADER + self.capacity * N_COL)
         if name is None:
             self.shm = shared_memory.SharedMemory(create=True, size=size)
             self.owner = True
@@ -75,8 +76,8 @@ class LogRing:
             from multiprocessing import resource_tracker
 
             resource_tracker.unregister(self.shm._name, "shared_memory")
-        self.header = np.ndarray((4,), dtype=np.int64, buffer=self.shm.buf)
-        self.rows = np.ndarray((self.capacity, N_COL), dtype=np.float64, buffer=self.shm.buf, offset=32)
+        self.header = np.ndarray((N_HEADER,), dtype=np.int64, buffer=self.shm.buf)
+        self.rows = np.ndarray((self.capacity, N_COL), dtype=np.float64, buffer=self.shm.buf, offset=8 * N_HEADER)
         if self.owner:
             self.header[:] = 0
 
@@ -128,6 +129,9 @@ def writer_main(shm_name: str, capacity: int, folder: str, provenance: dict, int
                 status: bool) -> None:
     """The writer process: parts every ``interval`` s until the loop asks it to stop, then the rest."""
     ring = LogRing(capacity, name=shm_name)
+    import pyarrow.parquet  # noqa: F401  (imported before saying ready: the loop must not share the start-up)
+
+    ring.header[H_READY] = 1
     folder_p = Path(folder)
     folder_p.mkdir(parents=True, exist_ok=True)
     part = 0
@@ -172,6 +176,16 @@ def start_writer(ring: LogRing, folder: Path, provenance: dict, interval: float,
     args = [sys.executable, "-m", "arfic.rt.logring", ring.name, str(ring.capacity), str(folder),
             json.dumps(provenance, default=str), repr(interval), str(periods), "1" if status else "0"]
     return subprocess.Popen(args, stdin=subprocess.DEVNULL)
+
+
+def wait_ready(ring: LogRing, proc, timeout: float = 60.0) -> bool:
+    """Wait until the writer has started (its imports done), so that it does not compete with the loop's start."""
+    t_end = time.monotonic() + timeout
+    while not ring.header[H_READY]:
+        if proc.poll() is not None or time.monotonic() > t_end:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 if __name__ == "__main__":

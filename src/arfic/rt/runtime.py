@@ -288,9 +288,6 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             if bad_in_row >= watchdog:
                 res.reason = "watchdog"
                 break
-            if j >= n_max:
-                res.reason = "duration"
-                break
             continue
         seq = best.seq
         expect = seq + 1
@@ -343,7 +340,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
         if bad_in_row >= watchdog:
             res.reason = "watchdog"
             break
-        if j >= n_max:
+        if seq + 1 >= n_max:  # the last measurement of --duration (a silent rig ends by the watchdog)
             res.reason = "duration"
             break
         # Follow the rig's clock: nudge the anchor towards arrivals one guard after their deadline
@@ -505,19 +502,24 @@ def run_control(o: ControlOptions, transport=None, say: Callable[[str], None] | 
             link.close()
         raise Refusal(str(e)) from None
     _clear_out(o.out)
-    n_rig = info.periods if info.periods > 0 else 10**12
-    n_max = min(n_rig, int(round(o.duration / sc.dt)) if o.duration else int(round(sc.duration / sc.dt)))
+    stop = [0]  # from here a signal ends the run at the next check, keeping what is done
+    old = {s: signal.signal(s, lambda signum, frame: stop.__setitem__(0, signum)) for s in EXIT_SIGNAL}
+    try:
+        return _run_session(o, sc, transport, info, start, stop, say)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
+
+def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list, say) -> int:
+    n_rig = info.periods if info.periods > 0 else 10**12
+    n_max = min(n_rig, int(round((o.duration or sc.duration) / sc.dt)))
+    sc_r = sc.resolve()
     calibrated = None
-    if sc.F_Ln_calibrate or sc.calibration.start_at_nominal_force:
-        r = sc.resolve()
-        calibrated = float(r.controller_args["impedance"].F_Ln) if "impedance" in r.controller_args else None
-        if calibrated is not None and sc.F_Ln_calibrate:
-            say(f"arfic control: F_Ln calibrated in simulation (ARC, {sc.calibration.duration:g} s at the reference, "
-                f"first load command): {calibrated:.6g} N")
-        sc_r = r
-    else:
-        sc_r = sc.resolve()
+    if sc.F_Ln_calibrate:
+        calibrated = float(sc_r.controller_args["impedance"].F_Ln)
+        say(f"arfic control: F_Ln calibrated in simulation (ARC, {sc.calibration.duration:g} s at the reference, "
+            f"first load command): {calibrated:.6g} N")
     ctrl = sc_r.make_controller()
     ctrl.reset()
     comp = Compiled(ctrl, sc_r.reference)
@@ -527,11 +529,10 @@ def run_control(o: ControlOptions, transport=None, say: Callable[[str], None] | 
                   "control_period_s": sc.dt, "F_Ln_calibrated_N": calibrated}
     ring = lg.LogRing()
     writer = lg.start_writer(ring, o.out / "log", provenance, 0.5, n_max, sys.stderr.isatty())
-
-    stop = [0]
-    old = {s: signal.signal(s, lambda signum, frame: stop.__setitem__(0, signum)) for s in EXIT_SIGNAL}
+    if not lg.wait_ready(ring, writer):
+        print("arfic: warning: the log writer did not start; the log may be incomplete", file=sys.stderr)
     cpu = o.cpu if o.cpu is not None else default_cpu("controller")
-    granted = not_requested() if o.no_rt else setup_realtime(cpu)
+    granted = not_requested() if o.no_rt or stop[0] else setup_realtime(cpu)
     if not o.no_rt:
         granted["requested"] = True
         for msg in granted["refused"]:
@@ -542,8 +543,11 @@ def run_control(o: ControlOptions, transport=None, say: Callable[[str], None] | 
     gc.disable()
     res = None
     try:
-        res = control_loop(transport, comp, sc.dt, n_max, ring, watchdog=o.watchdog, spin_s=o.spin_s,
-                           guard_s=o.guard_s, stop=stop)
+        if stop[0]:  # a signal during the set-up
+            res = LoopResult(reason="signal", signal=stop[0])
+        else:
+            res = control_loop(transport, comp, sc.dt, n_max, ring, watchdog=o.watchdog, spin_s=o.spin_s,
+                               guard_s=o.guard_s, stop=stop)
     finally:
         gc.enable()
         gc.unfreeze()
@@ -557,8 +561,6 @@ def run_control(o: ControlOptions, transport=None, say: Callable[[str], None] | 
             writer.kill()
         overwritten = int(ring.header[lg.H_OVERWRITTEN])
         ring.close()
-        for s, h in old.items():
-            signal.signal(s, h)
 
     cols = _read_log(o.out / "log")
     timing = timing_summary(cols, res, granted, transport.stats, sc.dt)

@@ -1,0 +1,169 @@
+"""`arfic rig serve` and `arfic control` as processes over UDP on loopback.
+
+Bad input exits 2 with one line before any real-time set-up; the UDP closed loop
+(rig in lockstep) is bit-identical to `arfic run`; a rig killed mid-run, SIGINT and
+SIGTERM end with the documented status and a readable log.  Timing is not asserted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from arfic.simulation.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+FIG9 = ROOT / "scenarios" / "paper" / "fig09_arfic.toml"
+ARFIC = [sys.executable, "-m", "arfic.cli"]
+
+
+def _env():
+    return {**os.environ, "PYTHONUNBUFFERED": "1"}
+
+
+def _rig(*args) -> tuple[subprocess.Popen, int]:
+    """Start a rig on a free loopback port; returns it and its port once it waits for a controller."""
+    p = subprocess.Popen(ARFIC + ["rig", "serve", str(FIG9), "--listen", "127.0.0.1:0", "--no-rt", *args],
+                         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=_env())
+    line = p.stderr.readline()
+    m = re.search(r"on 127\.0\.0\.1:(\d+)", line)
+    assert m, line + p.stderr.read()
+    return p, int(m.group(1))
+
+
+def _control(port: int, out: Path, *args, **kw) -> subprocess.Popen:
+    return subprocess.Popen(ARFIC + ["control", str(FIG9), "--rig", f"udp://127.0.0.1:{port}", "--out", str(out),
+                                     "--no-rt", *args], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                            env=_env(), **kw)
+
+
+def _running(out: Path, c: subprocess.Popen, timeout: float = 90.0) -> None:
+    """Wait until the control loop has written its first log part (start-up takes seconds)."""
+    t_end = time.monotonic() + timeout
+    while not list((out / "log").glob("part-*.parquet")):
+        assert c.poll() is None and time.monotonic() < t_end, "the controller did not start its loop"
+        time.sleep(0.1)
+
+
+def _log(out: Path) -> dict:
+    if (out / "log.parquet").exists():
+        t = pq.read_table(out / "log.parquet")
+    else:
+        t = pa.concat_tables([pq.read_table(p) for p in sorted((out / "log").glob("part-*.parquet"))])
+    return {n: t.column(n).to_numpy() for n in t.column_names}
+
+
+def _one_error_line(stderr: str) -> str:
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("arfic: error: "), stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("url, needle", [
+    ("tcp://127.0.0.1:5000", "must be udp://HOST:PORT"),
+    ("udp://127.0.0.1", "with a port in 1..65535"),
+    ("udp://127.0.0.1:99999", "with a port in 1..65535"),
+    ("127.0.0.1:5000", "must be udp://HOST:PORT"),
+])
+def test_invalid_url_exit_2_one_line(tmp_path, url, needle):
+    r = subprocess.run(ARFIC + ["control", str(FIG9), "--rig", url, "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, env=_env())
+    assert r.returncode == 2
+    assert needle in _one_error_line(r.stderr)
+
+
+def test_port_in_use_exit_2_one_line():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    try:
+        port = s.getsockname()[1]
+        r = subprocess.run(ARFIC + ["rig", "serve", str(FIG9), "--listen", f"127.0.0.1:{port}"],
+                           capture_output=True, text=True, env=_env())
+    finally:
+        s.close()
+    assert r.returncode == 2
+    assert "the port is in use" in _one_error_line(r.stderr)
+
+
+def test_no_handshake_exit_2_before_real_time(tmp_path):
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # bound, silent: nobody answers
+    s.bind(("127.0.0.1", 0))
+    try:
+        r = subprocess.run(ARFIC + ["control", str(FIG9), "--rig", f"udp://127.0.0.1:{s.getsockname()[1]}",
+                                    "--out", str(tmp_path / "o"), "--connect-timeout", "0.3"],
+                           capture_output=True, text=True, env=_env())
+    finally:
+        s.close()
+    assert r.returncode == 2
+    line = _one_error_line(r.stderr)  # no real-time warnings, no calibration message before it
+    assert "no answer to the handshake within 0.3 s" in line
+
+
+def test_udp_lockstep_closed_loop_bit_identical_to_run(tmp_path):
+    rig, port = _rig("--lockstep", "--duration", "0.5")
+    out = tmp_path / "out"
+    c = _control(port, out, "--duration", "0.5", "--watchdog", "100000")
+    _, err = c.communicate(timeout=120)
+    rig.wait(30)
+    assert c.returncode == 0, err
+    assert rig.returncode == 0
+    sc = load_scenario(FIG9)
+    import dataclasses
+
+    res, _ = dataclasses.replace(sc, duration=0.5).run()
+    log = _log(out)
+    used = log["seq"] >= 0  # periods without a measurement (the rig waits, not paced here) have rows too
+    assert np.array_equal(log["seq"][used], np.arange(500))
+    np.testing.assert_array_equal(log["u"][used], res["u"])
+    np.testing.assert_array_equal(log["P1"][used], res["meas_P1"])
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["late_commands"] == 0 and timing["lost"] == 0 and timing["periods"] >= 500
+    assert np.isfinite(timing["rtt_us"]["p99"])
+    assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+
+
+def test_rig_killed_mid_run(tmp_path):
+    rig, port = _rig("--duration", "30")
+    out = tmp_path / "out"
+    c = _control(port, out, "--duration", "30")
+    _running(out, c)
+    time.sleep(0.5)
+    rig.kill()
+    rig.wait(10)
+    _, err = c.communicate(timeout=60)
+    assert c.returncode == 1
+    assert "watchdog" in err.strip().splitlines()[-1] and err.strip().splitlines()[-1].startswith("arfic: error:")
+    log = _log(out)  # every part readable
+    assert json.loads((out / "manifest.json").read_text())["status"] == "incomplete"
+    assert log["u"][-1] == 0.0 and log["flags"][-1] & 64  # the safe output, last
+    assert np.all(np.isfinite(log["u"][log["seq"] >= 0]))
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signals_stop_cleanly(tmp_path, sig, code):
+    rig, port = _rig("--duration", "30")
+    out = tmp_path / "out"
+    c = _control(port, out, "--duration", "30", "--watchdog", "100000")  # not real time here: no watchdog
+    _running(out, c)
+    c.send_signal(sig)
+    _, err = c.communicate(timeout=60)
+    assert c.returncode == code, err
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["status"] == "incomplete" and man["end_reason"] == "signal"
+    log = _log(out)
+    assert log["flags"][-1] & 64
+    rig.send_signal(signal.SIGINT)  # the rig has already ended its session on the controller's BYE
+    rig.wait(20)
+    assert rig.returncode in (0, 130)
