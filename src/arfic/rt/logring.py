@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import time
 from multiprocessing import shared_memory
@@ -93,24 +92,14 @@ class LogRing:
 
 
 def write_part(path: Path, block: np.ndarray, provenance: dict) -> None:
-    """One closed Parquet file of log rows (units in field metadata, provenance under ``arfic``)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    """One closed Parquet file of log rows (:func:`arfic.io.write_table`: atomic, units, provenance)."""
+    from arfic.io import write_table
 
-    arrays, fields = [], []
-    for i, (name, unit) in enumerate(COLUMNS):
-        col = block[:, i]
-        if name in INT_COLUMNS:
-            col = np.where(np.isfinite(col), col, -1).astype(np.int64)
-        arr = pa.array(np.ascontiguousarray(col))
-        fields.append(pa.field(name, arr.type, metadata={b"unit": unit.encode()} if unit else None))
-        arrays.append(arr)
-    schema = pa.schema(fields, metadata={b"arfic": json.dumps(provenance, default=str).encode()})
-    tmp = path.with_name(f".{path.name}.tmp")
-    pq.write_table(pa.Table.from_arrays(arrays, schema=schema), tmp)
-    with open(tmp, "rb+") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    cols = {}
+    for i, name in enumerate(NAMES):
+        col = np.ascontiguousarray(block[:, i])
+        cols[name] = np.where(np.isfinite(col), col, -1).astype(np.int64) if name in INT_COLUMNS else col
+    write_table(path, cols, UNITS, provenance)
 
 
 def _status_line(block: np.ndarray, total: int, periods: int) -> str:
@@ -130,6 +119,8 @@ def writer_main(shm_name: str, capacity: int, folder: str, provenance: dict, int
     """The writer process: parts every ``interval`` s until the loop asks it to stop, then the rest."""
     ring = LogRing(capacity, name=shm_name)
     import pyarrow.parquet  # noqa: F401  (imported before saying ready: the loop must not share the start-up)
+
+    import arfic.io  # noqa: F401
 
     ring.header[H_READY] = 1
     folder_p = Path(folder)

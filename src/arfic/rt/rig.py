@@ -25,16 +25,16 @@ real time). :class:`SimRig` is the same rig as an in-process object for
 from __future__ import annotations
 
 import hashlib
-import sys
 import json
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from arfic.control.base import N_MEAS
 from arfic.plant.dynamics import N_EXO, exogenous, rk4_advance
-from arfic.plant.sensors import N_NOISE, N_SENSOR_STATE
+from arfic.plant.sensors import N_SENSOR_STATE
 from arfic.rt import protocol as pr
 from arfic.rt.transport import clock, wait_until
 from arfic.simulation.simulate import _sense
@@ -62,19 +62,16 @@ class RigPlant:
         self.sstate = np.zeros(N_SENSOR_STATE)
         self.meas = np.zeros(N_MEAS)
         self.exo = np.zeros(N_EXO)
-        self._ideal = sc.sensors.profile == "ideal"
-        self._rng = None if self._ideal else np.random.default_rng(sc.seed)
-        self._noise = np.zeros((1, N_NOISE)) if self._ideal else self._rng.standard_normal((_CHUNK, N_NOISE))
+        self._draw = sc.sensors.noise_stream(sc.seed)  # the simulator's noise, chunk after chunk
+        self._noise = self._draw(_CHUNK)
         self._row0 = 0
         self.k = 0
         self.FL = math.nan
 
     def _noise_row(self, k: int) -> np.ndarray:
-        if self._ideal:
-            return self._noise[0]
         if k - self._row0 >= _CHUNK:  # k advances by one: the next rows of the same stream
             self._row0 += _CHUNK
-            self._noise = self._rng.standard_normal((_CHUNK, N_NOISE))
+            self._noise = self._draw(_CHUNK)
         return self._noise[k - self._row0]
 
     def measure(self) -> np.ndarray:

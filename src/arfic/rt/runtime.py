@@ -32,7 +32,6 @@ Order of work (everything that can be refused is refused first, exit 2):
 from __future__ import annotations
 
 import gc
-import json
 import math
 import os
 import shutil
@@ -45,7 +44,7 @@ from typing import Callable
 
 import numpy as np
 
-from arfic.control.base import N_MEAS, N_REF, S_FAULT
+from arfic.control.base import CTRL_P, CTRL_S, N_MEAS, N_REF
 from arfic.errors import ConfigError
 from arfic.rt import logring as lg
 from arfic.rt import protocol as pr
@@ -123,12 +122,12 @@ def _check_out(out: Path, force: bool) -> None:
     if out.exists() and not out.is_dir():
         raise Refusal(f"--out {out}: exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not force:
-        try:
-            ours = json.loads((out / "manifest.json").read_text(encoding="utf-8")).get("command") == "control"
-        except (OSError, ValueError, AttributeError):
-            ours = False
-        if not ours:
-            raise Refusal(f"--out {out}: the folder holds files not written by arfic control (use --force to replace them)")
+        from arfic.io import read_manifest
+
+        m = read_manifest(out)
+        if m is None or m.get("command") != "control":
+            what = "a folder that arfic did not write" if m is None else f"a folder written by `arfic {m.get('command')}`"
+            raise Refusal(f"--out {out}: {what}; choose another folder or pass --force to replace it")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -201,7 +200,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     half = 0.5 * T
     kern, ref_eval = comp.kernel, comp.ref_eval
     kind, params, state, fuzzy, diag = comp.kind, comp.ctrl.params, comp.ctrl.state, comp.ctrl.fuzzy, comp.diag
-    u_safe = float(params[2])
+    u_safe = float(params[CTRL_P.u_safe])
     meas, R, ref = comp.meas, comp.R, comp.ref
     recv, send = tr.recv_measurement, tr.send_command
     rows, header, cap = ring.rows, ring.header, ring.capacity
@@ -324,7 +323,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
         u = kern(kind, params, state, fuzzy, meas, R, diag)
         if not isfinite(u):  # the kernel never returns one; a command on the wire is always a number
             u = u_safe
-        if state[S_FAULT] != 0.0:
+        if state[CTRL_S.fault] != 0.0:
             flags |= lg.F_FAULT
         send(seq, best.t, u, pr.CF_FAULT if flags & lg.F_FAULT else 0)
         t_sent = clock()
@@ -357,7 +356,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
         row = rows[j % cap]
         row[:] = nan
         row[0], row[2], row[3], row[16] = j, clock() - anchor0, 0.0, u_safe
-        row[18] = lg.F_SAFE | (lg.F_FAULT if state[S_FAULT] != 0.0 else 0)
+        row[18] = lg.F_SAFE | (lg.F_FAULT if state[CTRL_S.fault] != 0.0 else 0)
         header[0] = j + 1
     return res
 
@@ -369,25 +368,13 @@ def _write_json(path: Path, data) -> None:
 
 
 def _read_log(folder: Path) -> dict[str, np.ndarray]:
-    """The part files of a log folder as columns (in period order)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    """The closed part files of a log folder as columns (in period order)."""
+    from arfic.io import read_parts
 
-    parts = sorted(folder.glob("part-*.parquet"))
-    if not parts:
+    t = read_parts(folder) if folder.is_dir() else None
+    if t is None or not t.columns:
         return {name: np.empty(0) for name in lg.NAMES}
-    t = pa.concat_tables([pq.read_table(p) for p in parts])
-    return {name: t.column(name).to_numpy() for name in lg.NAMES}
-
-
-def consolidate_log(out: Path, provenance: dict) -> Path:
-    """``log/part-*.parquet`` → ``log.parquet`` (atomically), then the parts are removed."""
-    cols = _read_log(out / "log")
-    block = np.column_stack([cols[n].astype(np.float64) for n in lg.NAMES]) if len(cols["period"]) else \
-        np.empty((0, lg.N_COL))
-    lg.write_part(out / "log.parquet", block, provenance)
-    shutil.rmtree(out / "log")
-    return out / "log.parquet"
+    return t.columns
 
 
 def log_metrics(cols: dict[str, np.ndarray], sc) -> dict:
@@ -445,39 +432,10 @@ def timing_summary(cols: dict[str, np.ndarray], res: LoopResult, granted: dict, 
     }
 
 
-def write_manifest(out: Path, argv: list, status: str, start: str, sc, extra: dict) -> None:
-    """``manifest.json``, last: the command, versions, status and every file with size and sha256."""
-    import hashlib
-    import platform
-    import subprocess
-
-    import numba
-
-    from arfic import __version__
-
-    files = []
-    for p in sorted(q for q in out.rglob("*") if q.is_file() and q.name != "manifest.json" and not q.name.startswith(".")):
-        h = hashlib.sha256(p.read_bytes()).hexdigest()
-        files.append({"path": p.relative_to(out).as_posix(), "size": p.stat().st_size, "sha256": h})
-    commit = None
-    try:
-        r = subprocess.run(["git", "-C", str(Path(__file__).parent), "rev-parse", "HEAD"], capture_output=True,
-                           text=True, timeout=5)
-        commit = r.stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        pass
-    digest = hashlib.sha256(json.dumps(sc.resolved(), sort_keys=True, default=str).encode()).hexdigest()
-    man = {"command": "control", "args": list(argv), "scenario_digest": "sha256:" + digest,
-           "versions": {"arfic": __version__, "python": platform.python_version(), "numpy": np.__version__,
-                        "numba": numba.__version__},
-           "git_commit": commit, "start": start, "end": _now(), "status": status, **extra, "files": files}
-    _write_json(out / "manifest.json", man)
-
-
 def _now() -> str:
-    import datetime as dt
+    from arfic.io import now_utc
 
-    return dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+    return now_utc()
 
 
 def run_control(o: ControlOptions, transport=None, say: Callable[[str], None] | None = None) -> int:
@@ -525,8 +483,11 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
     comp = Compiled(ctrl, sc_r.reference)
     comp.warm()
 
-    provenance = {"command": "control", "scenario": sc.name, "seed": sc.seed, "rig": o.rig, "rig_scenario": info.scenario,
-                  "control_period_s": sc.dt, "F_Ln_calibrated_N": calibrated}
+    from arfic.io import provenance as make_provenance
+
+    provenance = make_provenance(seed=sc.seed, scenario=sc_r.resolved(), start=start, command="control",
+                                 rig=o.rig, rig_scenario=info.scenario, control_period_s=sc.dt,
+                                 F_Ln_calibrated_N=calibrated)
     ring = lg.LogRing()
     writer = lg.start_writer(ring, o.out / "log", provenance, 0.5, n_max, sys.stderr.isatty())
     if not lg.wait_ready(ring, writer):
@@ -565,7 +526,7 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
     cols = _read_log(o.out / "log")
     timing = timing_summary(cols, res, granted, transport.stats, sc.dt)
     timing["log_rows_overwritten"] = overwritten
-    fault = bool(ctrl.state[S_FAULT] != 0.0)
+    fault = bool(ctrl.state[CTRL_S.fault] != 0.0)
     timing["fault"] = fault
     timing["end"] = res.reason
     _write_json(o.out / "timing.json", timing)
@@ -575,11 +536,17 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
         metrics["F_Ln_calibrated_in_simulation"] = calibrated
     _write_json(o.out / "metrics.json", metrics)
     clean = res.reason in ("done", "duration") and writer.returncode == 0
-    if clean:
-        consolidate_log(o.out, provenance)
-    status = "complete" if clean else "incomplete"
-    write_manifest(o.out, o.argv, status, start, sc,
-                   {"end_reason": res.reason, "rig": o.rig, "message": res.message})
+    if clean and (o.out / "log").is_dir() and any((o.out / "log").iterdir()):
+        from arfic.io import consolidate
+
+        consolidate(o.out / "log", o.out / "log.parquet")
+    from arfic.io import write_manifest
+
+    write_manifest(o.out, command="control", args=o.argv, status="complete" if clean else "incomplete",
+                   start=start, end=_now(), scenario_digest=provenance["scenario_digest"],
+                   identity={"scenario": str(o.scenario), "rig": o.rig},
+                   extra={"end_reason": res.reason, "message": res.message,
+                          "os_granted": {k: granted.get(k) for k in ("fifo", "affinity", "mlock")}})
     lat, rtt = timing["lateness_us"], timing["rtt_us"]
     say(f"arfic control: {res.periods} periods ({res.reason}); lateness p99.9 {_f(lat['p999'])} us, "
         f"misses {timing['misses']}, rtt p99 {_f(rtt['p99'])} us, lost {timing['lost']}, late commands "
@@ -589,7 +556,7 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
     msg = None
     if res.reason == "watchdog":
         msg = (f"watchdog: {o.watchdog} periods in a row without a timely measurement from {o.rig}; "
-               f"safe output {float(ctrl.params[2]):g} V sent, stopped after {res.periods} periods")
+               f"safe output {float(ctrl.params[CTRL_P.u_safe]):g} V sent, stopped after {res.periods} periods")
     elif res.reason in ("rig_stopped", "no_start"):
         msg = res.message
     elif res.reason == "event":
