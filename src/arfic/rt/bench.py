@@ -1,0 +1,124 @@
+"""The real-time acceptance runs: ``arfic rig serve`` + ``arfic control`` over UDP loopback.
+
+Each run is two processes, as a user starts them: the rig pinned to the first
+CPU and the controller to the last, Fig 9's scenario, logging on, for
+``periods`` control periods.  Reported per mode (``rt``: SCHED_FIFO, pinning,
+mlockall; ``no_rt``: ``--no-rt`` on both) as the median over the runs of each
+run's ``timing.json`` figures.  Targets (the issue's, for ``rt`` only):
+lateness p99.9 <= 100 us, <= 10 misses per 10 000 periods, round trip p99 <=
+200 us, 0 lost.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+TARGETS = {"lateness_p999_us": 100.0, "misses_per_10k": 10.0, "rtt_p99_us": 200.0, "lost": 0}
+SIZES = {"full": {"periods": 10_000, "runs": 5}, "tiny": {"periods": 500, "runs": 1}}
+_KEYS = ("lateness_p50_us", "lateness_p99_us", "lateness_p999_us", "lateness_max_us", "rtt_p50_us", "rtt_p99_us",
+         "rtt_max_us", "misses", "misses_per_10k", "overruns", "lost", "dropped", "late_commands")
+
+
+def _scenario() -> Path:
+    return Path(__file__).resolve().parents[1] / "experiments" / "scenarios" / "fig09_arfic.toml"
+
+
+def one_run(periods: int, rt: bool, workdir: Path, timeout: float = 600.0) -> dict[str, Any]:
+    """One rig + controller pair; the controller's ``timing.json`` (and the rig's summary line)."""
+    py = [sys.executable, "-m", "arfic.cli"]
+    dur = f"{periods * 1e-3:.3f}"
+    flags = [] if rt else ["--no-rt"]
+    rig = subprocess.Popen(py + ["rig", "serve", str(_scenario()), "--listen", "127.0.0.1:0", "--duration", dur,
+                                 *flags], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    try:
+        line = rig.stderr.readline()
+        m = re.search(r"on 127\.0\.0\.1:(\d+)", line)
+        if not m:
+            raise RuntimeError(f"the rig did not start: {line}{rig.stderr.read()}")
+        out = workdir / f"run-{'rt' if rt else 'nort'}"
+        c = subprocess.run(py + ["control", str(_scenario()), "--rig", f"udp://127.0.0.1:{m.group(1)}", "--out",
+                                 str(out), "--duration", dur, "--force", *flags],
+                           capture_output=True, text=True, timeout=timeout)
+        rig_err = rig.communicate(timeout=60)[1]
+    finally:
+        if rig.poll() is None:
+            rig.kill()
+            rig.wait()
+    t = json.loads((out / "timing.json").read_text())
+    lat, rtt = t["lateness_us"], t["rtt_us"]
+    return {"exit": c.returncode, "periods": t["periods"], "lateness_p50_us": lat["p50"], "lateness_p99_us": lat["p99"],
+            "lateness_p999_us": lat["p999"], "lateness_max_us": lat["max"], "rtt_p50_us": rtt["p50"],
+            "rtt_p99_us": rtt["p99"], "rtt_max_us": rtt["max"], "misses": t["misses"],
+            "misses_per_10k": t["misses"] * 1e4 / max(t["periods"], 1), "overruns": t["overruns"], "lost": t["lost"],
+            "dropped": t["dropped"], "late_commands": t["late_commands"], "fifo": t["fifo"],
+            "affinity": t["affinity"], "mlock": t["mlock"], "rig": rig_err.strip().splitlines()[-1:]}
+
+
+def bench_realtime(size: str = "full", say: Callable[[str], None] = lambda s: None,
+                   modes: tuple[str, ...] = ("rt", "no_rt")) -> dict[str, Any]:
+    """Median of ``runs`` runs per mode; ``runs`` lists each run's figures."""
+    cfg = SIZES[size]
+    out: dict[str, Any] = {"periods": cfg["periods"], "scenario": "fig09_arfic", "transport": "UDP loopback"}
+    with tempfile.TemporaryDirectory(prefix="arfic-rt-bench-") as tmp:
+        for mode in modes:
+            runs = []
+            for i in range(cfg["runs"]):
+                say(f"real time ({mode}): run {i + 1}/{cfg['runs']}, {cfg['periods']} periods")
+                runs.append(one_run(cfg["periods"], mode == "rt", Path(tmp)))
+            med = {k: statistics.median(r[k] for r in runs if r[k] is not None) if any(r[k] is not None for r in runs)
+                   else None for k in _KEYS}
+            out[mode] = {"median": med, "runs": runs, "granted": {k: runs[0][k] for k in ("fifo", "affinity", "mlock")}}
+    return out
+
+
+def realtime_targets(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The issue's targets, checked on the ``rt`` medians."""
+    if "rt" not in r:
+        return {}
+    m, T = r["rt"]["median"], TARGETS
+
+    def le(key, limit):
+        v = m[key]
+        return {"target": f"<= {limit:g}", "value": v, "met": v is not None and v <= limit}
+
+    return {"rt_lateness_p999_us": le("lateness_p999_us", T["lateness_p999_us"]),
+            "rt_misses_per_10k": le("misses_per_10k", T["misses_per_10k"]),
+            "rt_rtt_p99_us": le("rtt_p99_us", T["rtt_p99_us"]),
+            "rt_lost": {"target": "0", "value": m["lost"], "met": m["lost"] == 0}}
+
+
+def format_rows(r: dict[str, Any]) -> list[tuple[str, str, str, str]]:
+    """Rows (benchmark, value, target, met) for :func:`arfic.bench.format_table`."""
+    tg = realtime_targets(r)
+    rows = [(f"real time: Fig 9 over {r['transport']}, {r['periods']} periods, median of "
+             f"{len(next(iter(v['runs'] for k, v in r.items() if k in ('rt', 'no_rt'))))}", "", "", "")]
+
+    def g(v, spec=".0f"):
+        return "-" if v is None else format(v, spec)
+
+    for mode, label in (("rt", "SCHED_FIFO, pinned, mlockall"), ("no_rt", "--no-rt")):
+        if mode not in r:
+            continue
+        m = r[mode]["median"]
+        rows.append((f"  {label}: lateness p50 / p99 / p99.9 / max",
+                     f"{g(m['lateness_p50_us'], '.1f')} / {g(m['lateness_p99_us'], '.1f')} / "
+                     f"{g(m['lateness_p999_us'], '.1f')} / {g(m['lateness_max_us'])} us",
+                     *((tg["rt_lateness_p999_us"]["target"] + " us (p99.9)",
+                        "yes" if tg["rt_lateness_p999_us"]["met"] else "NO") if mode == "rt" else ("", ""))))
+        rows.append(("    misses (> 100 us) per 10 000", g(m["misses_per_10k"], ".1f"),
+                     *((tg["rt_misses_per_10k"]["target"], "yes" if tg["rt_misses_per_10k"]["met"] else "NO")
+                       if mode == "rt" else ("", ""))))
+        rows.append(("    round trip p50 / p99 / max", f"{g(m['rtt_p50_us'])} / {g(m['rtt_p99_us'])} / "
+                     f"{g(m['rtt_max_us'])} us",
+                     *((tg["rt_rtt_p99_us"]["target"] + " us (p99)", "yes" if tg["rt_rtt_p99_us"]["met"] else "NO")
+                       if mode == "rt" else ("", ""))))
+        rows.append(("    lost / dropped / late commands", f"{g(m['lost'])} / {g(m['dropped'])} / {g(m['late_commands'])}",
+                     *(("0 lost", "yes" if tg["rt_lost"]["met"] else "NO") if mode == "rt" else ("", ""))))
+    return rows
