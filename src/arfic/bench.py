@@ -615,7 +615,10 @@ def bench_fuzzy(cfg: dict, progress: Callable[[str], None]) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- driver
 def run_benchmarks(size: str = "full", progress: bool = True, only: str | None = None) -> dict[str, Any]:
-    """Run every benchmark (``only="sweep"``: the sweep's alone); returns the nested figures (module docstring)."""
+    """Run every benchmark (``only="sweep"`` or ``"realtime"``: that one alone); returns the nested figures.
+
+    The real-time acceptance runs (:mod:`arfic.rt.bench`) take about 2 minutes and run at ``size="full"``.
+    """
     if size not in SIZES:
         from arfic.errors import ConfigError
 
@@ -636,9 +639,14 @@ def run_benchmarks(size: str = "full", progress: bool = True, only: str | None =
         out["closed_loop"] = cl
         out["controller_step_us"] = bench_controller_step(cfg, res, sc, say)
         out["fuzzy"] = bench_fuzzy(cfg, say)
-    from arfic.sweep.bench import bench_sweeps
+    if only in (None, "sweep"):
+        from arfic.sweep.bench import bench_sweeps
 
-    out["sweep"] = bench_sweeps(size, say, out["machine"]["cores"])
+        out["sweep"] = bench_sweeps(size, say, out["machine"]["cores"])
+    if only == "realtime" or (only is None and size == "full"):  # tiny: tests/rt runs its own quick variant
+        from arfic.rt.bench import bench_realtime
+
+        out["realtime"] = bench_realtime(size, say)
     out["targets"] = targets_met(out)
     out["total_wall_s"] = time.perf_counter() - t_start
     return out
@@ -647,11 +655,15 @@ def run_benchmarks(size: str = "full", progress: bool = True, only: str | None =
 def targets_met(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
     from arfic.sweep.bench import targets as sweep_targets
 
-    if "closed_loop" not in r:  # only="sweep"
-        return sweep_targets(r["sweep"])
+    from arfic.rt.bench import realtime_targets
+
+    part = {**(sweep_targets(r["sweep"]) if "sweep" in r else {}),
+            **(realtime_targets(r["realtime"]) if "realtime" in r else {})}
+    if "closed_loop" not in r:  # only="sweep" or "realtime"
+        return part
     cl, st, fz = r["closed_loop"], r["controller_step_us"]["arfic"], r["fuzzy"]
     T = TARGETS
-    return {**sweep_targets(r["sweep"]),
+    return {**part,
         "realtime_factor": {"target": f">= {T['realtime_factor']:g}", "value": cl["realtime_factor"],
                             "met": cl["realtime_factor"] >= T["realtime_factor"]},
         "speedup_vs_solve_ivp": {"target": f">= {T['speedup_vs_solve_ivp']:g}x, error <= solve_ivp's",
@@ -690,8 +702,12 @@ def format_table(results: dict[str, Any]) -> str:
 
     r = results
     tg = r.get("targets") or targets_met(r)
-    if "closed_loop" not in r:  # only="sweep"
-        return _render(r, "the sweep benchmark alone", sweep_rows(r["sweep"], tg, _g))
+    from arfic.rt.bench import format_rows as realtime_rows
+
+    if "closed_loop" not in r:  # only="sweep" or "realtime"
+        if "sweep" in r:
+            return _render(r, "the sweep benchmark alone", sweep_rows(r["sweep"], tg, _g))
+        return _render(r, "the real-time benchmark alone", realtime_rows(r["realtime"]))
     m, cl, cs, fz, sw = r["machine"], r["closed_loop"], r["controller_step_us"], r["fuzzy"], r["sweep"]
 
     def met(key: str) -> tuple[str, str]:
@@ -744,6 +760,8 @@ def format_table(results: dict[str, Any]) -> str:
         add(f"                               simpful ({fz['simpful_grid_points']} pts)",
             _g(fz["simpful_max_error"]))
     rows.extend(sweep_rows(sw, tg, _g))
+    if "realtime" in r:
+        rows.extend(realtime_rows(r["realtime"]))
     return _render(r, cl["note"], rows)
 
 

@@ -192,7 +192,8 @@ def reproduce(out: Path, quick: bool) -> None:
               help="Also write the figures as JSON.")
 @click.option("--size", type=click.Choice(["full", "tiny"]), default="full", show_default=True,
               help="'tiny' only checks that every benchmark runs.")
-@click.option("--only", type=click.Choice(["sweep"]), default=None, help="Run one section of the benchmark.")
+@click.option("--only", type=click.Choice(["sweep", "realtime"]), default=None,
+              help="Run one section of the benchmark.")
 @click.option("--check", is_flag=True, help="Exit 1 when a target is missed.")
 def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> None:
     """Measure arfic against the tools a user would pick instead (scipy, scikit-fuzzy, simpful)."""
