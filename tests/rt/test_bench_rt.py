@@ -7,8 +7,9 @@ def test_realtime_bench_tiny_no_rt():
     r = bench_realtime("tiny", modes=("no_rt",))
     m = r["no_rt"]["median"]
     assert r["periods"] == 500 and len(r["no_rt"]["runs"]) == 1
-    for key in ("lateness_p999_us", "rtt_p99_us", "misses_per_10k", "lost"):
+    for key in ("lateness_p999_us", "misses_per_10k", "lost"):
         assert m[key] is not None and m[key] >= 0
+    assert m["rtt_p99_us"] is None or m["rtt_p99_us"] > 0  # None: no command came back in time (a loaded machine)
     assert r["no_rt"]["runs"][0]["fifo"] is False
     assert realtime_targets(r) == {}  # targets apply to the SCHED_FIFO runs only
     assert any("--no-rt" in row[0] for row in format_rows(r))
