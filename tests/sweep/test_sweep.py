@@ -335,3 +335,9 @@ def test_keep_timeseries(tmp_path):
     t = read_table(tmp_path / "o" / "timeseries" / "point-00001.parquet")
     assert len(t) == 300 and t.units["v"] == "m/s" and t.provenance["seed"] == point_seed(0, 1)
     assert json.loads(json.dumps(t.provenance))["scenario"]["plant_scale"] == {"m": 1.2}
+
+
+def test_compiled_loops_release_the_gil():
+    from arfic.simulation.simulate import _open_loop_inputs, _run_compiled
+
+    assert _run_compiled.targetoptions.get("nogil") and _open_loop_inputs.targetoptions.get("nogil")

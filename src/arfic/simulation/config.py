@@ -9,6 +9,7 @@ unit where known, and what is allowed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -75,6 +76,12 @@ def _convert(value: Any, hint: Any, path: str, unit: str) -> Any:
     return value
 
 
+@functools.lru_cache(maxsize=None)
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints(cls)``, evaluated once per class (it was 40 % of parsing a scenario)."""
+    return typing.get_type_hints(cls)
+
+
 def build(cls: type, data: Mapping[str, Any] | None, path: str, units: Mapping[str, str] | None = None,
           **fixed: Any) -> Any:
     """Instantiate dataclass ``cls`` from ``data``, validating keys and types.
@@ -97,7 +104,7 @@ def build(cls: type, data: Mapping[str, Any] | None, path: str, units: Mapping[s
         raise ConfigError(path, data, "", "a table of settings")
     units = {**units_of(cls), **(units or {})}
     allowed = _field_names(cls)
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key not in allowed:

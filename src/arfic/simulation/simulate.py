@@ -52,7 +52,7 @@ MAX_PERIODS = 10_000_000
 CHUNK_PERIODS = 32_768
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _open_loop_inputs(ref, load, dist, k0, n, dt, R, E):
     """Reference ``R[k] = [ẋ_d, ẍ_d, x⃛_d]`` and exogenous inputs ``E[k]`` at the start of period ``k0 + k``.
 
@@ -85,7 +85,7 @@ def _record(rec, k, x, FL, u, meas, diag):
         rec[_C_DIAG + i, k] = diag[i]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # threads can share one warm process (and a worker's watchdog runs)
 def _run_compiled(x, p, load, R, E, sp, noise, kind, cparams, cstate, fuzzy, k0, n_steps, n_sub, dt, rec,
                   meas, diag, sstate):
     """The fast path: periods ``k0 … k0 + n_steps - 1`` of the closed loop in compiled code.

@@ -17,6 +17,7 @@
   (0: every loop compiled once, before the workers start).
 * ``dask``: the 200-point sweep on a 2-worker :class:`distributed.LocalCluster`;
   the cluster's start-up (and warm-up) is reported and left out of the ratio.
+* ``lanes``: whether advancing several runs together pays (:func:`bench_lanes`).
 """
 
 from __future__ import annotations
@@ -41,8 +42,10 @@ TARGETS = {
 }
 
 SIZES = {
-    "full": dict(duration=20.0, n_large=200, n_small=24, repeats=2, cold=True, dask=True),
-    "tiny": dict(duration=0.3, n_large=8, n_small=4, repeats=1, cold=False, dask=False),
+    "full": dict(duration=20.0, n_large=200, n_small=24, repeats=2, cold=True, dask=True, lane_periods=20_000,
+                 first_repeats=3),
+    "tiny": dict(duration=0.3, n_large=8, n_small=4, repeats=1, cold=False, dask=False, lane_periods=200,
+                 first_repeats=1),
 }
 
 
@@ -75,11 +78,16 @@ def _sweep_wall(plan, jobs: int, executor: str = "local") -> tuple[float, dict[s
     return wall, res.timings
 
 
-def _cli(args: list[str], env: dict[str, str] | None = None) -> tuple[float, subprocess.CompletedProcess]:
+def _cli(args: list[str], cold_cache: str | None = None) -> tuple[float, subprocess.CompletedProcess]:
+    """Run ``arfic ARGS`` in a fresh process; ``cold_cache``: an empty folder as its XDG_CACHE_HOME."""
     exe = Path(sys.executable).with_name("arfic")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "arfic.cli"]
+    env = dict(os.environ)
+    if cold_cache is not None:
+        env.pop("NUMBA_CACHE_DIR", None)  # set by importing arfic here: the child would inherit our warm cache
+        env["XDG_CACHE_HOME"] = cold_cache
     t0 = time.time()
-    r = subprocess.run(cmd + args, capture_output=True, text=True, env={**os.environ, **(env or {})})
+    r = subprocess.run(cmd + args, capture_output=True, text=True, env=env)
     if r.returncode not in (0, 1):
         raise RuntimeError(f"arfic {' '.join(args)} exited {r.returncode}: {r.stderr.strip()[-500:]}")
     return t0, r
@@ -111,7 +119,7 @@ def bench_sweeps(size: str, progress: Callable[[str], None], cores: int) -> dict
         sc.write_text(tomli_w.dumps(base), encoding="utf-8")
         progress("sweep: first result of `arfic sweep` in a fresh process (warm cache)")
         firsts = []
-        for k in range(3):
+        for k in range(cfg["first_repeats"]):
             t0, r = _cli(["sweep", str(sc), "--sample", "plant_scale.m=uniform(0.8,1.3)", "--n",
                           str(cfg["n_small"]), "--jobs", str(cores), "--out", f"{d}/first{k}"])
             m = json.loads((Path(d) / f"first{k}" / "manifest.json").read_text())
@@ -135,16 +143,18 @@ def bench_sweeps(size: str, progress: Callable[[str], None], cores: int) -> dict
         out["cold_run_s"] = out["cold_sweep"] = None
         if cfg["cold"]:
             progress("sweep: cold numba cache, `arfic run` of Fig 9")
-            t0, r = _cli(["run", str(sc), "--out", f"{d}/cold_run"], env={"XDG_CACHE_HOME": f"{d}/cache1"})
+            t0, r = _cli(["run", str(sc), "--out", f"{d}/cold_run"], cold_cache=f"{d}/cache1")
             out["cold_run_s"] = time.time() - t0
             progress("sweep: cold numba cache, a 24-point sweep")
             t0, r = _cli(["sweep", str(sc), "--sample", "plant_scale.m=uniform(0.8,1.3)", "--n", "24", "--jobs",
-                          str(cores), "--out", f"{d}/cold_sweep"], env={"XDG_CACHE_HOME": f"{d}/cache2"})
+                          str(cores), "--out", f"{d}/cold_sweep"], cold_cache=f"{d}/cache2")
             m = json.loads((Path(d) / "cold_sweep" / "manifest.json").read_text())
             out["cold_sweep"] = {"wall_s": time.time() - t0, "compiled_in_parent": m["compiled"]["here"],
                                  "compiled_in_workers": m["compiled"].get("workers"),
                                  "warm_up_s": m["timings"]["warm_up_s"]}
 
+    progress("sweep: 8 plants advanced one after another vs together")
+    out["lanes"] = bench_lanes(periods=cfg["lane_periods"])
     out["dask"] = None
     if cfg["dask"]:
         try:
@@ -209,8 +219,67 @@ def rows(sw: dict[str, Any], tg: dict[str, dict[str, Any]], g: Callable[..., str
     out.append(("cold cache: 24-point sweep, signatures compiled in parent / workers",
                 f"{cold.get('compiled_in_parent', '-')} / {cold.get('compiled_in_workers', '-')}",
                 *met("cold_sweep_compiles_once")))
+    ln = sw.get("lanes")
+    if ln:
+        out.append((f"plant RK4, {ln['lanes']} runs together vs one after another",
+                    f"{g(ln['together_speedup'])}x ({g(ln['together_us_per_period'])} us/period)", "", ""))
     d = sw.get("dask") or {}
     if "speedup" in d:
         out.append((f"dask: {d['points']} points, 2-worker LocalCluster (start-up {g(d['cluster_start_s'])} s "
                     "excluded)", f"{g(d['speedup'])}x vs --jobs 1", *met("dask_200_speedup")))
     return out
+
+
+# ------------------------------------------------------------------ several runs advanced together
+def _lane_kernels():
+    from numba import njit
+
+    from arfic.plant.dynamics import rk4_advance
+
+    @njit(cache=True, nogil=True)
+    def one_after_another(X, U, exo, h, n_sub, p, load, periods):
+        for j in range(X.shape[0]):
+            x = X[j]
+            for _ in range(periods):
+                rk4_advance(x, U[j], exo, h, n_sub, p, load)
+
+    @njit(cache=True, nogil=True)
+    def together(X, U, exo, h, n_sub, p, load, periods):
+        for _ in range(periods):
+            for j in range(X.shape[0]):
+                rk4_advance(X[j], U[j], exo, h, n_sub, p, load)
+
+    return one_after_another, together
+
+
+def bench_lanes(lanes: int = 8, periods: int = 20_000, repeats: int = 5) -> dict[str, Any]:
+    """Plant throughput: ``lanes`` runs advanced one after another vs period by period together.
+
+    The same RK4 code (:func:`arfic.plant.dynamics.rk4_advance`, 2 substeps of
+    0.5 ms, a held valve voltage per lane); the ratio says whether interleaving
+    runs lets the compiler vectorise across them (it does not with the scalar,
+    branching formulation of Eqs 1-8; SIMD would need a second, array-shaped
+    copy of the equations).
+    """
+    import numpy as np
+
+    from arfic.plant.dynamics import Actuator
+
+    act = Actuator()
+    p, load, _ = act.packed
+    exo = np.array([-1.0, 0.0])
+    U = np.linspace(-0.5, 0.5, lanes)
+    seq, tog = _lane_kernels()
+    x0 = np.tile(act.initial_state(), (lanes, 1))
+    walls = {"one_after_another": [], "together": []}
+    for f, key in ((seq, "one_after_another"), (tog, "together")):
+        f(x0.copy(), U, exo, 5e-4, 2, p, load, 10)  # compile / load
+    for _ in range(repeats):
+        for f, key in ((seq, "one_after_another"), (tog, "together")):
+            X = x0.copy()
+            t0 = time.perf_counter()
+            f(X, U, exo, 5e-4, 2, p, load, periods)
+            walls[key].append(time.perf_counter() - t0)
+    a, b = statistics.median(walls["one_after_another"]), statistics.median(walls["together"])
+    return {"lanes": lanes, "periods": periods, "one_after_another_us_per_period": a / (lanes * periods) * 1e6,
+            "together_us_per_period": b / (lanes * periods) * 1e6, "together_speedup": a / b}

@@ -30,6 +30,7 @@ import signal
 import sys
 import threading
 import time
+import uuid
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -452,9 +453,9 @@ class DaskEngine:
         from distributed.client import FutureCancelledError
 
         futs = {}
+        tag = uuid.uuid4().hex[:12]
         for idx, data, ts in items:
-            f = self.client.submit(run_point, data, self.name, ts, pure=False, key=f"arfic-point-{idx}-{os.getpid()}")
-            futs[f] = idx
+            futs[self.client.submit(run_point, data, self.name, ts, pure=False, key=f"arfic-point-{idx}-{tag}")] = idx
         try:
             for f in as_completed(futs):
                 idx = futs[f]
