@@ -165,20 +165,10 @@ def run_plan(plan: Plan, out: str | Path, *, requirements: Sequence[Requirement]
 
 
 def load_base(path: str | Path) -> dict[str, Any]:
-    """A scenario file as a plain mapping (errors as :func:`arfic.simulation.scenario.load_scenario`'s)."""
-    import tomllib
+    """A scenario file as a plain mapping, read with bounded time and memory (:func:`arfic.io.bounded.read_toml`)."""
+    from arfic.io.bounded import read_toml
 
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise ConfigError("scenario", str(p), "", f"a readable file ({e.strerror})") from None
-    except UnicodeDecodeError:
-        raise ConfigError("scenario", str(p), "", "a UTF-8 text file (TOML)") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError("scenario", str(p), "", f"valid TOML ({e})") from None
+    return read_toml(path, what="scenario")
 
 
 def sweep_command(scenario: Path, *, vary: Sequence[str], sample: Sequence[str], n: int, seed: int | None,
