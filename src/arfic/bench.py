@@ -31,6 +31,10 @@ noisy: compare ratios across machines, not absolute times).
 4. **Sweeps** (``sweep``): Monte Carlo sweeps of the Fig 9 scenario on all
    cores against ``--jobs 1``, first-result latencies, a cold numba cache, Dask
    (:mod:`arfic.sweep.bench`).
+5. **Soak** (``soak``): the hour-long acceptance runs of ``scenarios/soak_1h_arc.toml`` and
+   ``scenarios/soak_1h_arfic.toml`` (:mod:`arfic.experiments.soak`): no estimate touches a
+   projection bound, the RMS error of the last five minutes is at most 1.2× that of the first
+   five after settling, |u| < u_max, no fault, no stroke end ("tiny": 70 s of each).
 
 ``size="tiny"`` only checks that everything runs (seconds, not minutes).
 """
@@ -647,6 +651,10 @@ def run_benchmarks(size: str = "full", progress: bool = True, only: str | None =
         from arfic.rt.bench import bench_realtime
 
         out["realtime"] = bench_realtime(size, say)
+    if only in (None, "soak"):
+        from arfic.experiments.soak import bench_soak
+
+        out["soak"] = bench_soak(size, say)
     out["targets"] = targets_met(out)
     out["total_wall_s"] = time.perf_counter() - t_start
     return out
@@ -657,8 +665,11 @@ def targets_met(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
     from arfic.rt.bench import realtime_targets
 
+    from arfic.experiments.soak import targets as soak_targets
+
     part = {**(sweep_targets(r["sweep"]) if "sweep" in r else {}),
-            **(realtime_targets(r["realtime"]) if "realtime" in r else {})}
+            **(realtime_targets(r["realtime"]) if "realtime" in r else {}),
+            **(soak_targets(r["soak"]) if "soak" in r else {})}
     if "closed_loop" not in r:  # only="sweep" or "realtime"
         return part
     cl, st, fz = r["closed_loop"], r["controller_step_us"]["arfic"], r["fuzzy"]
@@ -704,9 +715,13 @@ def format_table(results: dict[str, Any]) -> str:
     tg = r.get("targets") or targets_met(r)
     from arfic.rt.bench import format_rows as realtime_rows
 
-    if "closed_loop" not in r:  # only="sweep" or "realtime"
+    from arfic.experiments.soak import rows as soak_rows
+
+    if "closed_loop" not in r:  # only="sweep", "realtime" or "soak"
         if "sweep" in r:
             return _render(r, "the sweep benchmark alone", sweep_rows(r["sweep"], tg, _g))
+        if "soak" in r:
+            return _render(r, "the soak benchmark alone", soak_rows(r["soak"], tg, _g))
         return _render(r, "the real-time benchmark alone", realtime_rows(r["realtime"]))
     m, cl, cs, fz, sw = r["machine"], r["closed_loop"], r["controller_step_us"], r["fuzzy"], r["sweep"]
 
@@ -762,6 +777,7 @@ def format_table(results: dict[str, Any]) -> str:
     rows.extend(sweep_rows(sw, tg, _g))
     if "realtime" in r:
         rows.extend(realtime_rows(r["realtime"]))
+    rows.extend(soak_rows(r["soak"], tg, _g))
     return _render(r, cl["note"], rows)
 
 

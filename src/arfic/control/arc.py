@@ -81,6 +81,8 @@ from arfic.plant.params import PLANT, PlantParams
 LAWS = ("robust", "paper")
 #: Pressure-loop gain of each law, 1/(Pa·s): Table 5's, and the robust law's (see ARCParams.k3s1).
 K3S1_DEFAULT = {"paper": 5.0e-7, "robust": 1.0e-7}
+#: Adaptation modifications of each law: (dead zone on |z2| [m/s], σ [1/s]).
+ADAPT_DEFAULTS = {"paper": (0.0, 0.0), "robust": (0.0, 1.0e-3)}
 
 
 @declared()
@@ -132,6 +134,12 @@ class ARCParams:
     desired_compensation: bool = param(True, "", "bool", packed=False, doc=(
         "Robust law: the flow compensation f1·x2 of Eq 26 uses ẋ_s instead of the measured velocity "
         "(desired-compensation ARC, Yao 1997); the feedback terms keep the measurement"))
+    adapt_deadzone: float | None = param(None, "m/s", "nonneg", optional=True, packed=False, doc=(
+        "Dead zone of the adaptation: θ̂ moves only while |z2| exceeds it; omitted: the law's default, "
+        "0 for 'paper', 0 for 'robust' (docs/robustness.md, section 5)"))
+    sigma: float | None = param(None, "1/s", "nonneg", optional=True, packed=False, doc=(
+        "σ-modification of the adaptation, θ̂̇ = Proj(Γτ − σ(θ̂ − θ̂(0))): without excitation the estimates "
+        "relax to θ̂(0) with time constant 1/σ; omitted: the law's default, 0 for 'paper', 1e-3 for 'robust' (docs/robustness.md, section 5)"))
     name: str = field(default="arc", compare=False)
 
     @property
@@ -179,7 +187,7 @@ ARC_MODEL = ("A1", "A2", "b", "F_fc0", "eta", "G", "P_s", "P_t", "C_t", "k_qx", 
 #: and the robust law's switches: ``robust`` (1/0), the pressure observer's correction gain
 #: ``obs_P_gain`` = 1 − e^(−2π f_P T), the force filter's ``obs_F_wT`` = 2π f_F T, ``dc`` (1/0).
 ARC_P = slots("ARC_P", __name__, CTRL_P, ARC_MODEL, slot_names(ARCParams),
-              "FL_a dp_min k3s1 robust obs_P_gain obs_F_wT dc")
+              "FL_a dp_min k3s1 robust obs_P_gain obs_F_wT dc deadzone sigma theta0_0 theta0_1 theta0_2")
 #: State slots of ARC: ∫z1 [m], θ̂ (1/kg, N/kg, Pa), the Ḟ_L filter (previous F_L [N], Ḟ_L [N/s], seeded
 #: flag), and the robust law's observers: P̂1, P̂2 [Pa], F̂_L [N], its rate [N/s] and acceleration [N/s²],
 #: the previous position [m] and applied voltage [V], and their seeded flag.
@@ -198,7 +206,10 @@ def arc_values(model: PlantParams, g: ARCParams, dt: float) -> dict[str, float]:
             "k3s1": g.k3s1_value, "robust": 1.0 if g.robust else 0.0,
             "obs_P_gain": 1.0 - math.exp(-2.0 * math.pi * g.observer_pressure * dt) if g.robust else 0.0,
             "obs_F_wT": 2.0 * math.pi * g.observer_force * dt if g.robust else 0.0,
-            "dc": 1.0 if (g.robust and g.desired_compensation) else 0.0}
+            "dc": 1.0 if (g.robust and g.desired_compensation) else 0.0,
+            "deadzone": g.adapt_deadzone if g.adapt_deadzone is not None else ADAPT_DEFAULTS[g.law][0],
+            "sigma": g.sigma if g.sigma is not None else ADAPT_DEFAULTS[g.law][1],
+            **dict(zip(("theta0_0", "theta0_1", "theta0_2"), g.initial_theta(model)))}
 
 
 def init_arc_state(state: np.ndarray, th0: tuple[float, float, float]) -> None:
@@ -409,6 +420,10 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     bounds = (p[ARC_P.theta_min_0], p[ARC_P.theta_min_1], p[ARC_P.theta_min_2], p[ARC_P.theta_max_0], p[ARC_P.theta_max_1], p[ARC_P.theta_max_2])
     thdot_on, adapt_sat = p[ARC_P.include_theta_dot], p[ARC_P.adapt_when_saturated]
 
+    dz, sig = p[ARC_P.deadzone], p[ARC_P.sigma]
+    th01, th02, th03 = p[ARC_P.theta0_0], p[ARC_P.theta0_1], p[ARC_P.theta0_2]
+    on = 1.0 if abs(z2) > dz else 0.0                                            # adaptation dead zone
+    gam1, gam2, gam3 = on * gam1, on * gam2, on * gam3
     u0 = _valve_input(n_a0 + n_s, valve)
     if adapt_sat == 0.0 and (u0 > umax or u0 < -umax):
         th1n, th2n, th3n, u = th1, th2, th3, u0    # saturated: θ̂ frozen (anti-windup)
@@ -416,12 +431,12 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
         # Adaptation of θ̂1, θ̂2 (τ = w2 φ2 z2 + w3 φ3 z3, Eqs 19, 27, 14).
         tau1 = w2 * (x2eq - th2) / th1 * z2 + (w2 * A1 * z2 - w3 * d_x2 * phi) * z3
         tau2 = w2 * z2 - w3 * d_x2 * z3
-        th1n = _project_step(th1, T * gam1 * tau1, bounds[0], bounds[3])
-        th2n = _project_step(th2, T * gam2 * tau2, bounds[1], bounds[4])
+        th1n = _project_step(th1, T * (gam1 * tau1 - sig * (th1 - th01)), bounds[0], bounds[3])   # σ-modification
+        th2n = _project_step(th2, T * (gam2 * tau2 - sig * (th2 - th02)), bounds[1], bounds[4])
         a2_th_dot = thdot_on * (d_th1 * (th1n - th1) + d_th2 * (th2n - th2)) / T  # ∂α2/∂θ̂·θ̂̇
         n_a = n_a0 + a2_th_dot / th3                                              # … with its θ̂̇ term
         tau3 = w3 * (q + n_a) * z3                                                # φ3[2] = k_qx f3 u_a + Q
-        th3n = _project_step(th3, T * gam3 * tau3, bounds[2], bounds[5])
+        th3n = _project_step(th3, T * (gam3 * tau3 - sig * (th3 - th03)), bounds[2], bounds[5])
         u = _valve_input(n_a + n_s, valve)
 
     if not ((u > umax and z1 < 0.0) or (u < -umax and z1 > 0.0)):   # conditional integration
