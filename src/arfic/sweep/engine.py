@@ -117,19 +117,29 @@ def warm_up(points: Sequence[Mapping[str, Any]], name: str = "scenario") -> tupl
     return time.perf_counter() - t0, rows
 
 
+_COMPILES = [0]  # compiles seen by the listener installed below
+
+
+def _count_compiles() -> None:
+    """Count numba's ``numba:compile`` events in this process (a cache load is not one)."""
+    from numba.core import event
+
+    class Counter(event.Listener):
+        def on_start(self, ev) -> None:
+            pass
+
+        def on_end(self, ev) -> None:
+            _COMPILES[0] += 1
+
+    event.register("numba:compile", Counter())
+
+
+_count_compiles()
+
+
 def compiled_here() -> int:
-    """Signatures numba compiled (not loaded from its cache) in this process, over arfic's kernels."""
-    try:
-        from numba.core.registry import CPUDispatcher
-    except ImportError:  # pragma: no cover
-        return 0
-    seen: dict[int, Any] = {}
-    for name, mod in list(sys.modules.items()):
-        if name == "arfic" or name.startswith("arfic."):
-            for obj in list(vars(mod).values()):
-                if isinstance(obj, CPUDispatcher):
-                    seen[id(obj)] = obj
-    return sum(sum(d.stats.cache_misses.values()) for d in seen.values())
+    """Signatures numba compiled (not loaded from its cache) in this process since arfic.sweep was imported."""
+    return _COMPILES[0]
 
 
 # ------------------------------------------------------------------ workers

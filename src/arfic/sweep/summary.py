@@ -73,7 +73,7 @@ def figure(rows: Sequence[Mapping[str, Any]], inputs: Sequence[str],
         label = f"{m} [{unit}]" if unit else m
         vals = [r[m] for r in rows if _finite(r.get(m))]
         ax = axes[i][0]
-        ax.hist(vals, bins=min(50, max(5, int(math.sqrt(len(vals))) + 1)), color="#4477aa")
+        ax.hist(vals, bins=min(50, max(5, int(math.sqrt(len(vals))) + 1)), color="#4477aa", histtype="stepfilled")
         ax.set_xlabel(label)
         ax.set_ylabel("points")
         for j, c in enumerate(xs, start=1):
@@ -85,6 +85,8 @@ def figure(rows: Sequence[Mapping[str, Any]], inputs: Sequence[str],
                 axes[i][j].axhline(thresholds[m], color="#cc3311", ls="--", lw=1)
         if m in thresholds:
             ax.axvline(thresholds[m], color="#cc3311", ls="--", lw=1)
+    for ax in axes.flat:  # few ticks: laying out tick labels is most of the drawing time
+        ax.locator_params(nbins=4)
     fig.subplots_adjust(left=0.8 / (3.4 * ncol), right=1 - 0.1 / ncol, bottom=0.8 / (2.6 * len(metrics)),
                         top=1 - 0.15 / len(metrics), wspace=0.5, hspace=0.45)  # tight_layout costs 0.3 s
     buf = io.BytesIO()
