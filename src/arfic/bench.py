@@ -189,17 +189,19 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
     # the compiled loop alone (no packing, allocation or copying of the signals): splits the wrapper cost
     from arfic.control.base import N_DIAG, N_MEAS
     from arfic.plant.sensors import N_SENSOR_STATE
-    from arfic.simulation.simulate import _run_compiled, prepare_run
+    from arfic.simulation.simulate import compiled_loop, prepare_run
 
     n_all = int(round(sc.duration / sc.dt))
     args = prepare_run(sc.reference, act, sc.sensors, n_all, sc.dt, sc.seed)
 
+    loop = compiled_loop(type(ctrl).kernel, type(act.load))
+
     def run_core():
         ctrl.reset()
         p_, load_, R_, E_, sp_, noise_, rec_ = args
-        _run_compiled(act.initial_state(), p_, load_, R_, E_, sp_, noise_, ctrl.kind, ctrl.params,
-                      ctrl.state, ctrl.fuzzy, 0, n_all, int(sc.substeps), sc.dt, rec_,
-                      np.zeros(N_MEAS), np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE))
+        loop(act.initial_state(), p_, load_, R_, E_, sp_, noise_, ctrl.params,
+             ctrl.state, ctrl.fuzzy, 0, n_all, int(sc.substeps), sc.dt, rec_,
+             np.zeros(N_MEAS), np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE))
 
     run_core()
     core_walls = [_timed(run_core)[0] for _ in range(cfg["repeats"])]
@@ -320,16 +322,16 @@ def bench_controller_step(cfg: dict, res, sc, progress: Callable[[str], None]) -
         ns[i] = pc() - t0
     out["timer_overhead_p50_us"] = float(np.percentile(ns, 50) / 1000.0)
     # the same ARFIC kernel called directly (no argument checks), to split the wrapper cost
-    from arfic.control.kernel import controller_step
+    from arfic.control.shell import step_for
 
     c = ctrls["arfic"]
     c.reset()
-    kern, kind, P, S, F, D = controller_step, c.kind, c.params, c.state, c.fuzzy, c.diag
+    kern, P, S, F, D = step_for(type(c).kernel), c.params, c.state, c.fuzzy, c.diag
     ns = np.empty(n, dtype=np.int64)
     for k in range(n):
         m, r = rows_m[k], rows_r[k]
         t0 = pc()
-        kern(kind, P, S, F, m, r, D)
+        kern(P, S, F, m, r, D)
         ns[k] = pc() - t0
     out["arfic_kernel_direct_p50_us"] = float(np.percentile(ns / 1000.0, 50))
     return out

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from numba import njit
+from arfic.cache import njit
 
 from arfic.errors import ConfigError
 

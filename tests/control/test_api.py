@@ -11,20 +11,23 @@ from arfic.control import (
     ARC, ARCParams, ARFIC, CONTROLLERS, DRC, FixedImpedanceARC, OpenLoop, PIParams, PIVelocity,
     alpha2_terms, make_controller,
 )
-from arfic.control.base import K_ARC, K_ARFIC, K_OPEN_LOOP, K_PI, CompiledController
+from arfic.control.arc import _arc_step
+from arfic.control.arfic import _arfic_step
+from arfic.control.base import CompiledController
 from arfic.errors import ConfigError
 from arfic.plant.params import PlantParams
 from arfic.schedule import Schedule
 
 
 def test_factory_builds_every_kind():
-    kinds = {"open_loop": K_OPEN_LOOP, "pi": K_PI, "arc": K_ARC, "drc": K_ARC, "arfic": K_ARFIC,
-             "fixed_impedance": K_ARFIC}
-    assert set(CONTROLLERS) == set(kinds)
-    for name, kind in kinds.items():
+    builtin = {"open_loop", "pi", "arc", "drc", "arfic", "fixed_impedance"}
+    assert builtin <= set(CONTROLLERS)
+    for name in builtin:
         kw = {"schedule": Schedule.constant(1.0)} if name == "open_loop" else {"dt": 5e-4}
         c = make_controller(name, **kw)
-        assert isinstance(c, CompiledController) and c.kind == kind
+        assert isinstance(c, CompiledController) and c.kind == name
+    # variants share their base's kernel, hence its compiled loops
+    assert DRC.kernel is ARC.kernel is _arc_step and FixedImpedanceARC.kernel is ARFIC.kernel is _arfic_step
 
 
 def test_factory_rejects_unknown_names_and_keywords():

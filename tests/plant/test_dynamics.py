@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from arfic.control.base import CompiledController
+from arfic.control import OpenLoop
 from arfic.errors import ConfigError
 from arfic.plant.dynamics import Actuator, rhs, valve_flows
 from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
@@ -19,8 +19,8 @@ from arfic.simulation import Constant, simulate
 DT = 1e-3
 
 
-def open_loop(schedule: Schedule) -> CompiledController:
-    return CompiledController(np.r_[DT, 10.0, 0.0, schedule.pack()], np.zeros(1))
+def open_loop(schedule: Schedule) -> OpenLoop:
+    return OpenLoop(schedule, dt=DT)
 
 
 def radau_zoh(act: Actuator, u_of_period, n: int, x0=None, dt: float = DT) -> np.ndarray:

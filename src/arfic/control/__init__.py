@@ -1,7 +1,8 @@
 """Controllers: ARC (Sec. 4), ARFIC (Secs. 3–5) and the baselines, all behind one compiled kernel.
 
-``make_controller(kind, **kwargs)`` builds one by name for the scenario layer:
-"open_loop", "pi", "arc", "drc", "arfic", "fixed_impedance".
+``make_controller(kind, **kwargs)`` builds one by its registered name (:data:`CONTROLLERS`; the
+built-ins are "open_loop", "pi", "arc", "drc", "arfic", "fixed_impedance"); a new kind joins with
+:func:`register_controller` (see ``docs/extending.md``).
 """
 
 from __future__ import annotations
@@ -14,16 +15,12 @@ from typing import Any
 
 from arfic.control.arc import ARC, DRC, ARCParams, alpha2_terms
 from arfic.control.arfic import ARFIC, FixedImpedanceARC
-from arfic.control.base import CompiledController, Controller
+from arfic.control.base import CompiledController, Controller, register_controller
 from arfic.control.impedance import ImpedanceParams
 from arfic.control.open_loop import OpenLoop
 from arfic.control.pi import PIParams, PIVelocity
 from arfic.errors import ConfigError
-
-CONTROLLERS: dict[str, type[CompiledController]] = {
-    "open_loop": OpenLoop, "pi": PIVelocity, "arc": ARC, "drc": DRC, "arfic": ARFIC,
-    "fixed_impedance": FixedImpedanceARC,
-}
+from arfic.registry import CONTROLLERS
 
 
 def _coerce(field: str, hint: Any, value: Any) -> Any:
@@ -72,4 +69,4 @@ def make_controller(kind: str, **kwargs: Any) -> CompiledController:
 
 __all__ = ["ARC", "ARCParams", "ARFIC", "CONTROLLERS", "CompiledController", "Controller", "DRC",
            "FixedImpedanceARC", "ImpedanceParams", "OpenLoop", "PIParams", "PIVelocity",
-           "alpha2_terms", "make_controller"]
+           "alpha2_terms", "make_controller", "register_controller"]

@@ -71,9 +71,9 @@ import math
 from dataclasses import field
 
 import numpy as np
-from numba import njit
+from arfic.cache import njit
 
-from arfic.control.base import CTRL_P, CTRL_S, DIAG, K_ARC, MEAS, REF, CompiledController
+from arfic.control.base import CTRL_P, CTRL_S, DIAG, MEAS, REF, CompiledController, register_controller
 from arfic.declare import declared, field_values, pack, param, slot_names, slots
 from arfic.errors import ConfigError
 from arfic.plant.params import PLANT, PlantParams
@@ -451,7 +451,7 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
 
 
 @njit(cache=True, inline="always")
-def _arc_step(params, state, meas, ref, diag):
+def _arc_step(params, state, fuzzy, meas, ref, diag):
     """ARC alone: ẋ_s = ẋ_d."""
     obs, fl_dot = observe(params, state, meas)
     u = arc_core(params, state, obs, ref[REF.xd_dot], ref[REF.xd_ddot], ref[REF.xd_dddot], fl_dot, diag)
@@ -460,6 +460,7 @@ def _arc_step(params, state, meas, ref, diag):
 
 
 # ----------------------------------------------------------------------------- classes
+@register_controller("arc")
 class ARC(CompiledController):
     """Adaptive robust velocity controller (paper Sec. 4) tracking ẋ_s = ẋ_d.
 
@@ -477,7 +478,7 @@ class ARC(CompiledController):
         Output after a fault, V.
     """
 
-    kind = K_ARC
+    kernel = _arc_step
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: ARCParams = ARCParams(),
                  dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0) -> None:
@@ -489,6 +490,7 @@ class ARC(CompiledController):
         super().__init__(p, s)
 
 
+@register_controller("drc")
 class DRC(ARC):
     """Deterministic robust control: ARC with the adaptation switched off (Γ = 0).
 

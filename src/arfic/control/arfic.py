@@ -2,7 +2,7 @@
 
 The impedance layer (:mod:`arfic.control.impedance`) turns the force deviation
 into the regulated command ẋ_s, ẍ_s, x⃛_s; the ARC law of :mod:`arfic.control.arc`
-tracks it.  Both run in one compiled step (:func:`_arfic_step`, kind ``K_ARFIC``).
+tracks it.  Both run in one compiled step (:func:`_arfic_step`).
 In fuzzy mode m_c, b_c are re-evaluated whenever ẋ_d changes (F_Ln is constant);
 the fuzzy system's inputs, outputs and scratch live in the state array, so the
 step allocates nothing.
@@ -13,12 +13,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from numba import njit
+from arfic.cache import njit
 
 from arfic.control.arc import (
     ARC_P, ARC_S, ARCParams, arc_core, arc_values, common_values, init_arc_state, observe, remember_output,
 )
-from arfic.control.base import DIAG, K_ARFIC, MEAS, REF, CompiledController
+from arfic.control.base import DIAG, MEAS, REF, CompiledController, register_controller
 from arfic.control.impedance import (
     IMP_FUZZY, IMPEDANCE_SLOTS, ImpedanceParams, force_deviation, impedance_advance, impedance_outputs,
     limit_command,
@@ -92,6 +92,7 @@ def _arfic_step(params, state, fuzzy, meas, ref, diag):
     return u
 
 
+@register_controller("arfic")
 class ARFIC(CompiledController):
     """Adaptive robust fuzzy impedance control: fuzzy-tuned impedance layer + ARC.
 
@@ -115,7 +116,7 @@ class ARFIC(CompiledController):
         Output after a fault, V.
     """
 
-    kind = K_ARFIC
+    kernel = _arfic_step
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: ARCParams = ARCParams(),
                  impedance: ImpedanceParams = ImpedanceParams(), fuzzy_system: MamdaniSystem | None = None,
@@ -135,6 +136,7 @@ class ARFIC(CompiledController):
         super().__init__(p, s, packed)
 
 
+@register_controller("fixed_impedance")
 class FixedImpedanceARC(ARFIC):
     """ARFIC with constant m_c, b_c (``impedance.m_c``, ``impedance.b_c``): isolates what fuzzy tuning adds.
 

@@ -3,8 +3,8 @@
 A controller is any object with ``reset()`` and ``step(measurement, reference)
 -> valve voltage`` (:class:`Controller`).  The simulator accepts any such
 object; the built-in controllers derive from :class:`CompiledController`,
-whose ``step`` calls the same compiled kernel (:func:`arfic.control.kernel.
-controller_step`) that the fast simulation loop inlines: one source of truth.
+whose ``step`` calls the same compiled step (:func:`arfic.control.shell.step_for`) that the fast
+simulation loop calls: one source of truth.
 
 Layouts (all SI):
 
@@ -25,34 +25,14 @@ from __future__ import annotations
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+from numba.core.registry import CPUDispatcher
 
-from arfic.declare import slots
+from arfic.layout import (  # noqa: F401  (the layouts every controller uses, re-exported)
+    CTRL_P, CTRL_S, DIAG, DIAG_NAMES, MEAS, MEASUREMENT_NAMES, N_DIAG, N_MEAS, N_REF, REF,
+)
 
-#: Measurement channels (``float64[N_MEAS]``, SI); a missing value is NaN.
-MEAS = slots("MEAS", __name__, "t x_p v P1 P2 F_L")
-N_MEAS = len(MEAS)
-MEASUREMENT_NAMES = MEAS._fields
-
-#: Reference: ẋ_d [m/s] and its first two derivatives [m/s², m/s³].
-REF = slots("REF", __name__, "xd_dot xd_ddot xd_dddot")
-N_REF = len(REF)
-
-#: Diagnostics written by every step (the record's columns of the same names): regulated command
-#: ẋ_s [m/s] and its derivatives, estimates θ̂1 [1/kg], θ̂2 [N/kg], θ̂3 [Pa], the latched fault
-#: (1.0), the output before saturation [V], the estimated Ḟ_L [N/s], the impedance m_c [kg] and
-#: b_c [N·s/m] in use, and the velocity error z1 = v − ẋ_s [m/s].
-DIAG = slots("DIAG", __name__, "xs_dot xs_ddot xs_dddot theta1 theta2 theta3 fault u_raw FL_dot m_c b_c z1")
-N_DIAG = len(DIAG)
-DIAG_NAMES = DIAG._fields
-
-#: The parameter slots every controller starts with: control period [s], valve-voltage limit [V],
-#: output after a fault [V].
-CTRL_P = slots("CTRL_P", __name__, "dt u_max u_safe")
-#: The state slot every controller starts with: the latched fault flag (1.0 = faulted).
-CTRL_S = slots("CTRL_S", __name__, "fault")
-
-# Controller kinds understood by the compiled dispatch.
-K_OPEN_LOOP, K_PI, K_ARC, K_ARFIC = 0, 1, 2, 3
+from arfic.control.shell import step_for
+from arfic.registry import CONTROLLERS
 
 
 @runtime_checkable
@@ -83,18 +63,25 @@ def _as_f64(a: Any, n: int, what: str) -> np.ndarray:
 
 
 class CompiledController:
-    """Base of the built-in controllers: state in arrays, step in compiled code.
+    """Base of the compiled controllers: state in arrays, step in compiled code.
 
-    Subclasses build ``params``, the initial ``state`` and (ARFIC) the packed
-    fuzzy system, and set ``kind``.  ``step`` then costs one compiled call.
+    A subclass sets ``kernel``, a numba ``njit`` function ``kernel(params, state, fuzzy, meas,
+    ref, diag) -> u [V]`` (``meas``, ``ref`` as tuples in the :data:`MEAS`, :data:`REF` layouts),
+    registers itself with :func:`register_controller`, and builds ``params``, the initial
+    ``state`` and (ARFIC) the packed fuzzy system.  ``step`` then costs one compiled call: the
+    kernel inside the safety shell of :mod:`arfic.control.shell`, the very code the fast
+    simulation loop runs.
 
     Attributes
     ----------
+    kind : str
+        The registered name.
     diag : ndarray
         Diagnostics of the last step (slots :data:`DIAG`).
     """
 
-    kind: int = K_OPEN_LOOP
+    kind: str = ""
+    kernel: Any = None
 
     def __init__(self, params: np.ndarray, state0: np.ndarray, fuzzy: np.ndarray | None = None) -> None:
         self._params = np.ascontiguousarray(params, dtype=np.float64)
@@ -102,9 +89,10 @@ class CompiledController:
         self._fuzzy = np.zeros(1) if fuzzy is None else np.ascontiguousarray(fuzzy, dtype=np.float64)
         self.state = self._state0.copy()
         self.diag = np.zeros(N_DIAG)
-        from arfic.control.kernel import controller_step  # compiled on first use
-
-        self._kernel = controller_step
+        if type(self).kernel is None:
+            raise TypeError(f"{type(self).__qualname__} has no compiled kernel: set its kernel and register it "
+                            "with @register_controller (see docs/extending.md)")
+        self._kernel = step_for(type(self).kernel)
 
     # The arrays handed to the compiled simulation loop.
     @property
@@ -137,7 +125,7 @@ class CompiledController:
         """One control period; returns the valve voltage [V], already limited."""
         m = _as_f64(measurement, N_MEAS, "measurement")
         r = _as_f64(reference, N_REF, "reference")
-        return self._kernel(self.kind, self._params, self.state, self._fuzzy, m, r, self.diag)
+        return self._kernel(self._params, self.state, self._fuzzy, m, r, self.diag)
 
     def get_state(self) -> np.ndarray:
         """A copy of the internal state (for :meth:`set_state`)."""
@@ -149,3 +137,29 @@ class CompiledController:
         if s.shape != self.state.shape:
             raise ValueError(f"state must have shape {self.state.shape}, got {s.shape}")
         self.state[:] = s
+
+
+def register_controller(name: str):
+    """Class decorator: register a :class:`CompiledController` subclass as controller kind ``name``.
+
+    Checked here, at definition time: the class derives from :class:`CompiledController` and its
+    ``kernel`` is a numba ``njit`` function of six arguments.  The kind is then known to
+    ``make_controller``, scenario files (``controller.kind = name``), the CLI and the tests, and
+    gets its own compiled simulation loop per load kind on first use.
+    """
+
+    def wrap(cls):
+        if not (isinstance(cls, type) and issubclass(cls, CompiledController)):
+            raise TypeError(f"controller kind {name!r}: {cls!r} must derive from CompiledController")
+        k = cls.kernel
+        if not isinstance(k, CPUDispatcher):
+            raise TypeError(f"controller kind {name!r}: {cls.__qualname__}.kernel must be a numba njit function "
+                            f"kernel(params, state, fuzzy, meas, ref, diag) -> u, got {k!r}")
+        if k.py_func.__code__.co_argcount != 6:
+            raise TypeError(f"controller kind {name!r}: {cls.__qualname__}.kernel must take "
+                            "(params, state, fuzzy, meas, ref, diag)")
+        CONTROLLERS.add(name, cls)
+        cls.kind = name
+        return cls
+
+    return wrap

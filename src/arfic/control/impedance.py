@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 from dataclasses import field
 
-from numba import njit
+from arfic.cache import njit
 
 from arfic.declare import declared, field_values, param, slot_names
 from arfic.errors import ConfigError

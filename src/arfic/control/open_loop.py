@@ -1,4 +1,4 @@
-"""Open-loop valve-voltage playback (kind ``K_OPEN_LOOP``): the parameters are
+"""Open-loop valve-voltage playback : the parameters are
 :data:`~arfic.control.base.CTRL_P` followed by the packed schedule (from :data:`SCHEDULE_AT`)."""
 
 from __future__ import annotations
@@ -6,15 +6,23 @@ from __future__ import annotations
 import numpy as np
 
 from arfic.control.arc import common_values
-from arfic.control.base import CTRL_P, CTRL_S, K_OPEN_LOOP, CompiledController
+from arfic.cache import njit
+from arfic.control.base import CTRL_P, CTRL_S, MEAS, CompiledController, register_controller
 from arfic.declare import pack
 from arfic.errors import ConfigError
-from arfic.schedule import Schedule
+from arfic.schedule import Schedule, schedule_eval
 
 #: Where the packed valve-voltage schedule starts in the parameters.
 SCHEDULE_AT = len(CTRL_P)
 
 
+@njit(cache=True, inline="always")
+def _open_loop_step(params, state, fuzzy, meas, ref, diag):
+    """Play the valve-voltage schedule packed at ``params[SCHEDULE_AT:]``."""
+    return schedule_eval(params[SCHEDULE_AT:], meas[MEAS.t])
+
+
+@register_controller("open_loop")
 class OpenLoop(CompiledController):
     """Play a valve-voltage schedule u(t) [V], ignoring the measurements.
 
@@ -30,7 +38,7 @@ class OpenLoop(CompiledController):
         Output after a fault (non-finite measurement), V.
     """
 
-    kind = K_OPEN_LOOP
+    kernel = _open_loop_step
 
     def __init__(self, schedule: Schedule, *, dt: float = 1e-3, u_max: float = 10.0,
                  u_safe: float = 0.0) -> None:

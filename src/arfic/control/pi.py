@@ -33,10 +33,10 @@ import math
 from dataclasses import field
 
 import numpy as np
-from numba import njit
+from arfic.cache import njit
 
 from arfic.control.arc import common_values
-from arfic.control.base import CTRL_P, CTRL_S, DIAG, K_PI, MEAS, REF, CompiledController
+from arfic.control.base import CTRL_P, CTRL_S, DIAG, MEAS, REF, CompiledController, register_controller
 from arfic.declare import declared, pack, param, slots
 from arfic.plant.params import PlantParams
 
@@ -78,7 +78,7 @@ class PIParams:
 
 
 @njit(cache=True, inline="always")
-def _pi_step(params, state, meas, ref, diag):
+def _pi_step(params, state, fuzzy, meas, ref, diag):
     """PI on the velocity error with flow feed-forward and conditional integration."""
     p = params
     xd = ref[REF.xd_dot]
@@ -102,6 +102,7 @@ def _pi_step(params, state, meas, ref, diag):
     return u
 
 
+@register_controller("pi")
 class PIVelocity(CompiledController):
     """PI velocity controller with velocity feed-forward and anti-windup.
 
@@ -119,7 +120,7 @@ class PIVelocity(CompiledController):
         Output after a fault, V.
     """
 
-    kind = K_PI
+    kernel = _pi_step
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: PIParams = PIParams(),
                  dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0) -> None:

@@ -46,7 +46,9 @@ Semantics (flags are OR-ed together)
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from arfic.cache import njit
 
 MAGIC = 7.4656e6
 VERSION = 1.0

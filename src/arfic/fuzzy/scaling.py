@@ -7,7 +7,7 @@ Python or from other compiled code.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from arfic.cache import njit
 
 
 @njit(cache=True)

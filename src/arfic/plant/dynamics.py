@@ -10,6 +10,7 @@ disturbance), which the simulator samples once per control period and holds.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import namedtuple
 from dataclasses import dataclass, field
@@ -17,10 +18,11 @@ from functools import cached_property
 from typing import Mapping
 
 import numpy as np
-from numba import njit
+from arfic.cache import njit
 
+from arfic.cache import variant
 from arfic.plant.loads import (
-    LOAD_CYLINDER, LOAD_SPRING_DAMPER, LoadModel, ThrottlingCylinder,
+    LoadModel, ThrottlingCylinder, _cylinder_force, _no_params, _schedule_input, load_class,
 )
 from arfic.plant.params import PLANT, PlantParams
 from arfic.schedule import Schedule, schedule_eval
@@ -69,47 +71,40 @@ def valve_flows(u: float, P1: float, P2: float, p: np.ndarray) -> tuple[float, f
 N_EXO = 2  # exogenous inputs: load input (u_L [V] or prescribed F_L [N]), disturbance f [N]
 
 
+# The load kind's compiled parts (arfic.plant.loads).  These are the template's: every function
+# below that reads them is compiled once per load kind by plant_kernels(), with the kind's own.
+LOAD_FORCE, LOAD_INPUT, LOAD_PARAMS, LOAD_CHAMBER = _cylinder_force, _schedule_input, _no_params, True
+
+
 @njit(cache=True, inline="always")
 def exogenous(t: float, load: np.ndarray, dist: np.ndarray, exo: np.ndarray) -> None:
-    """Sample the exogenous inputs at ``t``: ``exo = [u_L or F_L(t), f(t)]``.
+    """Sample the exogenous inputs at ``t``: ``exo = [u_L or F_L(t) or 0, f(t)]``.
 
     The simulator samples them at the start of each control period and holds
     them, like the valve voltage (a rig's DAQ writes u_L at the control rate).
     """
-    kind = load[0]
-    exo[0] = schedule_eval(load[1:], t) if kind != LOAD_SPRING_DAMPER else 0.0
+    exo[0] = LOAD_INPUT(load, t)
     exo[1] = schedule_eval(dist, t)
 
 
-@njit(cache=True, inline="always")
-def contact_force(kind: float, xp: float, v: float, PL: float, F_in: float, A3: float,
-                  spring: tuple[float, float, float]) -> float:
-    """Load force F_L on the mass, N (positive opposes +x motion, Eq 1).
+def contact_force(kind: float, xp: float, v: float, PL: float, F_in: float, A3: float, lp: tuple) -> float:
+    """Load force F_L on the mass, N (positive opposes +x motion, Eq 1), of the load of code ``kind``.
 
-    ``kind`` is the load's code, ``F_in`` the exogenous load input (the
-    prescribed force for ``LOAD_FORCE``), ``spring`` = ``load[1:4]`` (stiffness,
-    damping, contact position for ``LOAD_SPRING_DAMPER``; ignored otherwise).
+    ``F_in`` is the exogenous load input (the prescribed force of a force load), ``lp`` the
+    load's numbers (``params_kernel`` of its class, e.g. stiffness, damping, contact position).
     """
-    if kind == LOAD_CYLINDER:
-        return A3 * PL
-    if kind == LOAD_SPRING_DAMPER:
-        k, c, x0 = spring
-        pen = xp - x0
-        if pen <= 0.0:
-            return 0.0
-        return max(0.0, k * pen + c * v)
-    return F_in
+    return load_class(kind).force_kernel(xp, v, PL, F_in, A3, lp)
 
 
 @njit(cache=True, inline="always")
 def load_force(x: np.ndarray, exo: np.ndarray, p: np.ndarray, load: np.ndarray) -> float:
-    """Load force F_L on the mass, N: :func:`contact_force` for state ``x`` and packed ``load``."""
-    return contact_force(load[0], x[X_P], x[X_V], x[X_PL], exo[0], p[PLANT.A3], (load[1], load[2], load[3]))
+    """Load force F_L on the mass, N, for state ``x`` and packed ``load``."""
+    return LOAD_FORCE(x[X_P], x[X_V], x[X_PL], exo[0], p[PLANT.A3], LOAD_PARAMS(load))
 
 
 PlantNumbers = namedtuple(
     "PlantNumbers",
-    "A1 A2 A3 b G F_fc0 eta inv_m V01 V02 VL0 beta C_t k_qxL k_qx P_s P_t dp_tr kind spring u_L f",
+    "A1 A2 A3 b G F_fc0 eta inv_m V01 V02 VL0 beta C_t k_qxL k_qx P_s P_t dp_tr lp u_L f",
 )
 PlantNumbers.__doc__ = "What :func:`derivatives` reads from ``p``, ``load`` and ``exo``, held over a control period."
 
@@ -121,7 +116,7 @@ def plant_numbers(exo: np.ndarray | tuple, p: np.ndarray, load: np.ndarray) -> P
         A1=p[PLANT.A1], A2=p[PLANT.A2], A3=p[PLANT.A3], b=p[PLANT.b], G=p[PLANT.G], F_fc0=p[PLANT.F_fc0], eta=p[PLANT.eta],
         inv_m=p[PLANT.inv_m], V01=p[PLANT.V01], V02=p[PLANT.V02], VL0=p[PLANT.V_L0], beta=p[PLANT.beta_e], C_t=p[PLANT.C_t],
         k_qxL=p[PLANT.k_qxL], k_qx=p[PLANT.k_qx], P_s=p[PLANT.P_s], P_t=p[PLANT.P_t], dp_tr=p[PLANT.dp_transition],
-        kind=load[0], spring=(load[1], load[2], load[3]), u_L=exo[0], f=exo[1],
+        lp=LOAD_PARAMS(load), u_L=exo[0], f=exo[1],
     )
 
 
@@ -136,8 +131,8 @@ def derivatives(s: tuple, u: float, c: PlantNumbers) -> tuple:
     """
     xp, v, P1, P2, PL = s
     A1, A2, A3 = c.A1, c.A2, c.A3
-    cylinder = c.kind == LOAD_CYLINDER
-    FL = contact_force(c.kind, xp, v, PL, c.u_L, A3, c.spring)
+    cylinder = LOAD_CHAMBER
+    FL = LOAD_FORCE(xp, v, PL, c.u_L, A3, c.lp)
     Ffc = c.F_fc0 * math.tanh(c.eta * v)
     # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
     acc = (A1 * P1 - A2 * P2 - c.b * v - FL + c.G - Ffc + c.f) * c.inv_m
@@ -156,8 +151,8 @@ def derivatives(s: tuple, u: float, c: PlantNumbers) -> tuple:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.ndarray,
-             dx: np.ndarray) -> None:
+def _rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.ndarray,
+              dx: np.ndarray) -> None:
     """Write ẋ (:func:`derivatives`) into ``dx`` for the state array ``x``."""
     dx[0], dx[1], dx[2], dx[3], dx[4] = derivatives((x[0], x[1], x[2], x[3], x[4]), u, plant_numbers(exo, p, load))
 
@@ -201,6 +196,33 @@ def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: i
             event = 1
     x[0], x[1], x[2], x[3], x[4] = s
     return event
+
+
+PlantKernels = namedtuple("PlantKernels", "exogenous load_force rk4_advance rhs_into")
+PlantKernels.__doc__ = "The compiled plant of one load kind (:func:`plant_kernels`)."
+
+
+@functools.lru_cache(maxsize=None)
+def plant_kernels(load_cls: type) -> PlantKernels:
+    """The plant functions compiled for load model ``load_cls`` (cached on disk, see :mod:`arfic.cache`).
+
+    Each is a copy of the template above with the kind's ``force_kernel``, ``input_kernel``,
+    ``params_kernel`` and ``chamber``: no branch on the kind at run time, none missing.
+    """
+    tag = f"{load_cls.__module__}.{load_cls.__qualname__}"
+    own = {"LOAD_FORCE": load_cls.force_kernel, "LOAD_INPUT": load_cls.input_kernel,
+           "LOAD_PARAMS": load_cls.params_kernel, "LOAD_CHAMBER": load_cls.chamber}
+    pn = variant(plant_numbers, tag, own)
+    der = variant(derivatives, tag, own)
+    parts = {**own, "plant_numbers": pn, "derivatives": der}
+    return PlantKernels(exogenous=variant(exogenous, tag, own), load_force=variant(load_force, tag, own),
+                        rk4_advance=variant(rk4_advance, tag, parts),
+                        rhs_into=variant(_rhs_into, tag, parts, inline="never"))
+
+
+def rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.ndarray, dx: np.ndarray) -> None:
+    """Write ẋ (:func:`derivatives`) into ``dx`` for the state array ``x`` and packed ``load``."""
+    plant_kernels(load_class(load[0])).rhs_into(x, u, exo, p, load, dx)
 
 
 _ZERO = Schedule.constant(0.0, name="disturbance")
@@ -276,7 +298,7 @@ def rhs(t: float, x: np.ndarray, u: float | np.ndarray, params: "Actuator | Mapp
     """
     p, load, dist = _actuator(params).packed
     exo = np.empty(N_EXO)
-    exogenous(float(t), load, dist, exo)
+    plant_kernels(load_class(load[0])).exogenous(float(t), load, dist, exo)
     dx = np.empty(N_STATE)
     rhs_into(np.asarray(x, dtype=np.float64), float(np.asarray(u).reshape(-1)[0]), exo, p, load, dx)
     return dx

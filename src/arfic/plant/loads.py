@@ -1,13 +1,23 @@
-"""Load models acting on the lumped mass, behind one interface.
+"""Load models acting on the lumped mass: one registry, each kind declared once.
 
-Every model is a frozen dataclass with a ``kind`` and ``pack()``; the packed
-array (``[kind, …]``) is what the compiled right-hand side reads, so the
-Python API and the fast path evaluate the same code (``load_force`` and
-``load_pressure_rate`` in :mod:`arfic.plant.dynamics`).
+A load model is a frozen dataclass registered with :func:`register_load`, which checks at
+definition time that it brings its compiled parts (class attributes):
 
-* :class:`ThrottlingCylinder` — the paper's load cylinder as modelled in
-  NOTES.md: its chamber is compressed by the moving mass and vents to tank
-  through the load valve, whose opening is proportional to ``|u_L|``::
+* ``force_kernel(xp, v, PL, F_in, A3, lp) -> F_L`` [N] (positive opposes +x motion, Eq 1), with
+  ``F_in`` the exogenous load input and ``lp`` the tuple of ``params_kernel(load)``;
+* ``input_kernel(load, t)``: the exogenous load input at ``t`` (u_L [V], a prescribed force [N],
+  or 0 for a load that has none);
+* ``params_kernel(load)``: the load's numbers as a tuple, read from its packed array;
+* ``chamber``: whether the load has a pressurised chamber P_L (the throttling cylinder), whose
+  pressure rate the plant integrates and whose pressure the sensors measure;
+* ``pack()`` (``[code, …]``, the code given by the registry) and ``to_dict()``.
+
+The compiled plant is built per load kind from these (:func:`arfic.plant.dynamics.plant_kernels`),
+so the Python API and the fast path evaluate the same code, and a kind has no default branch.
+
+* :class:`ThrottlingCylinder` — the paper's load cylinder (docs/decisions.md, "The load
+  cylinder"): its chamber is compressed by the moving mass and vents to tank through the load
+  valve, whose opening is proportional to ``|u_L|``::
 
       dP_L/dt = β_e / (V_L0 − A3·x_p) · [A3·ẋ_p − k_qxL·|u_L|·ssqrt(P_L − P_t)]
       F_L = A3·P_L
@@ -23,19 +33,99 @@ Python API and the fast path evaluate the same code (``load_force`` and
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
+from numba.core.registry import CPUDispatcher
 
+from arfic.cache import njit
 from arfic.declare import declared, param
-from arfic.schedule import Schedule
+from arfic.registry import LOADS
+from arfic.schedule import Schedule, schedule_eval
 
+#: Codes of the built-in kinds in ``pack()[0]``; a registered kind gets the next free code.
 LOAD_CYLINDER, LOAD_SPRING_DAMPER, LOAD_FORCE = 0, 1, 2
+_CODES: dict[int, type] = {}
 
 
-@dataclass(frozen=True)
+def register_load(name: str, code: int | None = None):
+    """Class decorator: register a load model as kind ``name`` (scenario ``[load] kind = name``)."""
+
+    def wrap(cls):
+        for attr in ("force_kernel", "input_kernel", "params_kernel"):
+            if not isinstance(getattr(cls, attr, None), CPUDispatcher):
+                raise TypeError(f"load kind {name!r}: {cls.__qualname__}.{attr} must be a numba njit function")
+        if not isinstance(getattr(cls, "chamber", None), bool):
+            raise TypeError(f"load kind {name!r}: {cls.__qualname__}.chamber must be True or False")
+        for attr in ("pack", "to_dict"):
+            if not callable(getattr(cls, attr, None)):
+                raise TypeError(f"load kind {name!r}: {cls.__qualname__} must define {attr}()")
+        c = code
+        for k, v in _CODES.items():
+            if (v.__module__, v.__qualname__) == (cls.__module__, cls.__qualname__):
+                c = k  # re-registration (module reloaded)
+        if c is None:
+            c = max(_CODES, default=-1) + 1
+        LOADS.add(name, cls)
+        _CODES[c] = cls
+        cls.load_kind, cls.code = name, c
+        return cls
+
+    return wrap
+
+
+def load_class(code: float) -> type:
+    """The registered load model of packed code ``code`` (``pack()[0]``)."""
+    try:
+        return _CODES[int(code)]
+    except KeyError:
+        raise ValueError(f"no load kind is registered with code {code!r}") from None
+
+
+@njit(cache=True, inline="always")
+def _schedule_input(load, t):
+    """The exogenous input of a load whose packed array is ``[code, schedule…]``."""
+    return schedule_eval(load[1:], t)
+
+
+@njit(cache=True, inline="always")
+def _no_input(load, t):
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def _no_params(load):
+    return (0.0,)
+
+
+@njit(cache=True, inline="always")
+def _cylinder_force(xp, v, PL, F_in, A3, lp):
+    return A3 * PL
+
+
+@njit(cache=True, inline="always")
+def _prescribed_force(xp, v, PL, F_in, A3, lp):
+    return F_in
+
+
+@njit(cache=True, inline="always")
+def _spring_params(load):
+    return (load[1], load[2], load[3])
+
+
+@njit(cache=True, inline="always")
+def _spring_force(xp, v, PL, F_in, A3, lp):
+    k, c, x0 = lp
+    pen = xp - x0
+    if pen <= 0.0:
+        return 0.0
+    return max(0.0, k * pen + c * v)
+
+
+@register_load("cylinder", LOAD_CYLINDER)
+@declared(prefix="load.")
 class ThrottlingCylinder:
-    """The throttling load cylinder of NOTES.md, driven by a valve command schedule.
+    """The paper's throttling load cylinder, driven by a valve command schedule.
 
     Parameters
     ----------
@@ -45,8 +135,10 @@ class ThrottlingCylinder:
         larger force).
     """
 
-    u_L: Schedule = field(default_factory=lambda: Schedule.constant(-2.0, name="load.u_L"))
+    u_L: Schedule = param(None, "V", None, packed=False, factory=lambda: Schedule.constant(-2.0, name="load.u_L"),
+                          doc="Load-valve command schedule (a number or {times, values, interpolation})")
     kind: int = field(default=LOAD_CYLINDER, init=False, repr=False)
+    force_kernel, input_kernel, params_kernel, chamber = _cylinder_force, _schedule_input, _no_params, True
 
     def pack(self) -> np.ndarray:
         return np.concatenate(([float(LOAD_CYLINDER)], self.u_L.pack()))
@@ -55,6 +147,7 @@ class ThrottlingCylinder:
         return {"kind": "cylinder", "u_L": self.u_L.to_dict()}
 
 
+@register_load("spring_damper", LOAD_SPRING_DAMPER)
 @declared(prefix="load.")
 class SpringDamper:
     """A one-sided spring–damper contact: F_L = max(0, k·(x_p − x_c) + c·ẋ_p) for x_p > x_c."""
@@ -63,6 +156,7 @@ class SpringDamper:
     damping: float = param(1.0e3, "N*s/m", "nonneg", doc="Contact damping c")
     contact_position: float = param(0.05, "m", doc="Position x_c where contact starts (same frame as x_p)")
     kind: int = field(default=LOAD_SPRING_DAMPER, init=False, repr=False)
+    force_kernel, input_kernel, params_kernel, chamber = _spring_force, _no_input, _spring_params, False
 
     def pack(self) -> np.ndarray:
         return np.array([float(LOAD_SPRING_DAMPER), self.stiffness, self.damping, self.contact_position])
@@ -72,7 +166,8 @@ class SpringDamper:
                 "contact_position": self.contact_position}
 
 
-@dataclass(frozen=True)
+@register_load("force", LOAD_FORCE)
+@declared(prefix="load.")
 class PrescribedForce:
     """A load force given as a function of time.
 
@@ -82,8 +177,10 @@ class PrescribedForce:
         F_L(t), N (positive opposes positive motion, as in Eq 1).
     """
 
-    force: Schedule = field(default_factory=lambda: Schedule.constant(0.0, name="load.force"))
+    force: Schedule = param(None, "N", None, packed=False, factory=lambda: Schedule.constant(0.0, name="load.force"),
+                            doc="Load force schedule F_L(t) (a number or {times, values, interpolation})")
     kind: int = field(default=LOAD_FORCE, init=False, repr=False)
+    force_kernel, input_kernel, params_kernel, chamber = _prescribed_force, _schedule_input, _no_params, False
 
     def pack(self) -> np.ndarray:
         return np.concatenate(([float(LOAD_FORCE)], self.force.pack()))

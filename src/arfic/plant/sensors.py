@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from arfic.cache import njit
 
 from arfic.control.base import MEAS
 from arfic.declare import declared, pack, param, slots

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from numba import njit
+from arfic.cache import njit
 
 from arfic.errors import ConfigError
 from arfic.schedule import Schedule, schedule_eval, schedule_slope

@@ -54,17 +54,21 @@ A scenario file (every key optional; units in brackets)::
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from arfic.control import ARCParams, ImpedanceParams, PIParams, make_controller
+from arfic.control import ARCParams, ImpedanceParams, make_controller
 from arfic.control.arc import ARC
 from arfic.control.base import CompiledController
+from arfic.declare import fields_of, units_of
 from arfic.errors import ConfigError
+from arfic.registry import CONTROLLERS, LOADS
 from arfic.plant.dynamics import Actuator
-from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
+from arfic.plant.loads import PrescribedForce, ThrottlingCylinder
 from arfic.plant.params import UNITS as PLANT_UNITS
 from arfic.plant.params import PlantParams
 from arfic.plant.sensors import SensorParams
@@ -78,8 +82,25 @@ from arfic.simulation.simulate import COLUMNS, MAX_PERIODS, simulate, simulate_c
 TOP_KEYS = {"name", "description", "duration", "control_rate", "substeps", "seed", "plant",
             "plant_scale", "reference", "load", "disturbance", "controller", "calibration",
             "sensors", "metrics"}
-ARC_BASED = {"arc", "drc", "arfic", "fixed_impedance"}
-IMPEDANCE = {"arfic", "fixed_impedance"}
+
+
+def controller_keys(kind: str) -> dict[str, Any]:
+    """The scenario keys of ``[controller]`` for a registered kind: its constructor's keywords
+    (but ``dt``, set by ``control_rate``, and objects a file cannot give) with their types."""
+    cls = CONTROLLERS[kind]
+    hints = typing.get_type_hints(cls.__init__)
+    out = {}
+    for name, par in inspect.signature(cls.__init__).parameters.items():
+        if name in ("self", "dt") or par.kind in (par.VAR_KEYWORD, par.VAR_POSITIONAL):
+            continue
+        hint = hints.get(name)
+        if hint in (float, int, Schedule, PlantParams) or (isinstance(hint, type) and dataclasses.is_dataclass(hint)):
+            out[name] = hint
+    return out
+
+
+def _has_impedance(kind: str) -> bool:
+    return "impedance" in controller_keys(kind)
 
 
 def _number(path: str, value: Any, unit: str, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -149,21 +170,23 @@ def _reference(t: Mapping[str, Any]):
 
 
 def _load(t: Mapping[str, Any]):
+    """A registered load model from ``[load]`` (``kind = "none"``: no load force)."""
     _table("load", t)
     kind = _kind("load.kind", t.get("kind", "cylinder"))
-    fields = {"cylinder": {"u_L"}, "spring_damper": {"stiffness", "damping", "contact_position"},
-              "force": {"force"}, "none": set()}
-    if kind not in fields:
-        raise ConfigError("load.kind", kind, "", f"one of {sorted(fields)}")
-    _check_keys("load", t, fields[kind] | {"kind"})
-    if kind == "cylinder":
-        return ThrottlingCylinder(_schedule("load.u_L", t.get("u_L", -2.0), "V"))
-    if kind == "spring_damper":
-        return build(SpringDamper, {k: v for k, v in t.items() if k != "kind"}, "load",
-                     {"stiffness": "N/m", "damping": "N*s/m", "contact_position": "m"})
-    if kind == "force":
-        return PrescribedForce(_schedule("load.force", t.get("force", 0.0), "N"))
-    return PrescribedForce()
+    if kind == "none":
+        _check_keys("load", t, {"kind"})
+        return PrescribedForce()
+    if kind not in LOADS:
+        raise ConfigError("load.kind", kind, "", f"one of {sorted(list(LOADS) + ['none'])}")
+    cls = LOADS[kind]
+    hints = typing.get_type_hints(cls)
+    keys = set(fields_of(cls))
+    _check_keys("load", t, keys | {"kind"})
+    units = units_of(cls)
+    schedules = {k: _schedule(f"load.{k}", v, units.get(k, "")) for k, v in t.items()
+                 if k != "kind" and hints.get(k) is Schedule}
+    rest = {k: v for k, v in t.items() if k != "kind" and k not in schedules}
+    return build(cls, rest, "load", **schedules)
 
 
 @dataclass(frozen=True)
@@ -272,7 +295,7 @@ class Scenario:
         else the calibrated force for a load cylinder, else none.
         """
         fr = self.metrics.force_reference
-        auto_cal = fr == "auto" and self.controller_kind not in IMPEDANCE and isinstance(self.load, ThrottlingCylinder)
+        auto_cal = fr == "auto" and not _has_impedance(self.controller_kind) and isinstance(self.load, ThrottlingCylinder)
         need_cal = self.F_Ln_calibrate or self.calibration.start_at_nominal_force or fr == "calibrate" or auto_cal
         F = self.calibrate_nominal_force() if need_cal else None
         args = dict(self.controller_args)
@@ -283,7 +306,7 @@ class Scenario:
             true_plant = true_plant.replace(P_L_init=F / true_plant.A3)
             plant = plant.replace(P_L_init=F / plant.A3)
         if fr == "auto":
-            fr = args["impedance"].F_Ln if self.controller_kind in IMPEDANCE else F
+            fr = args["impedance"].F_Ln if _has_impedance(self.controller_kind) else F
         elif fr == "calibrate":
             fr = F
         return dataclasses.replace(
@@ -396,37 +419,30 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
 
     ctrl = dict(_table("controller", data.get("controller", {})))
     kind = _kind("controller.kind", ctrl.pop("kind", "arfic"))
-    from arfic.control import CONTROLLERS
-
     if kind not in CONTROLLERS:
         raise ConfigError("controller.kind", kind, "", f"one of {sorted(CONTROLLERS)}")
-    allowed = {"u_max", "u_safe"}
-    if kind in ARC_BASED | {"pi"}:
-        allowed |= {"model", "params"}
-    if kind in IMPEDANCE:
-        allowed |= {"impedance"}
-    if kind == "open_loop":
-        allowed |= {"schedule"}
-    _check_keys("controller", ctrl, allowed)
+    keys = controller_keys(kind)
+    _check_keys("controller", ctrl, set(keys))
     args: dict[str, Any] = {}
-    for key in ("u_max", "u_safe"):
-        if key in ctrl:
-            args[key] = _number(f"controller.{key}", ctrl[key], "V", positive=key == "u_max")
-    if "model" in allowed:
-        args["model"] = build(PlantParams, {**{k: v for k, v in to_plain(plant).items()}, **_table("controller.model", ctrl.get("model", {}))},
-                              "controller.model", PLANT_UNITS)
-    if "params" in allowed:
-        args["params"] = build(PIParams if kind == "pi" else ARCParams, ctrl.get("params"), "controller.params")
     F_cal = False
-    if kind in IMPEDANCE:
-        imp = dict(_table("controller.impedance", ctrl.get("impedance", {})))
-        F_cal = imp.get("F_Ln", "calibrate") == "calibrate"
-        if F_cal:
-            imp.pop("F_Ln", None)
-        args["impedance"] = build(ImpedanceParams, imp, "controller.impedance")
-    if kind == "open_loop":
-        args["schedule"] = _schedule("controller.schedule", ctrl.get("schedule", 0.0), "V")
-
+    for key, hint in keys.items():
+        if key in ("u_max", "u_safe"):
+            if key in ctrl:
+                args[key] = _number(f"controller.{key}", ctrl[key], "V", positive=key == "u_max")
+        elif key == "model":
+            args["model"] = build(PlantParams, {**to_plain(plant), **_table("controller.model", ctrl.get("model", {}))}, "controller.model")
+        elif hint is Schedule:
+            args[key] = _schedule(f"controller.{key}", ctrl.get(key, 0.0), "V")
+        elif hint is ImpedanceParams:
+            imp = dict(_table("controller.impedance", ctrl.get("impedance", {})))
+            F_cal = imp.get("F_Ln", "calibrate") == "calibrate"
+            if F_cal:
+                imp.pop("F_Ln", None)
+            args["impedance"] = build(ImpedanceParams, imp, "controller.impedance")
+        elif dataclasses.is_dataclass(hint):
+            args[key] = build(hint, ctrl.get(key), f"controller.{key}")
+        elif key in ctrl:
+            args[key] = ctrl[key]
     sensors = build(SensorParams, data.get("sensors"), "sensors")
     sensors.pack(dt)  # validates the velocity filter against the control rate
     cal = build(Calibration, data.get("calibration"), "calibration")

@@ -14,19 +14,19 @@ calls the very same compiled sampling, recording and integration functions.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
-from numba import njit
+from arfic.cache import njit, variant
 
 from arfic.control.base import DIAG, DIAG_NAMES, MEAS, N_DIAG, N_MEAS, N_REF, CompiledController, Controller
-from arfic.control.kernel import controller_step
+from arfic.control.shell import controller_step, kernel_tag, step_for
 from arfic.declare import slots
 from arfic.errors import ConfigError
 from arfic.plant.dynamics import (
-    N_EXO, N_STATE, STATE_NAMES, Actuator, exogenous, load_force, rk4_advance,
+    LOAD_CHAMBER, N_EXO, N_STATE, STATE_NAMES, Actuator, exogenous, load_force, plant_kernels, rk4_advance,
 )
-from arfic.plant.loads import LOAD_CYLINDER
 from arfic.plant.params import PLANT
 from arfic.plant.sensors import N_SENSOR_STATE, SensorParams, sense
 from arfic.simulation.references import Reference, Sine, reference_eval
@@ -68,7 +68,7 @@ def _open_loop_inputs(ref, load, dist, k0, n, dt, R, E):
 def _sense(t, x, p, load, exo, sp, noise_row, sstate, meas):
     """Sensors at the start of a period; returns the true F_L [N]."""
     FL = load_force(x, exo, p, load)
-    sense(t, x, FL, p[PLANT.A3], load[0] == LOAD_CYLINDER, sp, noise_row, sstate, meas)
+    sense(t, x, FL, p[PLANT.A3], LOAD_CHAMBER, sp, noise_row, sstate, meas)
     return FL
 
 
@@ -85,24 +85,47 @@ def _record(rec, k, x, FL, u, meas, diag):
         rec[_C_DIAG + i, k] = diag[i]
 
 
+# The controller step of the template loop; each compiled loop has its kind's (:func:`compiled_loop`).
+STEP = controller_step
+
+
 @njit(cache=True, nogil=True)  # threads can share one warm process (and a worker's watchdog runs)
-def _run_compiled(x, p, load, R, E, sp, noise, kind, cparams, cstate, fuzzy, k0, n_steps, n_sub, dt, rec,
+def _run_compiled(x, p, load, R, E, sp, noise, cparams, cstate, fuzzy, k0, n_steps, n_sub, dt, rec,
                   meas, diag, sstate):
     """The fast path: periods ``k0 … k0 + n_steps - 1`` of the closed loop in compiled code.
 
     ``x``, the controller state, ``meas``, ``diag`` and the sensor state
-    ``sstate`` carry over to the next chunk.  Returns (rows, event).
+    ``sstate`` carry over to the next chunk.  Returns (rows, event).  A template:
+    :func:`compiled_loop` compiles it once per controller kernel and load kind.
     """
     for k in range(n_steps):
         t = (k0 + k) * dt
         exo = (E[k, 0], E[k, 1])  # N_EXO scalars, not a view of E: no reference counting
         FL = _sense(t, x, p, load, exo, sp, noise[k], sstate, meas)
-        u = controller_step(kind, cparams, cstate, fuzzy, meas, R[k], diag)
+        u = STEP(cparams, cstate, fuzzy, meas, R[k], diag)
         _record(rec, k, x, FL, u, meas, diag)
         ev = rk4_advance(x, u, exo, dt / n_sub, n_sub, p, load)
         if ev != 0:
             return k + 1, ev
     return n_steps, 0
+
+
+@functools.lru_cache(maxsize=None)
+def load_parts(load_cls: type):
+    """``(open_loop_inputs, sense, rk4_advance)`` compiled for load model ``load_cls``."""
+    tag = f"{load_cls.__module__}.{load_cls.__qualname__}"
+    pk = plant_kernels(load_cls)
+    sense_v = variant(_sense, tag, {"load_force": pk.load_force, "LOAD_CHAMBER": load_cls.chamber})
+    return (variant(_open_loop_inputs, tag, {"exogenous": pk.exogenous}), sense_v, pk.rk4_advance)
+
+
+@functools.lru_cache(maxsize=None)
+def compiled_loop(kernel, load_cls: type):
+    """The closed loop compiled for one controller ``kernel`` and one load model: built on first
+    use, cached on disk and rebuilt exactly when a source it contains changes (:mod:`arfic.cache`)."""
+    _, sense_v, rk4 = load_parts(load_cls)
+    tag = f"{kernel_tag(kernel)}--{load_cls.__module__}.{load_cls.__qualname__}"
+    return variant(_run_compiled, tag, {"STEP": step_for(kernel), "_sense": sense_v, "rk4_advance": rk4})
 
 
 def prepare_run(reference: Reference, actuator: Actuator, sensors: SensorParams, n: int, dt: float,
@@ -130,6 +153,7 @@ class _Inputs:
     def __init__(self, reference: Reference, actuator: Actuator, sensors: SensorParams, chunk: int,
                  dt: float, seed: int) -> None:
         self.p, self.load, self.dist = actuator.packed
+        self.load_cls = type(actuator.load)
         self.ref = reference.pack()
         self.sp = sensors.pack(dt)
         self.dt = dt
@@ -142,11 +166,11 @@ class _Inputs:
     def fill(self, k0: int, m: int) -> tuple[np.ndarray, ...]:
         """``(R, E, noise, rec)`` for periods ``k0 … k0 + m - 1`` (views of the buffers)."""
         R, E, rec = self.R[:m], self.E[:m], self.rec[:, :m]
-        _open_loop_inputs(self.ref, self.load, self.dist, k0, m, self.dt, R, E)
+        load_parts(self.load_cls)[0](self.ref, self.load, self.dist, k0, m, self.dt, R, E)
         noise = self.draw(m)
         rec[0] = np.arange(k0, k0 + m) * self.dt
         rec[_C_REF:_C_REF + N_REF] = R.T
-        rec[REC.u_L] = E[:, 0] if self.load[0] == LOAD_CYLINDER else np.nan
+        rec[REC.u_L] = E[:, 0] if self.load_cls.chamber else np.nan
         return R, E, noise, rec
 
 
@@ -266,18 +290,18 @@ def simulate_chunks(
     x = actuator.initial_state()
     controller.reset()
     meas, diag, sstate = np.zeros(N_MEAS), np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE)
+    loop = compiled_loop(type(controller).kernel, inp.load_cls) if use_compiled else None
     rows, ev, k0 = 0, 0, 0
     while k0 < n and ev == 0:
         m = min(chunk, n - k0)
         R, E, noise, rec = inp.fill(k0, m)
         if use_compiled:
-            got, ev = _run_compiled(x, p, load, R, E, sp, noise, controller.kind, controller.params,
-                                    controller.state, controller.fuzzy, k0, m, int(substeps), dt, rec,
-                                    meas, diag, sstate)
+            got, ev = loop(x, p, load, R, E, sp, noise, controller.params, controller.state, controller.fuzzy,
+                           k0, m, int(substeps), dt, rec, meas, diag, sstate)
             controller.diag[:] = rec[_C_DIAG:_C_DIAG + N_DIAG, got - 1]
         else:
-            got, ev = _run_python(controller, x, p, load, R, E, sp, noise, k0, m, int(substeps), dt, rec,
-                                  meas, sstate)
+            got, ev = _run_python(controller, inp.load_cls, x, p, load, R, E, sp, noise, k0, m, int(substeps),
+                                  dt, rec, meas, sstate)
         sink(k0, rec[:, :got])
         rows, k0 = rows + got, k0 + m
     event = EVENTS[int(ev)]
@@ -309,8 +333,9 @@ def _parameters(controller, reference, actuator, sensors, duration, dt, substeps
             "substeps": int(substeps), "seed": int(seed)}
 
 
-def _run_python(controller, x, p, load, R, E, sp, noise, k0, n, n_sub, dt, rec, meas, sstate):
+def _run_python(controller, load_cls, x, p, load, R, E, sp, noise, k0, n, n_sub, dt, rec, meas, sstate):
     """The same loop as :func:`_run_compiled`, calling a Python controller."""
+    _, _sense, rk4_advance = load_parts(load_cls)
     diag_own = getattr(controller, "diag", None)
     own = isinstance(diag_own, np.ndarray) and diag_own.shape == (N_DIAG,)
     for k in range(n):

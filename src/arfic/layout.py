@@ -1,0 +1,33 @@
+"""The packed signal layouts shared by sensors, controllers and the simulator (SI units).
+
+* :data:`MEAS`, a measurement ``float64[N_MEAS]``: ``t`` [s], ``x_p`` [m], ``v`` [m/s], ``P1``,
+  ``P2`` [Pa], ``F_L`` [N]; a missing value is NaN (the built-in controllers then latch their
+  fault, whichever channel it is, since a rig with a dead sensor must stop).
+* :data:`REF`, a reference ``float64[N_REF]``: ẋ_d [m/s] and its first two derivatives ẍ_d
+  [m/s²], x⃛_d [m/s³].
+* :data:`DIAG`, the diagnostics every controller step writes (the record's columns of the same
+  names): the regulated command ẋ_s [m/s] and its derivatives, the estimates θ̂1 [1/kg],
+  θ̂2 [N/kg], θ̂3 [Pa], the latched fault (1.0), the output before saturation [V], the estimated
+  Ḟ_L [N/s], the impedance m_c [kg] and b_c [N·s/m] in use, the velocity error z1 = v − ẋ_s [m/s].
+* :data:`CTRL_P`, the parameter slots every controller starts with: control period ``dt`` [s],
+  valve-voltage limit ``u_max`` [V], output after a fault ``u_safe`` [V]; :data:`CTRL_S`, the
+  state slot every controller starts with: the latched ``fault`` flag (1.0 = faulted).
+"""
+
+from __future__ import annotations
+
+from arfic.declare import slots
+
+MEAS = slots("MEAS", __name__, "t x_p v P1 P2 F_L")
+N_MEAS = len(MEAS)
+MEASUREMENT_NAMES = MEAS._fields
+
+REF = slots("REF", __name__, "xd_dot xd_ddot xd_dddot")
+N_REF = len(REF)
+
+DIAG = slots("DIAG", __name__, "xs_dot xs_ddot xs_dddot theta1 theta2 theta3 fault u_raw FL_dot m_c b_c z1")
+N_DIAG = len(DIAG)
+DIAG_NAMES = DIAG._fields
+
+CTRL_P = slots("CTRL_P", __name__, "dt u_max u_safe")
+CTRL_S = slots("CTRL_S", __name__, "fault")

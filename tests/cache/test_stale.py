@@ -1,0 +1,80 @@
+"""The disk cache never serves a stale compiled function, and keeps what an edit does not touch.
+
+numba's own ``cache=True`` checks only the file of each function: after an edit to a function it
+*calls* (or inlines), the caller's stale machine code is served.  arfic's locator keys each
+function on the sources it can reach.  Each step runs in a fresh process, as a user would.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+MAIN = textwrap.dedent("""
+    import json, sys
+    sys.path.insert(0, sys.argv[1])
+    import arfic.cache  # installs the locator
+    from arfic.cache import njit
+    from helper import gain
+
+    @njit(cache=True)
+    def scaled(x):
+        return gain() * x
+
+    @njit(cache=True)
+    def alone(x):
+        return x + 1.0
+
+    out = {"scaled": scaled(1.0), "alone": alone(1.0)}
+    out["hits"] = {"scaled": sum(scaled.stats.cache_hits.values()), "alone": sum(alone.stats.cache_hits.values())}
+    print(json.dumps(out))
+""")
+HELPER = textwrap.dedent("""
+    import arfic  # a user's file that uses arfic: its functions get arfic's cache
+    from arfic.cache import njit
+
+    @njit(cache=True, inline="always")
+    def gain():
+        return {value}
+""")
+
+
+def _run(tmp: Path, cache: Path) -> dict:
+    env = {**os.environ, "XDG_CACHE_HOME": str(cache)}
+    env.pop("NUMBA_CACHE_DIR", None)
+    p = subprocess.run([sys.executable, str(tmp / "main.py"), str(tmp)], capture_output=True, text=True,
+                       env=env, timeout=300)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_edit_of_an_inlined_kernel_is_never_served_stale(tmp_path):
+    src, cache = tmp_path / "src", tmp_path / "cache"
+    src.mkdir()
+    (src / "main.py").write_text(MAIN)
+    (src / "helper.py").write_text(HELPER.format(value="2.0"))
+    first = _run(src, cache)
+    assert first["scaled"] == 2.0 and first["hits"] == {"scaled": 0, "alone": 0}
+    again = _run(src, cache)
+    assert again["scaled"] == 2.0 and again["hits"] == {"scaled": 1, "alone": 1}  # served from disk
+    (src / "helper.py").write_text(HELPER.format(value="3.0"))  # main.py itself is unchanged
+    edited = _run(src, cache)
+    assert edited["scaled"] == 3.0, "the stale compiled caller was served"
+    assert edited["hits"]["scaled"] == 0
+    (src / "helper.py").write_text(HELPER.format(value="2.0"))
+    back = _run(src, cache)
+    assert back["scaled"] == 2.0
+
+
+def test_closure_follows_imports_not_the_whole_package():
+    from arfic.cache import source_closure
+
+    arc = {p.name for p in source_closure(Path(__import__("arfic.control.arc").control.arc.__file__))}
+    assert {"arc.py", "base.py", "shell.py", "params.py", "declare.py"} <= arc
+    assert "pi.py" not in arc and "arfic.py" not in arc and "simulate.py" not in arc
