@@ -121,8 +121,8 @@ def test_compilation_is_frozen_in_the_loop(fig09_resolved):
     rtm.freeze_compilation(comp.dispatchers(), True)
     try:
         with pytest.raises(TypeError):
-            comp.kernel(comp.kind, ctrl.params, ctrl.state, ctrl.fuzzy, ro, comp.R, comp.diag)
-        comp.kernel(comp.kind, ctrl.params, ctrl.state.copy(), ctrl.fuzzy, comp.meas, comp.R, comp.diag.copy())
+            comp.kernel(ctrl.params, ctrl.state, ctrl.fuzzy, ro, comp.R, comp.diag)
+        comp.kernel(ctrl.params, ctrl.state.copy(), ctrl.fuzzy, comp.meas, comp.R, comp.diag.copy())
     finally:
         rtm.freeze_compilation(comp.dispatchers(), False)
 

@@ -148,12 +148,11 @@ class Compiled:
     """The controller's compiled step and the reference, warmed for the loop's exact types."""
 
     def __init__(self, ctrl, reference) -> None:
-        from arfic.control.kernel import controller_step
+        from arfic.control.shell import step_for
         from arfic.simulation.references import reference_eval
 
-        self.kernel, self.ref_eval = controller_step, reference_eval
+        self.kernel, self.ref_eval = step_for(type(ctrl).kernel), reference_eval
         self.ctrl = ctrl
-        self.kind = int(ctrl.kind)
         self.ref = reference.pack()
         self.meas = np.zeros(N_MEAS)
         self.R = np.zeros(N_REF)
@@ -163,7 +162,7 @@ class Compiled:
         """One call of each with the loop's argument types; the controller state is untouched."""
         c = self.ctrl
         self.ref_eval(self.ref, 0.0, self.R.copy())
-        self.kernel(self.kind, c.params, c.state.copy(), c.fuzzy, self.meas.copy(), self.R.copy(), self.diag.copy())
+        self.kernel(c.params, c.state.copy(), c.fuzzy, self.meas.copy(), self.R.copy(), self.diag.copy())
 
     def dispatchers(self):
         return (self.kernel, self.ref_eval)
@@ -199,7 +198,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     T = dt
     half = 0.5 * T
     kern, ref_eval = comp.kernel, comp.ref_eval
-    kind, params, state, fuzzy, diag = comp.kind, comp.ctrl.params, comp.ctrl.state, comp.ctrl.fuzzy, comp.diag
+    params, state, fuzzy, diag = comp.ctrl.params, comp.ctrl.state, comp.ctrl.fuzzy, comp.diag
     u_safe = float(params[CTRL_P.u_safe])
     meas, R, ref = comp.meas, comp.R, comp.ref
     recv, send = tr.recv_measurement, tr.send_command
@@ -320,7 +319,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             flags |= lg.F_NONFINITE
             res.nonfinite += 1
         ref_eval(ref, seq * T, R)
-        u = kern(kind, params, state, fuzzy, meas, R, diag)
+        u = kern(params, state, fuzzy, meas, R, diag)
         if not isfinite(u):  # the kernel never returns one; a command on the wire is always a number
             u = u_safe
         if state[CTRL_S.fault] != 0.0:
