@@ -293,5 +293,40 @@ from arfic.rt.cli import control, rig  # noqa: E402  (arfic rig serve, arfic con
 main.add_command(rig)
 main.add_command(control)
 
+
+# ----------------------------------------------------------------------------- issue 14: analysis
+@main.command("check")
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Also write check.json (and manifest.json) to this folder.")
+@click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
+def check_cmd(scenario: Path, out: Path | None, force: bool) -> None:
+    """Check SCENARIO's gains before closing the loop: Eqs 18, 26 and the sampled loop's stability.
+
+    Exit status 0 when every condition holds, 1 when one fails.
+    """
+    from arfic.analysis.check import check
+    from arfic.simulation.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    rf = None
+    if out is not None:
+        from arfic.io import ResultFolder, digest
+
+        rf = ResultFolder(out, command="check", args=sys.argv[2:], identity={"scenario": str(scenario)},
+                          force=force, scenario_digest=digest(sc.source))
+    report = check(sc)
+    for line in report.lines():
+        click.echo(line)
+    if rf is not None:
+        from arfic.report.files import write_json
+
+        with rf:
+            write_json(rf.path / "check.json", report.to_dict())
+            rf.extra["passed"] = report.passed
+    if not report.passed:
+        sys.exit(1)
+
+
 if __name__ == "__main__":
     main()

@@ -1,0 +1,1 @@
+"""Analysis on top of the simulator: closed-loop linearisation and checks, identification, tuning."""

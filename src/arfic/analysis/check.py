@@ -1,0 +1,253 @@
+"""``arfic check``: the paper's gain conditions (Eqs 18, 26) and the sampled loop's stability.
+
+Conditions, each reported with its numbers:
+
+* **Eq 18** ``k2s1 ≥ (‖C_φ2 Γ φ2‖² + k2) / (θ1min A1)`` and **Eq 26**
+  ``k3s1 ≥ (k3 + ‖∂α2/∂θ̂ C_θ3‖² + ‖C_φ3 Γ φ3‖²) / θ3min``, with the paper's
+  coupling ``c_φkl² ≥ 3 w_k w3 / (4 c_θ3l²)`` (Sec. 4.4).  The paper leaves k2,
+  k3, C_φ and C_θ open; with ``c_l = c_θ3l²`` and the smallest allowed C_φ the
+  two margins are
+
+      k2(c) = θ1min A1 k2s1 − Σ_l (3/4) w2 w3 Γ_l² φ2l² / c_l
+      k3(c) = θ3min k3s1 − Σ_l [c_l (∂α2/∂θ̂_l)² + (3/4) w3² Γ_l² φ3l² / c_l]
+
+  and the report gives the c that maximises min(k2, k3) (the decay rate λ_V
+  = 2 min{k2, k3} of Eq 31), i.e. the largest k2, k3 the gains allow.  φ2, φ3
+  and ∂α2/∂θ̂ are taken, in absolute value, at their largest over the
+  scenario's operating points (steady motion) and over the corners of the
+  projection box θ̂ ∈ [θmin, θmax].  Each condition holds when its k > 0.
+* **Sampled closed loop**: the spectral radius ρ of the linearised closed loop
+  over one control period (:mod:`arfic.analysis.closed_loop`) at every
+  operating point; it holds when ρ < 1 and the valve is not saturated there.
+
+The operating points are the scenario's velocity levels (a sine's offset and
+extremes, a table's values; zero left out) times its load levels (the load
+command's values).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from arfic.analysis.closed_loop import DYNAMIC_STATE, PeriodMap, Stability, discrete_stability
+from arfic.control.arc import (
+    A_A1, A_A2, A_B, A_ETA, A_FFC0, A_G, A_W2, A_W3, S_INT, S_TH1, S_TH2, S_TH3, alpha2_terms,
+)
+from arfic.control.base import K_ARC, K_ARFIC
+from arfic.errors import ConfigError
+from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
+from arfic.simulation.references import Sine
+
+MAX_POINTS = 12
+
+
+def operating_points(sc) -> list[tuple[float, float]]:
+    """``(v_ref [m/s], load input)`` pairs at which a scenario runs in steady motion."""
+    ref = sc.reference
+    if isinstance(ref, Sine):
+        vs = [ref.offset - ref.amplitude, ref.offset, ref.offset + ref.amplitude]
+    else:
+        vs = list(ref.schedule.values)
+    vs = sorted({float(v) for v in vs if abs(v) > 1e-6})
+    if isinstance(sc.load, ThrottlingCylinder):
+        loads = sorted({float(u) for u in sc.load.u_L.values}, key=abs)
+    elif isinstance(sc.load, PrescribedForce):
+        loads = sorted({float(f) for f in sc.load.force.values})
+    else:
+        loads = [0.0]
+    if not vs:
+        raise ConfigError("reference", "zero velocity", "m/s", "a scenario with a non-zero velocity command "
+                          "for a linearised check (the valve is not differentiable at u = 0)")
+    pts = list(itertools.product(vs, loads))
+    if len(pts) > MAX_POINTS:  # keep the extremes and an even spread
+        idx = np.unique(np.linspace(0, len(pts) - 1, MAX_POINTS).round().astype(int))
+        pts = [pts[i] for i in idx]
+    return pts
+
+
+def _position(sc) -> float:
+    """Where the plant is held: the start position, or just before a spring's contact."""
+    if isinstance(sc.load, SpringDamper) and sc.load.contact_position <= 0.0:
+        return max(sc.load.contact_position - 0.01, 0.5 * (sc.true_plant.x_min + sc.load.contact_position))
+    return 0.0
+
+
+@dataclass
+class GainCondition:
+    """Eq 18 or Eq 26 at the worst operating point and estimate."""
+
+    equation: str
+    gain: str
+    value: float
+    unit: str
+    k_max: float
+    required: float
+    terms: dict = field(default_factory=dict)
+
+    @property
+    def holds(self) -> bool:
+        return self.k_max > 0.0
+
+
+def _regressors(pm: PeriodMap, z: np.ndarray, theta: tuple[float, float, float]) -> tuple[np.ndarray, ...]:
+    """|φ2|, |φ3| and |∂α2/∂θ̂| (Eqs 19, 27, 24) at the steady point ``z`` with estimates ``theta``.
+
+    The same expressions as :func:`arfic.control.arc.arc_core`, with ẍ_s = Ḟ_L = 0 (steady motion).
+    """
+    p = pm.params
+    meas, cstate = pm.measure(z)
+    x2, P1, P2, F_L = meas[2], meas[3], meas[4], meas[5]
+    th1, th2, th3 = theta
+    w = z[pm.names.index("w")] if "w" in pm.names else 0.0
+    xs = pm.v_ref - w
+    w2, w3 = p[A_W2], p[A_W3]
+    _, d_x2, _, _, _, d_int, d_th1, d_th2, x2eq, z2 = alpha2_terms(p, x2, F_L, xs, 0.0, cstate[S_INT], th1, th2)
+    A1 = p[A_A1]
+    x3b = P1 - p[A_A2] / A1 * P2
+    Phi = A1 * x3b - p[A_B] * x2 - F_L + p[A_G] - p[A_FFC0] * math.tanh(p[A_ETA] * x2)
+    a2c_dot = d_x2 * (th1 * Phi + th2) + d_int * (x2 - xs)
+    phi2 = np.array([(x2eq - th2) / th1, 1.0, 0.0])
+    phi3 = np.array([w2 / w3 * A1 * z2 - d_x2 * Phi, -d_x2, (a2c_dot - w2 / w3 * th1 * A1 * z2) / th3])
+    return np.abs(phi2), np.abs(phi3), np.abs(np.array([d_th1, d_th2, 0.0]))
+
+
+def _margins(K2: float, K3: float, a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """max over c of min(k2(c), k3(c)) (module docstring): ``(k2, k3, c_θ3 diagonal)``.
+
+    For a weight λ the c minimising λ(K2 − k2) + (1 − λ)(K3 − k3) is
+    c_l² = (λ a_l + (1 − λ) b_l) / ((1 − λ) d_l); λ is scanned over [0, 1).
+    """
+    best = None
+    for lam in np.linspace(0.0, 0.999, 1000):
+        num = lam * a + (1.0 - lam) * b
+        c = np.zeros(3)
+        k2, k3 = K2, K3
+        for l in range(3):
+            if num[l] == 0.0:
+                continue            # c_l → 0 costs nothing
+            if d[l] == 0.0:
+                c[l] = np.inf       # c_l → ∞ costs nothing
+                continue
+            c[l] = math.sqrt(num[l] / ((1.0 - lam) * d[l]))
+            k2 -= a[l] / c[l]
+            k3 -= c[l] * d[l] + b[l] / c[l]
+        if best is None or min(k2, k3) > min(best[0], best[1]):
+            best = (k2, k3, c)
+    return best
+
+
+def gain_conditions(pms: list[PeriodMap], zs: list[np.ndarray], arc, theta0) -> tuple[GainCondition, GainCondition]:
+    """Eqs 18 and 26 for the ARC gains ``arc`` (:class:`ARCParams`) over the steady points ``zs``.
+
+    The conditions use φ at the estimates ``theta0`` (θ̂(0)); the same margins
+    with θ̂ anywhere in the projection box are reported as ``*_box`` (the paper's
+    gains do not meet Eq 26 at θ̂1 = θ1min, where ∂α2/∂θ̂2 = −1/(θ̂1 A1) is largest).
+    """
+    A1 = float(pms[0].params[A_A1])
+    lo, hi = arc.theta_min, arc.theta_max
+    g = np.asarray(arc.gamma)
+    K2 = lo[0] * A1 * arc.k2s1
+    K3 = lo[2] * arc.k3s1
+
+    def worst(thetas):
+        phi2, phi3, dth = np.zeros(3), np.zeros(3), np.zeros(3)
+        for pm, z in zip(pms, zs):
+            for th in thetas:
+                a, b, c = _regressors(pm, z, th)
+                phi2, phi3, dth = np.maximum(phi2, a), np.maximum(phi3, b), np.maximum(dth, c)
+        a = 0.75 * arc.w2 * arc.w3 * (g * phi2) ** 2
+        b = 0.75 * arc.w3 * arc.w3 * (g * phi3) ** 2
+        return phi2, phi3, dth, _margins(K2, K3, a, b, dth ** 2)
+
+    phi2, phi3, dth, (k2, k3, c) = worst([tuple(theta0)])
+    *_, (k2b, k3b, _) = worst(list(itertools.product((lo[0], hi[0]), (lo[1], hi[1]), (lo[2], hi[2]))))
+    c_list = [float(x) if np.isfinite(x) else None for x in np.sqrt(c)]
+    eq18 = GainCondition("Eq 18", "k2s1", arc.k2s1, "Pa*s/m", k2, (K2 - k2) / (lo[0] * A1),
+                         {"phi2_max": phi2.tolist(), "c_theta3": c_list, "largest_k_box": k2b})
+    eq26 = GainCondition("Eq 26", "k3s1", arc.k3s1, "1/(Pa*s)", k3, (K3 - k3) / lo[2],
+                         {"phi3_max": phi3.tolist(), "dalpha2_dtheta_max": dth.tolist(), "c_theta3": c_list,
+                          "largest_k_box": k3b})
+    return eq18, eq26
+
+
+@dataclass
+class CheckReport:
+    """What :func:`check` found: the gain conditions (ARC-based controllers) and the loop's stability."""
+
+    scenario: str
+    controller: str
+    dt: float
+    eq18: GainCondition | None
+    eq26: GainCondition | None
+    stability: list[Stability]
+    failures: list[str] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        conds = [c.holds for c in (self.eq18, self.eq26) if c is not None]
+        return all(conds) and all(s.stable for s in self.stability) and not self.failures
+
+    def to_dict(self) -> dict:
+        def cond(c):
+            if c is None:
+                return None
+            return {"equation": c.equation, "gain": c.gain, "value": c.value, "unit": c.unit,
+                    "largest_k": c.k_max, "k_unit": "1/s", "required_for_k_to_0": c.required,
+                    "holds": c.holds, **c.terms}
+        return {
+            "scenario": self.scenario, "controller": self.controller, "control_period_s": self.dt,
+            "eq18": cond(self.eq18), "eq26": cond(self.eq26),
+            "sampled_loop": [{"v_ref": s.v_ref, "load_input": s.load_input, "u": s.u,
+                              "spectral_radius": s.spectral_radius, "margin": s.margin,
+                              "saturated": s.saturated, "stable": s.stable} for s in self.stability],
+            "failures": self.failures, "passed": self.passed,
+        }
+
+    def lines(self) -> list[str]:
+        """The report as text, one condition a line."""
+        out = [f"{self.scenario}: controller {self.controller}, control period {self.dt * 1e3:g} ms"]
+        forms = {"Eq 18": "(|C_phi2 Gamma phi2|^2 + k2)/(theta1_min A1)",
+                 "Eq 26": "(k3 + |dalpha2/dtheta C_theta3|^2 + |C_phi3 Gamma phi3|^2)/theta3_min"}
+        for c, k in ((self.eq18, "k2"), (self.eq26, "k3")):
+            if c is not None:
+                out.append(f"  {c.equation}: {c.gain} = {c.value:.4g} {c.unit} >= {forms[c.equation]} "
+                           f"holds for {k} up to {c.k_max:.4g} 1/s (with {k} -> 0 it needs {c.required:.3g} "
+                           f"{c.unit})  {'ok' if c.holds else 'FAILS'}")
+        for s in self.stability:
+            state = "ok" if s.stable else ("FAILS (valve saturated)" if s.saturated else "FAILS")
+            out.append(f"  sampled loop at v_ref = {s.v_ref:g} m/s, load {s.load_input:g}: u = {s.u:.3g} V, "
+                       f"spectral radius {s.spectral_radius:.4f} (margin {s.margin:+.4f})  {state}")
+        out.extend(f"  {f}  FAILS" for f in self.failures)
+        out.append(f"  check: {'pass' if self.passed else 'FAIL'}")
+        return out
+
+
+def check(sc, controller=None) -> CheckReport:
+    """Check a scenario (parsed; resolved here if needed) or ``controller`` in its place."""
+    if sc.F_Ln_calibrate or sc.calibration.start_at_nominal_force:
+        sc = sc.resolve()
+    ctrl = sc.make_controller() if controller is None else controller
+    if int(ctrl.kind) not in DYNAMIC_STATE:
+        raise ConfigError("controller.kind", sc.controller_kind, "", "a feedback controller (arc, drc, arfic, "
+                          "fixed_impedance, pi) for a closed-loop check")
+    xp = _position(sc)
+    pms, zs, stab, failures = [], [], [], []
+    for v, w in operating_points(sc):
+        pm = PeriodMap(sc, v, w, x_p=xp, controller=ctrl)
+        try:
+            st, z = discrete_stability(pm)
+        except ConfigError as e:
+            failures.append(f"no steady point at v_ref = {v:g} m/s, load {w:g} ({e.allowed})")
+            continue
+        stab.append(st)
+        pms.append(pm)
+        zs.append(z)
+    eq18 = eq26 = None
+    if int(ctrl.kind) in (K_ARC, K_ARFIC) and pms:
+        th0 = ctrl.initial_state[[S_TH1, S_TH2, S_TH3]]
+        eq18, eq26 = gain_conditions(pms, zs, ctrl.arc_params, th0)
+    return CheckReport(sc.name, sc.controller_kind, sc.dt, eq18, eq26, stab, failures)

@@ -1,0 +1,258 @@
+"""The sampled closed loop of a scenario as a map, its steady points and its linearisation.
+
+One control period of a scenario's closed loop (sensors → controller → plant
+over T with the valve held, exactly the simulator's compiled functions) is a
+map ``z_{k+1} = Φ(z_k)`` of the *reduced* state ``z``:
+
+* plant ``v, P1, P2`` (and ``P_L`` for the load cylinder); the position x_p is
+  held as a parameter (it drifts along steady motion and enters only the
+  chamber volumes), so each operating point is a fixed point of Φ;
+* sensors (realistic profile) ``d = x_p − x_prev`` (the last position
+  increment) and the two states of the velocity estimator's biquad, with
+  noise and quantisation switched off;
+* controller: the dynamic entries of its state (ARC: ∫z1, F_L,prev, Ḟ_L;
+  ARFIC adds the impedance state w; PI its integral); the estimates θ̂ are
+  frozen (slow adaptation, the linearised controller).
+
+:func:`steady_point` finds the fixed point at a velocity command and a load
+input by Newton's method (scipy ``root``), :func:`jacobian` differentiates Φ
+there by central differences and :func:`discrete_stability` gives the spectral
+radius of that Jacobian, whose modes are the closed loop at the control rate.
+:func:`closed_loop_ss` gives the same loop as a python-control discrete
+``StateSpace`` (poles = eigenvalues of the Jacobian; Bode from the velocity
+command).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from arfic.control.arc import S_FDOT, S_FPREV, S_FSEEDED, S_INT
+from arfic.control.arfic import S_W
+from arfic.control.base import K_ARC, K_ARFIC, K_PI, N_DIAG, N_MEAS
+from arfic.control.kernel import controller_step
+from arfic.control.pi import S_PI_INT
+from arfic.errors import ConfigError
+from arfic.plant.dynamics import load_force, rk4_advance
+from arfic.plant.iosys import operating_point
+from arfic.plant.params import I_A3
+from arfic.plant.loads import LOAD_CYLINDER, LOAD_FORCE, PrescribedForce, ThrottlingCylinder
+from arfic.plant.sensors import N_NOISE, N_SENSOR_STATE, sense
+from arfic.schedule import Schedule
+
+#: Controller state entries that are dynamics (the rest are estimates, flags and caches): (index, name, size).
+DYNAMIC_STATE = {
+    K_ARC: ((S_INT, "int_z1", 1e-4), (S_FPREV, "F_L_prev", 1e4), (S_FDOT, "F_L_dot", 1e3)),
+    K_ARFIC: ((S_INT, "int_z1", 1e-4), (S_FPREV, "F_L_prev", 1e4), (S_FDOT, "F_L_dot", 1e3), (S_W, "w", 1e-3)),
+    K_PI: ((S_PI_INT, "pi_int", 1.0),),
+}
+
+@dataclass
+class PeriodMap:
+    """One control period of a resolved scenario's closed loop at a constant command and load.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A resolved scenario (``Scenario.resolve()``); its true plant, sensors,
+        controller, control period and substeps are used.
+    v_ref : float
+        Constant velocity command ẋ_d, m/s.
+    load_input : float
+        Constant load input: u_L [V] (cylinder) or the prescribed force [N];
+        ignored for a spring–damper.
+    x_p : float
+        Position at which the plant is held, m.
+    controller : CompiledController, optional
+        Instead of the scenario's controller (e.g. other gains).
+    """
+
+    scenario: object
+    v_ref: float
+    load_input: float
+    x_p: float = 0.0
+    controller: object = None
+
+    def __post_init__(self) -> None:
+        sc = self.scenario
+        ctrl = sc.make_controller() if self.controller is None else self.controller
+        self.kind = int(ctrl.kind)
+        if self.kind not in DYNAMIC_STATE:
+            raise ConfigError("controller.kind", sc.controller_kind, "", "a feedback controller (arc, drc, arfic, "
+                              "fixed_impedance, pi) for a closed-loop check")
+        self.ctrl = ctrl
+        self.params, self.fuzzy = ctrl.params, ctrl.fuzzy
+        self.state0 = ctrl.initial_state
+        if self.kind in (K_ARC, K_ARFIC):
+            self.state0[S_FSEEDED] = 1.0
+        load = sc.load
+        if isinstance(load, ThrottlingCylinder):
+            load = ThrottlingCylinder(Schedule.constant(self.load_input, name="load.u_L"))
+        elif isinstance(load, PrescribedForce):
+            load = PrescribedForce(Schedule.constant(self.load_input, name="load.force"))
+        self.actuator = sc.actuator(load=load)
+        self.p, self.load, _ = self.actuator.packed
+        self.cylinder = int(self.load[0]) == LOAD_CYLINDER
+        self.exo = np.array([self.load_input if int(self.load[0]) in (LOAD_CYLINDER, LOAD_FORCE) else 0.0, 0.0])
+        sp = sc.sensors.pack(sc.dt).copy()
+        sp[1:4] = 0.0  # no quantisation, no noise
+        self.sp = sp
+        self.realistic = sp[0] != 0.0
+        self.dt, self.n_sub = sc.dt, int(sc.substeps)
+        self.t = float(sc.duration)  # any time after the impedance layer is enabled
+        self.ref = np.array([self.v_ref, 0.0, 0.0])
+        self.dyn = DYNAMIC_STATE[self.kind]
+        names = ["v", "P1", "P2"] + (["P_L"] if self.cylinder else [])
+        scale = [1e-2, 1e6, 1e6] + ([1e6] if self.cylinder else [])
+        if self.realistic:
+            names += ["dx_p", "vf_s1", "vf_s2"]
+            scale += [1e-2 * sc.dt, 1e-2, 1e-2]
+        names += [nm for _, nm, _ in self.dyn]
+        scale += [size for _, _, size in self.dyn]
+        self.names, self.scale = tuple(names), np.array(scale)
+        self._noise = np.zeros(N_NOISE)
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    def _unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Plant state, sensor state and controller state of the reduced state ``z``."""
+        nx = 4 if self.cylinder else 3
+        x = np.array([self.x_p, z[0], z[1], z[2], z[3] if self.cylinder else self.actuator.plant.P_t])
+        sstate = np.zeros(N_SENSOR_STATE)
+        i = nx
+        if self.realistic:
+            sstate[0], sstate[1], sstate[2], sstate[3] = self.x_p - z[i], z[i + 1], z[i + 2], 1.0
+            i += 3
+        cstate = self.state0.copy()
+        for j, (s, _, _) in enumerate(self.dyn):
+            cstate[s] = z[i + j]
+        return x, sstate, cstate
+
+    def measure(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(measurement, controller state)`` the controller sees at ``z`` (before its step)."""
+        x, sstate, cstate = self._unpack(z)
+        meas = np.zeros(N_MEAS)
+        FL = load_force(x, self.exo, self.p, self.load)
+        sense(self.t, x, FL, self.p[I_A3], self.cylinder, self.sp, self._noise, sstate, meas)
+        return meas, cstate
+
+    def step(self, z: np.ndarray) -> tuple[np.ndarray, float]:
+        """``(Φ(z), u)``: the reduced state after one period and the valve voltage applied [V]."""
+        x, sstate, cstate = self._unpack(z)
+        meas = np.zeros(N_MEAS)
+        diag = np.zeros(N_DIAG)
+        FL = load_force(x, self.exo, self.p, self.load)
+        sense(self.t, x, FL, self.p[I_A3], self.cylinder, self.sp, self._noise, sstate, meas)
+        u = controller_step(self.kind, self.params, cstate, self.fuzzy, meas, self.ref, diag)
+        rk4_advance(x, u, self.exo, self.dt / self.n_sub, self.n_sub, self.p, self.load)
+        out = [x[1], x[2], x[3]] + ([x[4]] if self.cylinder else [])
+        if self.realistic:
+            out += [x[0] - self.x_p, sstate[1], sstate[2]]
+        out += [cstate[s] for s, _, _ in self.dyn]
+        return np.array(out), u
+
+    def guess(self) -> np.ndarray:
+        """A start for :func:`steady_point`: the plant's steady motion at v_ref, the filters settled."""
+        sc = self.scenario
+        op = operating_point(self.v_ref, self.load_input, self.actuator, x_p=self.x_p)
+        x = op.x
+        z = [x[1], x[2], x[3]] + ([x[4]] if self.cylinder else [])
+        if self.realistic:
+            b0, b1, b2, a1, a2 = self.sp[4:9]
+            v = x[1]
+            z += [v * sc.dt, (b1 - a1 + b2 - a2) * v, (b2 - a2) * v]
+        FL = load_force(x, self.exo, self.p, self.load)
+        start = {"int_z1": 0.0, "F_L_prev": FL, "F_L_dot": 0.0, "w": 0.0, "pi_int": float(op.u[0])}
+        z += [start[nm] for _, nm, _ in self.dyn]
+        return np.array(z)
+
+
+def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
+    """The fixed point z* = Φ(z*) (steady motion under the controller), by scipy's ``root``.
+
+    Raises
+    ------
+    ConfigError
+        If Newton's method finds no steady point (e.g. the valve saturates).
+    """
+    from scipy.optimize import root
+
+    s = pm.scale
+    z0 = pm.guess() if z0 is None else z0
+    sol = root(lambda y: (pm.step(y * s)[0] - y * s) / s, z0 / s, method="hybr", options={"xtol": 1e-13})
+    z = sol.x * s
+    r = np.abs(pm.step(z)[0] - z) / s
+    if not (np.all(np.isfinite(r)) and r.max() < 1e-6):
+        raise ConfigError("operating point", f"v = {pm.v_ref} m/s, load {pm.load_input}", "",
+                          f"a steady point of the closed loop (none found: {sol.message.strip()})")
+    return z
+
+
+def jacobian(pm: PeriodMap, z: np.ndarray, rel: float = 1e-5) -> np.ndarray:
+    """∂Φ/∂z at ``z`` by central differences, steps ``rel`` times each variable's typical size."""
+    J = np.empty((pm.n, pm.n))
+    for i in range(pm.n):
+        h = rel * pm.scale[i]
+        dz = np.zeros(pm.n)
+        dz[i] = h
+        J[:, i] = (pm.step(z + dz)[0] - pm.step(z - dz)[0]) / (2.0 * h)
+    return J
+
+
+@dataclass(frozen=True)
+class Stability:
+    """The discretised closed loop at one operating point."""
+
+    v_ref: float
+    load_input: float
+    u: float
+    spectral_radius: float
+    eigenvalues: np.ndarray
+    saturated: bool
+
+    @property
+    def margin(self) -> float:
+        """1 − ρ: how far the slowest-decaying mode is inside the unit circle."""
+        return 1.0 - self.spectral_radius
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0 and not self.saturated
+
+
+def discrete_stability(pm: PeriodMap) -> tuple[Stability, np.ndarray]:
+    """Spectral radius of the linearised sampled closed loop at ``pm``'s steady point; also returns z*."""
+    z = steady_point(pm)
+    u = pm.step(z)[1]
+    J = jacobian(pm, z)
+    eig = np.linalg.eigvals(J)
+    umax = float(pm.params[1])
+    return Stability(pm.v_ref, pm.load_input, float(u), float(np.max(np.abs(eig))), eig,
+                     abs(u) >= umax * (1 - 1e-12)), z
+
+
+def closed_loop_ss(pm: PeriodMap, z: np.ndarray | None = None):
+    """The linearised sampled closed loop as a python-control ``StateSpace`` (dt = T).
+
+    Input: the velocity command ẋ_d [m/s] (deviation); outputs: every reduced
+    state (names of ``pm.names``).  Its poles are the eigenvalues of
+    :func:`jacobian`; ``control.bode_plot`` gives the command response.
+    """
+    import control
+
+    z = steady_point(pm) if z is None else z
+    A = jacobian(pm, z)
+    v0 = pm.v_ref
+    h = 1e-6 * max(abs(v0), 1e-2)
+    pm.ref[0] = v0 + h
+    fp = pm.step(z)[0]
+    pm.ref[0] = v0 - h
+    fm = pm.step(z)[0]
+    pm.ref[0] = v0
+    B = ((fp - fm) / (2 * h)).reshape(-1, 1)
+    return control.ss(A, B, np.eye(pm.n), np.zeros((pm.n, 1)), pm.dt, inputs=["xd_dot"],
+                      outputs=list(pm.names), states=list(pm.names), name="closed_loop")

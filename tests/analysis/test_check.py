@@ -1,0 +1,113 @@
+"""arfic check: the sampled closed loop's linearisation, Eqs 18 and 26, against simulation."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from arfic.analysis.check import check
+from arfic.analysis.closed_loop import PeriodMap, closed_loop_ss, jacobian, steady_point
+from arfic.cli import main
+from arfic.control import make_controller
+from arfic.simulation.scenario import load_scenario, parse_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+FIG5 = ROOT / "scenarios" / "paper" / "fig05_arc_sine.toml"
+FIG9 = ROOT / "scenarios" / "paper" / "fig09_arfic.toml"
+
+
+def _with_gains(sc, a, b):
+    args = dict(sc.controller_args)
+    g = args["params"]
+    args["params"] = dataclasses.replace(g, k2s1=g.k2s1 * a, k3s1=g.k3s1 * b)
+    return dataclasses.replace(sc, controller_args=args)
+
+
+@pytest.fixture(scope="module")
+def fig5():
+    return load_scenario(FIG5).resolve()
+
+
+@pytest.mark.parametrize("profile", ["ideal", "realistic"])
+def test_linearisation_predicts_the_nonlinear_map(fig5, profile):
+    """J^n δ against n periods of the nonlinear loop from z* + δ (the Jacobian is the loop's)."""
+    sc = dataclasses.replace(fig5, sensors=dataclasses.replace(fig5.sensors, profile=profile))
+    pm = PeriodMap(sc, 0.03, -2.0)
+    z = steady_point(pm)
+    np.testing.assert_allclose(pm.step(z)[0], z, rtol=0, atol=1e-8 * pm.scale.max())
+    J = jacobian(pm, z)
+    delta = 1e-4 * pm.scale * np.linspace(1.0, -1.0, pm.n)
+    y = z + delta
+    for _ in range(30):
+        y = pm.step(y)[0]
+    lin = np.linalg.matrix_power(J, 30) @ delta
+    err = np.abs((y - z) - lin) / pm.scale
+    assert err.max() < 1e-3 * np.abs(lin / pm.scale).max()
+    # python-control's view of the same loop: poles and the command response
+    control = pytest.importorskip("control")
+    sys_ = closed_loop_ss(pm, z)
+    np.testing.assert_allclose(np.sort_complex(control.poles(sys_)), np.sort_complex(np.linalg.eigvals(J)),
+                               rtol=1e-9, atol=1e-12)
+    w = np.array([1.0, 30.0, 300.0])
+    H = control.frequency_response(sys_[0, 0], w).complex.ravel()
+    zk = np.exp(1j * w * sc.dt)
+    want = [np.linalg.solve(zz * np.eye(pm.n) - J, sys_.B[:, 0])[0] for zz in zk]
+    np.testing.assert_allclose(H, want, rtol=1e-9)
+
+
+def test_paper_gains_pass_with_their_numbers(fig5):
+    r = check(fig5)
+    assert r.passed
+    P, g = fig5.plant, fig5.controller_args["params"]
+    # Γ2 ≈ 5e-12 makes the regressor terms tiny: k2 ≈ θ1min A1 k2s1, k3 ≈ θ3min k3s1 − 2√(b d)
+    assert r.eq18.k_max == pytest.approx(g.theta_min[0] * P.A1 * g.k2s1, rel=1e-3)
+    assert 0 < r.eq26.k_max < g.theta_min[2] * g.k3s1
+    assert [s.v_ref for s in r.stability] == pytest.approx([0.01, 0.03, 0.05])
+    assert all(0.99 < s.spectral_radius < 1.0 for s in r.stability)
+
+
+def test_check_agrees_with_simulation_across_the_stability_boundary(fig5):
+    """Independent finding: k2s1 × 5 and k3s1 × 6 unstable at 1 kHz, × 4 and × 5.5 stable."""
+    base = None
+    for a, b in [(1, 1), (4, 1), (5, 1), (1, 5.5), (1, 6), (3, 3)]:
+        sc = _with_gains(fig5, a, b)
+        res, m = sc.run()
+        rms = m["rms_velocity_error"]
+        base = rms if (a, b) == (1, 1) else base
+        sim_stable = res.completed and m["u_saturated_s"] <= 1.0 and rms is not None and rms <= 10 * base
+        assert check(sc).passed == sim_stable, (a, b)
+        assert sim_stable == ((a, b) in [(1, 1), (4, 1), (1, 5.5)]), (a, b)
+
+
+def test_gain_conditions_fail_for_fast_adaptation_and_arfic_is_checked(fig5):
+    args = dict(fig5.controller_args)
+    args["params"] = dataclasses.replace(args["params"], gamma=(1e-18, 1e-2, 1e4))
+    r = check(dataclasses.replace(fig5, controller_args=args))
+    # Γ2 φ2 needs a large C_θ3 in Eq 18, which Eq 26 pays for through ∂α2/∂θ̂2: no k2, k3 > 0 together
+    assert min(r.eq18.k_max, r.eq26.k_max) < 0 and not r.passed
+    r9 = check(load_scenario(FIG9))
+    assert r9.passed and r9.controller == "arfic" and len(r9.stability) == 2
+
+
+def test_cli_check(tmp_path):
+    out = tmp_path / "chk"
+    r = CliRunner().invoke(main, ["check", str(FIG5), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "Eq 18" in r.output and "Eq 26" in r.output and "check: pass" in r.output
+    data = json.loads((out / "check.json").read_text())
+    assert data["passed"] and data["eq26"]["holds"]
+    assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+    text = FIG5.read_text().replace('kind = "arc"              # Tables 4 and 5 (ARCParams defaults)',
+                                    'kind = "arc"\n[controller.params]\nk2s1 = 9.3e7')
+    bad = tmp_path / "x5.toml"
+    bad.write_text(text)
+    r = CliRunner().invoke(main, ["check", str(bad)])
+    assert r.exit_code == 1 and "check: FAIL" in r.output
+    bad.write_text(text.replace("k2s1 = 9.3e7", "k2s1 = -1.0"))
+    r = CliRunner().invoke(main, ["check", str(bad)])
+    assert r.exit_code == 2 and r.output.count("arfic: error:") == 1 and "k2s1" in r.output
+    r = CliRunner().invoke(main, ["check", str(ROOT / "scenarios" / "open_loop_valve_steps.toml")])
+    assert r.exit_code == 2 and "feedback controller" in r.output
