@@ -34,9 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from arfic.analysis.closed_loop import DYNAMIC_STATE, PeriodMap, Stability, discrete_stability
-from arfic.control.arc import (
-    A_A1, A_A2, A_B, A_ETA, A_FFC0, A_G, A_W2, A_W3, S_INT, S_TH1, S_TH2, S_TH3, alpha2_terms,
-)
+from arfic.control.arc import ARC_P, ARC_S, alpha2_terms
 from arfic.control.base import K_ARC, K_ARFIC
 from arfic.errors import ConfigError
 from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
@@ -104,11 +102,11 @@ def _regressors(pm: PeriodMap, z: np.ndarray, theta: tuple[float, float, float])
     th1, th2, th3 = theta
     w = z[pm.names.index("w")] if "w" in pm.names else 0.0
     xs = pm.v_ref - w
-    w2, w3 = p[A_W2], p[A_W3]
-    _, d_x2, _, _, _, d_int, d_th1, d_th2, x2eq, z2 = alpha2_terms(p, x2, F_L, xs, 0.0, cstate[S_INT], th1, th2)
-    A1 = p[A_A1]
-    x3b = P1 - p[A_A2] / A1 * P2
-    Phi = A1 * x3b - p[A_B] * x2 - F_L + p[A_G] - p[A_FFC0] * math.tanh(p[A_ETA] * x2)
+    w2, w3 = p[ARC_P.w2], p[ARC_P.w3]
+    _, d_x2, _, _, _, d_int, d_th1, d_th2, x2eq, z2 = alpha2_terms(p, x2, F_L, xs, 0.0, cstate[ARC_S.integ], th1, th2)
+    A1 = p[ARC_P.A1]
+    x3b = P1 - p[ARC_P.A2] / A1 * P2
+    Phi = A1 * x3b - p[ARC_P.b] * x2 - F_L + p[ARC_P.G] - p[ARC_P.F_fc0] * math.tanh(p[ARC_P.eta] * x2)
     a2c_dot = d_x2 * (th1 * Phi + th2) + d_int * (x2 - xs)
     phi2 = np.array([(x2eq - th2) / th1, 1.0, 0.0])
     phi3 = np.array([w2 / w3 * A1 * z2 - d_x2 * Phi, -d_x2, (a2c_dot - w2 / w3 * th1 * A1 * z2) / th3])
@@ -147,7 +145,7 @@ def gain_conditions(pms: list[PeriodMap], zs: list[np.ndarray], arc, theta0) -> 
     with θ̂ anywhere in the projection box are reported as ``*_box`` (the paper's
     gains do not meet Eq 26 at θ̂1 = θ1min, where ∂α2/∂θ̂2 = −1/(θ̂1 A1) is largest).
     """
-    A1 = float(pms[0].params[A_A1])
+    A1 = float(pms[0].params[ARC_P.A1])
     lo, hi = arc.theta_min, arc.theta_max
     g = np.asarray(arc.gamma)
     K2 = lo[0] * A1 * arc.k2s1
@@ -248,6 +246,6 @@ def check(sc, controller=None) -> CheckReport:
         zs.append(z)
     eq18 = eq26 = None
     if int(ctrl.kind) in (K_ARC, K_ARFIC) and pms:
-        th0 = ctrl.initial_state[[S_TH1, S_TH2, S_TH3]]
+        th0 = ctrl.initial_state[[ARC_S.theta1, ARC_S.theta2, ARC_S.theta3]]
         eq18, eq26 = gain_conditions(pms, zs, ctrl.arc_params, th0)
     return CheckReport(sc.name, sc.controller_kind, sc.dt, eq18, eq26, stab, failures)

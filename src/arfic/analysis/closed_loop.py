@@ -29,24 +29,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from arfic.control.arc import S_FDOT, S_FPREV, S_FSEEDED, S_INT
-from arfic.control.arfic import S_W
-from arfic.control.base import K_ARC, K_ARFIC, K_PI, N_DIAG, N_MEAS
+from arfic.control.arc import ARC_S
+from arfic.control.arfic import ARFIC_S
+from arfic.control.base import CTRL_P, K_ARC, K_ARFIC, K_PI, N_DIAG, N_MEAS
 from arfic.control.kernel import controller_step
-from arfic.control.pi import S_PI_INT
+from arfic.control.pi import PI_S
 from arfic.errors import ConfigError
 from arfic.plant.dynamics import load_force, rk4_advance
 from arfic.plant.iosys import operating_point
-from arfic.plant.params import I_A3
+from arfic.plant.params import PLANT
 from arfic.plant.loads import LOAD_CYLINDER, LOAD_FORCE, PrescribedForce, ThrottlingCylinder
-from arfic.plant.sensors import N_NOISE, N_SENSOR_STATE, sense
+from arfic.plant.sensors import N_NOISE, N_SENSOR_STATE, SENSOR_P, SENSOR_S, sense
 from arfic.schedule import Schedule
 
 #: Controller state entries that are dynamics (the rest are estimates, flags and caches): (index, name, size).
 DYNAMIC_STATE = {
-    K_ARC: ((S_INT, "int_z1", 1e-4), (S_FPREV, "F_L_prev", 1e4), (S_FDOT, "F_L_dot", 1e3)),
-    K_ARFIC: ((S_INT, "int_z1", 1e-4), (S_FPREV, "F_L_prev", 1e4), (S_FDOT, "F_L_dot", 1e3), (S_W, "w", 1e-3)),
-    K_PI: ((S_PI_INT, "pi_int", 1.0),),
+    K_ARC: ((ARC_S.integ, "int_z1", 1e-4), (ARC_S.FL_prev, "F_L_prev", 1e4), (ARC_S.FL_dot, "F_L_dot", 1e3)),
+    K_ARFIC: ((ARC_S.integ, "int_z1", 1e-4), (ARC_S.FL_prev, "F_L_prev", 1e4), (ARC_S.FL_dot, "F_L_dot", 1e3),
+              (ARFIC_S.w, "w", 1e-3)),
+    K_PI: ((PI_S.integ, "pi_int", 1.0),),
 }
 
 @dataclass
@@ -86,7 +87,7 @@ class PeriodMap:
         self.params, self.fuzzy = ctrl.params, ctrl.fuzzy
         self.state0 = ctrl.initial_state
         if self.kind in (K_ARC, K_ARFIC):
-            self.state0[S_FSEEDED] = 1.0
+            self.state0[ARC_S.FL_seeded] = 1.0
         load = sc.load
         if isinstance(load, ThrottlingCylinder):
             load = ThrottlingCylinder(Schedule.constant(self.load_input, name="load.u_L"))
@@ -97,9 +98,9 @@ class PeriodMap:
         self.cylinder = int(self.load[0]) == LOAD_CYLINDER
         self.exo = np.array([self.load_input if int(self.load[0]) in (LOAD_CYLINDER, LOAD_FORCE) else 0.0, 0.0])
         sp = sc.sensors.pack(sc.dt).copy()
-        sp[1:4] = 0.0  # no quantisation, no noise
+        sp[SENSOR_P.q] = sp[SENSOR_P.sigma_x] = sp[SENSOR_P.sigma_p] = 0.0  # no quantisation, no noise
         self.sp = sp
-        self.realistic = sp[0] != 0.0
+        self.realistic = sp[SENSOR_P.realistic] != 0.0
         self.dt, self.n_sub = sc.dt, int(sc.substeps)
         self.t = float(sc.duration)  # any time after the impedance layer is enabled
         self.ref = np.array([self.v_ref, 0.0, 0.0])
@@ -125,7 +126,8 @@ class PeriodMap:
         sstate = np.zeros(N_SENSOR_STATE)
         i = nx
         if self.realistic:
-            sstate[0], sstate[1], sstate[2], sstate[3] = self.x_p - z[i], z[i + 1], z[i + 2], 1.0
+            sstate[SENSOR_S.x_prev], sstate[SENSOR_S.s1], sstate[SENSOR_S.s2] = self.x_p - z[i], z[i + 1], z[i + 2]
+            sstate[SENSOR_S.seeded] = 1.0
             i += 3
         cstate = self.state0.copy()
         for j, (s, _, _) in enumerate(self.dyn):
@@ -137,7 +139,7 @@ class PeriodMap:
         x, sstate, cstate = self._unpack(z)
         meas = np.zeros(N_MEAS)
         FL = load_force(x, self.exo, self.p, self.load)
-        sense(self.t, x, FL, self.p[I_A3], self.cylinder, self.sp, self._noise, sstate, meas)
+        sense(self.t, x, FL, self.p[PLANT.A3], self.cylinder, self.sp, self._noise, sstate, meas)
         return meas, cstate
 
     def step(self, z: np.ndarray) -> tuple[np.ndarray, float]:
@@ -146,12 +148,12 @@ class PeriodMap:
         meas = np.zeros(N_MEAS)
         diag = np.zeros(N_DIAG)
         FL = load_force(x, self.exo, self.p, self.load)
-        sense(self.t, x, FL, self.p[I_A3], self.cylinder, self.sp, self._noise, sstate, meas)
+        sense(self.t, x, FL, self.p[PLANT.A3], self.cylinder, self.sp, self._noise, sstate, meas)
         u = controller_step(self.kind, self.params, cstate, self.fuzzy, meas, self.ref, diag)
         rk4_advance(x, u, self.exo, self.dt / self.n_sub, self.n_sub, self.p, self.load)
         out = [x[1], x[2], x[3]] + ([x[4]] if self.cylinder else [])
         if self.realistic:
-            out += [x[0] - self.x_p, sstate[1], sstate[2]]
+            out += [x[0] - self.x_p, sstate[SENSOR_S.s1], sstate[SENSOR_S.s2]]
         out += [cstate[s] for s, _, _ in self.dyn]
         return np.array(out), u
 
@@ -162,7 +164,8 @@ class PeriodMap:
         x = op.x
         z = [x[1], x[2], x[3]] + ([x[4]] if self.cylinder else [])
         if self.realistic:
-            b0, b1, b2, a1, a2 = self.sp[4:9]
+            b1, b2, a1, a2 = (self.sp[SENSOR_P.b1], self.sp[SENSOR_P.b2], self.sp[SENSOR_P.a1],
+                              self.sp[SENSOR_P.a2])
             v = x[1]
             z += [v * sc.dt, (b1 - a1 + b2 - a2) * v, (b2 - a2) * v]
         FL = load_force(x, self.exo, self.p, self.load)
@@ -230,7 +233,7 @@ def discrete_stability(pm: PeriodMap) -> tuple[Stability, np.ndarray]:
     u = pm.step(z)[1]
     J = jacobian(pm, z)
     eig = np.linalg.eigvals(J)
-    umax = float(pm.params[1])
+    umax = float(pm.params[CTRL_P.u_max])
     return Stability(pm.v_ref, pm.load_input, float(u), float(np.max(np.abs(eig))), eig,
                      abs(u) >= umax * (1 - 1e-12)), z
 
