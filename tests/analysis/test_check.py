@@ -22,19 +22,25 @@ FIG9 = ROOT / "scenarios" / "paper" / "fig09_arfic.toml"
 def _with_gains(sc, a, b):
     args = dict(sc.controller_args)
     g = args["params"]
-    args["params"] = dataclasses.replace(g, k2s1=g.k2s1 * a, k3s1=g.k3s1 * b)
+    args["params"] = dataclasses.replace(g, k2s1=g.k2s1 * a, k3s1=g.k3s1_value * b)
     return dataclasses.replace(sc, controller_args=args)
 
 
 @pytest.fixture(scope="module")
 def fig5():
-    return load_scenario(FIG5).resolve()
+    """Fig 5 with the paper's literal law (its Table 5 gains)."""
+    sc = load_scenario(FIG5).resolve()
+    args = dict(sc.controller_args)
+    args["params"] = dataclasses.replace(args["params"], law="paper")
+    return dataclasses.replace(sc, controller_args=args)
 
 
-@pytest.mark.parametrize("profile", ["ideal", "realistic"])
-def test_linearisation_predicts_the_nonlinear_map(fig5, profile):
+@pytest.mark.parametrize("profile,law", [("ideal", "paper"), ("realistic", "paper"), ("realistic", "robust")])
+def test_linearisation_predicts_the_nonlinear_map(fig5, profile, law):
     """J^n δ against n periods of the nonlinear loop from z* + δ (the Jacobian is the loop's)."""
-    sc = dataclasses.replace(fig5, sensors=dataclasses.replace(fig5.sensors, profile=profile))
+    args = dict(fig5.controller_args)
+    args["params"] = dataclasses.replace(args["params"], law=law)
+    sc = dataclasses.replace(fig5, sensors=dataclasses.replace(fig5.sensors, profile=profile), controller_args=args)
     pm = PeriodMap(sc, 0.03, -2.0)
     z = steady_point(pm)
     np.testing.assert_allclose(pm.step(z)[0], z, rtol=0, atol=1e-8 * pm.scale.max())
@@ -64,7 +70,7 @@ def test_paper_gains_pass_with_their_numbers(fig5):
     P, g = fig5.plant, fig5.controller_args["params"]
     # Γ2 ≈ 5e-12 makes the regressor terms tiny: k2 ≈ θ1min A1 k2s1, k3 ≈ θ3min k3s1 − 2√(b d)
     assert r.eq18.k_max == pytest.approx(g.theta_min[0] * P.A1 * g.k2s1, rel=1e-3)
-    assert 0 < r.eq26.k_max < g.theta_min[2] * g.k3s1
+    assert 0 < r.eq26.k_max < g.theta_min[2] * g.k3s1_value
     assert [s.v_ref for s in r.stability] == pytest.approx([0.01, 0.03, 0.05])
     assert all(0.99 < s.spectral_radius < 1.0 for s in r.stability)
 

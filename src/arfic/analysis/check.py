@@ -149,7 +149,7 @@ def gain_conditions(pms: list[PeriodMap], zs: list[np.ndarray], arc, theta0) -> 
     lo, hi = arc.theta_min, arc.theta_max
     g = np.asarray(arc.gamma)
     K2 = lo[0] * A1 * arc.k2s1
-    K3 = lo[2] * arc.k3s1
+    K3 = lo[2] * arc.k3s1_value
 
     def worst(thetas):
         phi2, phi3, dth = np.zeros(3), np.zeros(3), np.zeros(3)
@@ -166,7 +166,7 @@ def gain_conditions(pms: list[PeriodMap], zs: list[np.ndarray], arc, theta0) -> 
     c_list = [float(x) if np.isfinite(x) else None for x in np.sqrt(c)]
     eq18 = GainCondition("Eq 18", "k2s1", arc.k2s1, "Pa*s/m", k2, (K2 - k2) / (lo[0] * A1),
                          {"phi2_max": phi2.tolist(), "c_theta3": c_list, "largest_k_box": k2b})
-    eq26 = GainCondition("Eq 26", "k3s1", arc.k3s1, "1/(Pa*s)", k3, (K3 - k3) / lo[2],
+    eq26 = GainCondition("Eq 26", "k3s1", arc.k3s1_value, "1/(Pa*s)", k3, (K3 - k3) / lo[2],
                          {"phi3_max": phi3.tolist(), "dalpha2_dtheta_max": dth.tolist(), "c_theta3": c_list,
                           "largest_k_box": k3b})
     return eq18, eq26

@@ -10,9 +10,10 @@ map ``z_{k+1} = Φ(z_k)`` of the *reduced* state ``z``:
 * sensors (realistic profile) ``d = x_p − x_prev`` (the last position
   increment) and the two states of the velocity estimator's biquad, with
   noise and quantisation switched off;
-* controller: the dynamic entries of its state (ARC: ∫z1, F_L,prev, Ḟ_L;
-  ARFIC adds the impedance state w; PI its integral); the estimates θ̂ are
-  frozen (slow adaptation, the linearised controller).
+* controller: the dynamic entries of its state (ARC: ∫z1 and the paper's
+  Ḟ_L filter, or the robust law's observers; ARFIC adds the impedance state
+  w; PI its integral); the estimates θ̂ are frozen (slow adaptation, the
+  linearised controller).
 
 :func:`steady_point` finds the fixed point at a velocity command and a load
 input by Newton's method (scipy ``root``), :func:`jacobian` differentiates Φ
@@ -29,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from arfic.control.arc import ARC_S
+from arfic.control.arc import ARC_P, ARC_S
 from arfic.control.arfic import ARFIC_S
 from arfic.control.base import CTRL_P, K_ARC, K_ARFIC, K_PI, N_DIAG, N_MEAS
 from arfic.control.kernel import controller_step
@@ -43,12 +44,13 @@ from arfic.plant.sensors import N_NOISE, N_SENSOR_STATE, SENSOR_P, SENSOR_S, sen
 from arfic.schedule import Schedule
 
 #: Controller state entries that are dynamics (the rest are estimates, flags and caches): (index, name, size).
-DYNAMIC_STATE = {
-    K_ARC: ((ARC_S.integ, "int_z1", 1e-4), (ARC_S.FL_prev, "F_L_prev", 1e4), (ARC_S.FL_dot, "F_L_dot", 1e3)),
-    K_ARFIC: ((ARC_S.integ, "int_z1", 1e-4), (ARC_S.FL_prev, "F_L_prev", 1e4), (ARC_S.FL_dot, "F_L_dot", 1e3),
-              (ARFIC_S.w, "w", 1e-3)),
-    K_PI: ((PI_S.integ, "pi_int", 1.0),),
-}
+_ARC_DYN = ((ARC_S.integ, "int_z1", 1e-4), (ARC_S.FL_prev, "F_L_prev", 1e4), (ARC_S.FL_dot, "F_L_dot", 1e3))
+#: The robust ARC law's observers; ``obs_dx`` is x_p minus the observer's previous position.
+_ARC_OBS = ((ARC_S.obs_P1, "obs_P1", 1e6), (ARC_S.obs_P2, "obs_P2", 1e6), (ARC_S.obs_F, "obs_F", 1e4),
+            (ARC_S.obs_Fd, "obs_Fd", 1e3), (ARC_S.obs_Fdd, "obs_Fdd", 1e4), (ARC_S.obs_x_prev, "obs_dx", 1e-5),
+            (ARC_S.obs_u_prev, "obs_u_prev", 1.0))
+DYNAMIC_STATE = {K_ARC: _ARC_DYN, K_ARFIC: _ARC_DYN + ((ARFIC_S.w, "w", 1e-3),), K_PI: ((PI_S.integ, "pi_int", 1.0),)}
+
 
 @dataclass
 class PeriodMap:
@@ -86,8 +88,12 @@ class PeriodMap:
         self.ctrl = ctrl
         self.params, self.fuzzy = ctrl.params, ctrl.fuzzy
         self.state0 = ctrl.initial_state
+        self.dyn = DYNAMIC_STATE[self.kind]
         if self.kind in (K_ARC, K_ARFIC):
             self.state0[ARC_S.FL_seeded] = 1.0
+            if self.params[ARC_P.robust] != 0.0:  # the observers replace the paper's Ḟ_L filter
+                self.state0[ARC_S.obs_seeded] = 1.0
+                self.dyn = tuple(d for d in self.dyn if d[1] not in ("F_L_prev", "F_L_dot")) + _ARC_OBS
         load = sc.load
         if isinstance(load, ThrottlingCylinder):
             load = ThrottlingCylinder(Schedule.constant(self.load_input, name="load.u_L"))
@@ -104,7 +110,6 @@ class PeriodMap:
         self.dt, self.n_sub = sc.dt, int(sc.substeps)
         self.t = float(sc.duration)  # any time after the impedance layer is enabled
         self.ref = np.array([self.v_ref, 0.0, 0.0])
-        self.dyn = DYNAMIC_STATE[self.kind]
         names = ["v", "P1", "P2"] + (["P_L"] if self.cylinder else [])
         scale = [1e-2, 1e6, 1e6] + ([1e6] if self.cylinder else [])
         if self.realistic:
@@ -130,8 +135,8 @@ class PeriodMap:
             sstate[SENSOR_S.seeded] = 1.0
             i += 3
         cstate = self.state0.copy()
-        for j, (s, _, _) in enumerate(self.dyn):
-            cstate[s] = z[i + j]
+        for j, (s, nm, _) in enumerate(self.dyn):
+            cstate[s] = self.x_p - z[i + j] if nm == "obs_dx" else z[i + j]
         return x, sstate, cstate
 
     def measure(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -154,7 +159,7 @@ class PeriodMap:
         out = [x[1], x[2], x[3]] + ([x[4]] if self.cylinder else [])
         if self.realistic:
             out += [x[0] - self.x_p, sstate[SENSOR_S.s1], sstate[SENSOR_S.s2]]
-        out += [cstate[s] for s, _, _ in self.dyn]
+        out += [x[0] - cstate[s] if nm == "obs_dx" else cstate[s] for s, nm, _ in self.dyn]
         return np.array(out), u
 
     def guess(self) -> np.ndarray:
@@ -169,7 +174,9 @@ class PeriodMap:
             v = x[1]
             z += [v * sc.dt, (b1 - a1 + b2 - a2) * v, (b2 - a2) * v]
         FL = load_force(x, self.exo, self.p, self.load)
-        start = {"int_z1": 0.0, "F_L_prev": FL, "F_L_dot": 0.0, "w": 0.0, "pi_int": float(op.u[0])}
+        start = {"int_z1": 0.0, "F_L_prev": FL, "F_L_dot": 0.0, "w": 0.0, "pi_int": float(op.u[0]),
+                 "obs_P1": x[2], "obs_P2": x[3], "obs_F": FL, "obs_Fd": 0.0, "obs_Fdd": 0.0,
+                 "obs_dx": x[1] * sc.dt, "obs_u_prev": float(op.u[0])}
         z += [start[nm] for _, nm, _ in self.dyn]
         return np.array(z)
 
