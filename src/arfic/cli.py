@@ -328,5 +328,73 @@ def check_cmd(scenario: Path, out: Path | None, force: bool) -> None:
         sys.exit(1)
 
 
+@main.group()
+def identify() -> None:
+    """Plant identification: design an experiment, fit parameters to a logged run."""
+
+
+@identify.command("fit")
+@click.argument("log", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--scenario", "scenario", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="The model's structure, load and starting values (its [plant] table).")
+@click.option("--params", "params", default=None, metavar="NAME,NAME,...",
+              help="Parameters to fit (default: m,b,F_fc0,beta_e,k_qx,C_t and k_qxL for the load cylinder).")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for fit.json, scenario.toml (the fitted plant) and fit.png.")
+@click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
+def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force: bool) -> None:
+    """Fit plant parameters of SCENARIO to LOG (Parquet or CSV) by simulation error."""
+    from arfic.analysis.identify import DEFAULT_FIT, fit, fitted_scenario, plot_fit, read_log
+    from arfic.io import ResultFolder, digest
+    from arfic.report.files import atomic_write_text, write_json
+    from arfic.simulation.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    names = tuple(n.strip() for n in params.split(",") if n.strip()) if params else DEFAULT_FIT
+    lg = read_log(log)
+    rf = ResultFolder(out, command="identify fit", args=sys.argv[2:],
+                      identity={"log": str(log), "scenario": str(scenario)}, force=force,
+                      scenario_digest=digest(sc.source))
+    result = fit(lg, sc, names)
+    with rf:
+        data = result.to_dict()
+        data.update(log=str(log), scenario=str(scenario))
+        write_json(rf.path / "fit.json", data)
+        atomic_write_text(rf.path / "scenario.toml", tomli_w.dumps(fitted_scenario(sc, result)))
+        plot_fit(rf.path / "fit.png", lg, result, sc.plant.A3)
+        rf.timings["fit_s"] = result.seconds
+    for nm, p in data["parameters"].items():
+        click.echo(f"{nm:7s} = {p['value']:.6g} {p['unit']}  (95 %: {p['ci95'][0]:.6g} .. {p['ci95'][1]:.6g}; "
+                   f"start {p['start']:.6g})")
+    click.echo(f"{result.samples_used} samples used, {result.samples_skipped} skipped; fit {result.seconds:.1f} s; "
+               f"results in {out}")
+
+
+@identify.command("design")
+@click.argument("scenario", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--duration", type=float, default=10.0, show_default=True, help="Experiment length, s.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the multisine's phases.")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for scenario.toml (the experiment: an open-loop valve schedule).")
+@click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
+def identify_design(scenario: Path | None, duration: float, seed: int, out: Path, force: bool) -> None:
+    """Write an identification experiment for SCENARIO's plant and load (the paper's if omitted)."""
+    from arfic.analysis.identify import design
+    from arfic.io import ResultFolder, digest
+    from arfic.report.files import atomic_write_text
+    from arfic.simulation.scenario import load_scenario, parse_scenario
+
+    sc = load_scenario(scenario) if scenario is not None else parse_scenario(
+        {"sensors": {"profile": "realistic"}}, name="paper_plant")
+    if seed < 0:
+        raise ConfigError("--seed", seed, "", "an integer >= 0")
+    rf = ResultFolder(out, command="identify design", args=sys.argv[2:],
+                      identity={"scenario": str(scenario)}, force=force, scenario_digest=digest(sc.source))
+    data = design(sc, duration=duration, seed=seed)
+    with rf:
+        atomic_write_text(rf.path / "scenario.toml", tomli_w.dumps(data))
+    click.echo(f"{data['description']}; written to {out / 'scenario.toml'}")
+
+
 if __name__ == "__main__":
     main()
