@@ -396,5 +396,44 @@ def identify_design(scenario: Path | None, duration: float, seed: int, out: Path
     click.echo(f"{data['description']}; written to {out / 'scenario.toml'}")
 
 
+@main.command("tune")
+@click.argument("scenarios", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--gains", "gains", default="k1,k2s1,k3s1", show_default=True, metavar="NAME,NAME,...",
+              help="controller.params entries to tune (positive numbers).")
+@click.option("--seeds", default="0,1", show_default=True, help="Training seeds (sensor noise), comma-separated.")
+@click.option("--generations", type=int, default=15, show_default=True, help="CMA-ES generations.")
+@click.option("--popsize", type=int, default=None, help="Candidates per generation (default: CMA-ES's).")
+@click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for scenario.toml (tuned), history.parquet, tune.json and convergence.png.")
+@click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
+def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: int, popsize: int | None,
+             jobs: int | None, out: Path, force: bool) -> None:
+    """Tune controller gains against SCENARIOS (CMA-ES, constrained by arfic check); resumes when rerun."""
+    from arfic.analysis.tune import parse_gains, tune
+    from arfic.simulation.scenario import load_scenario
+
+    scs = [load_scenario(p) for p in scenarios]
+    start = parse_gains(gains, scs[0])
+    try:
+        seed_list = [int(s) for s in seeds.split(",") if s.strip()]
+    except ValueError:
+        raise ConfigError("--seeds", seeds, "", "comma-separated integers >= 0") from None
+    if not seed_list or min(seed_list) < 0:
+        raise ConfigError("--seeds", seeds, "", "comma-separated integers >= 0")
+    if generations < 1:
+        raise ConfigError("--generations", generations, "", "an integer >= 1")
+    if popsize is not None and popsize < 2:
+        raise ConfigError("--popsize", popsize, "", "an integer >= 2")
+    if jobs is not None and jobs < 1:
+        raise ConfigError("--jobs", jobs, "", "an integer >= 1")
+    sources = [dict(sc.source, name=sc.name) for sc in scs]
+    summary = tune(sources, start, out, seeds=seed_list, generations=generations, popsize=popsize, jobs=jobs,
+                   force=force, args=sys.argv[2:], progress=lambda m: click.echo(m, err=True))
+    for n, g in summary["gains"].items():
+        click.echo(f"{n:18s} {g['start']:.4g} -> {g['tuned']:.4g}")
+    click.echo(f"J {summary['J_start']:.4g} -> {summary['J_tuned']:.4g} (x {summary['ratio']:.3f}); results in {out}")
+
+
 if __name__ == "__main__":
     main()

@@ -54,6 +54,7 @@ FITTABLE = {"m": ("kg", 100.0), "b": ("N*s/m", 1e5), "F_fc0": ("N", 1e3), "beta_
             "k_qx": ("m^3/(s*V*sqrt(Pa))", 1e-8), "C_t": ("m^5/(N*s)", 1e-13),
             "k_qxL": ("m^3/(s*V*sqrt(Pa))", 1e-8)}
 DEFAULT_FIT = ("m", "b", "F_fc0", "beta_e", "k_qx", "C_t", "k_qxL")
+A_SLOW = 8.0  # V: the slow sine's starting amplitude (reduced until the stroke is kept)
 _CHANNELS = {"x_p": ("meas_x_p", "x_p"), "P1": ("meas_P1", "P1"), "P2": ("meas_P2", "P2"),
              "F_L": ("meas_F_L", "F_L"), "u": ("u",), "u_L": ("u_L",), "t": ("t",)}
 
@@ -210,6 +211,7 @@ class Problem:
         self.typical = np.array([FITTABLE[nm][1] for nm in names])
         self.out = np.empty((log.n, N_STATE))
         self.n_sub = int(sc.substeps)
+        self.n_use = log.n  # samples simulated and compared (a prefix while the horizon grows)
 
     # θ ↔ parameters
     def values(self, th: np.ndarray) -> np.ndarray:
@@ -238,15 +240,19 @@ class Problem:
         plant = self.plant(values)
         act = dataclasses.replace(self.act0, plant=plant)
         p, load, _ = act.packed
-        _simulate_log(self.initial_state(plant), self.t, self.log.u, self.UL, self.F, p, load, self.n_sub, self.out)
-        return self.out
+        n = self.n_use
+        _simulate_log(self.initial_state(plant), self.t[:n], self.log.u[:n], self.UL[:n], self.F[:n], p, load,
+                      self.n_sub, self.out[:n])
+        return self.out[:n]
 
     def residuals(self, th: np.ndarray) -> np.ndarray:
         try:
             X = self.simulate(self.values(th))
         except ConfigError:  # a parameter set the plant refuses
-            X = np.full((self.log.n, N_STATE), np.nan)
-        lg, v = self.log, self.valid
+            X = np.full((self.n_use, N_STATE), np.nan)
+        lg, v = self.log, self.valid.copy()
+        v[self.n_use:] = False
+        X = np.concatenate([X, np.zeros((self.log.n - self.n_use, N_STATE))]) if self.n_use < self.log.n else X
         parts = [(X[v, 0] - lg.x_p[v]) / self.sx, (X[v, 2] - lg.P1[v]) / self.sp, (X[v, 3] - lg.P2[v]) / self.sp]
         if self.use_F:
             parts.append((self.plant0.A3 * X[v, 4] - lg.F_L[v]) / self.sF)
@@ -369,8 +375,14 @@ def fit(log: Log, sc, names: tuple[str, ...] = DEFAULT_FIT, *, equation_start: b
     r_nom, r_ee = pb.residuals(th0), pb.residuals(cand)
     start = cand if np.dot(r_ee, r_ee) < np.dot(r_nom, r_nom) else th0
     start = np.clip(start, lo, hi)
-    sol = least_squares(pb.residuals, start, bounds=(lo, hi), method="trf", x_scale=1.0, diff_step=1e-7,
-                        xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
+    # The horizon grows (a quarter, half, all of the log): a long simulation-error fit from a poor
+    # start has local minima (a drifting position); each stage starts from the previous optimum.
+    nfev = 0
+    for frac in (0.25, 0.5, 1.0):
+        pb.n_use = max(10, int(frac * log.n))
+        sol = least_squares(pb.residuals, start, bounds=(lo, hi), method="trf", x_scale=1.0, diff_step=1e-7,
+                            xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
+        start, nfev = sol.x, nfev + sol.nfev
     values = pb.values(sol.x)
     J = sol.jac
     dof = max(len(sol.fun) - len(names), 1)
@@ -385,7 +397,7 @@ def fit(log: Log, sc, names: tuple[str, ...] = DEFAULT_FIT, *, equation_start: b
            "P2_Pa": float(np.sqrt(np.nanmean((X[v, 3] - log.P2[v]) ** 2)))}
     if pb.use_F:
         rms["F_L_N"] = float(np.sqrt(np.nanmean((pb.plant0.A3 * X[v, 4] - log.F_L[v]) ** 2)))
-    return FitResult(names, values, ci, pb.start, ee, rms, float(sol.cost), int(sol.nfev),
+    return FitResult(names, values, ci, pb.start, ee, rms, float(sol.cost), int(nfev),
                      time.perf_counter() - t0, int(v.sum()), int((~v).sum()), str(sol.message), X)
 
 
@@ -445,7 +457,7 @@ def design(sc, *, duration: float = 10.0, seed: int = 0, rate: float = 1000.0) -
 
     plant = sc.plant
     margin_lo, margin_hi = 0.8 * plant.x_min, 0.8 * plant.x_max  # x_p = 0 is the start position
-    a_lo, a_ms, offset = 4.0, 0.6, 0.0
+    a_lo, a_ms, offset = A_SLOW, 0.6, 0.0
     corners = [plant] + [plant.scaled(m=s, b=s, F_fc0=s, beta_e=1 / s, k_qx=s) for s in (0.7, 1.3)]
     for _ in range(12):
         u = schedule(a_lo, a_ms, offset)

@@ -1,0 +1,243 @@
+"""``arfic tune``: controller gains by CMA-ES, constrained by ``arfic check``, resumable.
+
+The search runs over the logarithms of the chosen ARC gains (any positive number of
+``[controller.params]``: k1, k2s1, k3s1, observer bandwidths, …) relative to the first
+scenario's values, within ×0.1 … ×10, with ``cma`` (CMA-ES).  Each candidate is
+first checked (:func:`arfic.analysis.check.check` on every scenario: Eqs 18 and 26
+and the sampled loop's spectral radius); a candidate that fails is not simulated and
+gets ``J = 1000·(1 + number of failed conditions)``.  The others run every scenario
+at every training seed, in parallel worker processes, and get the mean of the
+default cost (docs/tuning.md)::
+
+    J = (e_rms / 1e-4 m/s)² + (c / 0.01 V)² + 0.1·(u_rms / 1 V)² + 0.1·(F_rms / 1 kN)²
+
+e_rms the RMS velocity error against ẋ_s, c the chatter (std of the per-period change
+of u), u_rms the RMS valve voltage, F_rms the RMS deviation of the load force from
+the scenario's force reference (0 without one), all after the metrics' settle time.
+A run that ends early costs 1e4.
+
+Resumable: every generation is a closed part file ``history/part-NNNNN.parquet``; a
+rerun of the same command replays the stored generations through CMA-ES (seeded, so
+it asks for the same candidates) and continues.  At the end: ``history.parquet``,
+``scenario.toml`` (the first scenario with the tuned gains; ``tuned/NAME.toml`` for
+each), ``tune.json`` and ``convergence.png``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from arfic.errors import ConfigError
+
+WEIGHTS = {"e_ref": 1e-4, "c_ref": 0.01, "u_ref": 1.0, "w_u": 0.1, "F_ref": 1e3, "w_F": 0.1}
+EARLY_END_COST = 1e4
+CHECK_FAIL_COST = 1e3
+
+
+def cost_terms(res, metrics: dict, settle: float) -> dict[str, float]:
+    """The terms of the default cost J for one run (module docstring)."""
+    if not res.completed:
+        return {"J": EARLY_END_COST, "e_rms": math.nan, "chatter": math.nan, "u_rms": math.nan, "F_rms": math.nan}
+    w = res.t >= settle
+    e = res["v"][w] - res["xs_dot"][w]
+    u = res["u"][w]
+    fr = metrics.get("force_reference")
+    F_rms = float(np.sqrt(np.mean((res["F_L"][w] - float(fr)) ** 2))) if isinstance(fr, (int, float)) else 0.0
+    e_rms = float(np.sqrt(np.mean(e ** 2)))
+    c = float(np.std(np.diff(u))) if len(u) > 1 else 0.0
+    u_rms = float(np.sqrt(np.mean(u ** 2)))
+    W = WEIGHTS
+    J = (e_rms / W["e_ref"]) ** 2 + (c / W["c_ref"]) ** 2 + W["w_u"] * (u_rms / W["u_ref"]) ** 2 \
+        + W["w_F"] * (F_rms / W["F_ref"]) ** 2
+    return {"J": float(J) if math.isfinite(J) else EARLY_END_COST, "e_rms": e_rms, "chatter": c, "u_rms": u_rms,
+            "F_rms": F_rms}
+
+
+def with_gains(source: dict, values: dict[str, float]) -> dict:
+    """A scenario mapping with ``[controller.params]`` entries set to ``values``."""
+    data = dict(source)
+    ctrl = dict(data.get("controller", {}))
+    params = dict(ctrl.get("params", {}))
+    params.update({k: float(v) for k, v in values.items()})
+    ctrl["params"] = params
+    data["controller"] = ctrl
+    return data
+
+
+def evaluate(sources: Sequence[dict], values: dict[str, float], seeds: Sequence[int],
+             check_first: bool = True) -> dict[str, float]:
+    """Mean cost terms of ``values`` over every scenario and seed (the check first)."""
+    from arfic.analysis.check import check
+    from arfic.simulation.scenario import parse_scenario
+
+    scs = [parse_scenario(with_gains(s, values), name=str(s.get("name", "scenario"))) for s in sources]
+    if check_first:
+        fails = 0
+        for sc in scs:
+            try:
+                r = check(sc)
+                fails += sum(not c.holds for c in (r.eq18, r.eq26) if c is not None)
+                fails += sum(not s.stable for s in r.stability) + len(r.failures)
+            except ConfigError:
+                fails += 1
+        if fails:
+            return {"J": CHECK_FAIL_COST * (1 + fails), "e_rms": math.nan, "chatter": math.nan,
+                    "u_rms": math.nan, "F_rms": math.nan, "check_failures": float(fails)}
+    rows = []
+    for sc in scs:
+        base = sc.resolve()
+        for seed in seeds:
+            s = dataclasses.replace(base, seed=int(seed))
+            res, m = s.run()
+            rows.append(cost_terms(res, m, s.metrics.settle_time))
+    out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+    out["check_failures"] = 0.0
+    return out
+
+
+def _work(args):
+    sources, values, seeds = args
+    try:
+        return evaluate(sources, values, seeds)
+    except Exception as e:  # a candidate that cannot run is a bad candidate, not a crash
+        return {"J": EARLY_END_COST, "e_rms": math.nan, "chatter": math.nan, "u_rms": math.nan,
+                "F_rms": math.nan, "check_failures": math.nan, "error": f"{type(e).__name__}: {e}"}
+
+
+def parse_gains(text: str, sc) -> dict[str, float]:
+    """``k1,k2s1,...`` → their values in ``sc``'s controller params (checked: positive numbers)."""
+    params = sc.controller_args.get("params")
+    if params is None or not hasattr(params, "k2s1"):
+        raise ConfigError("controller.kind", sc.controller_kind, "", "an ARC-based controller (arc, drc, arfic, "
+                          "fixed_impedance) to tune")
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ConfigError("--gains", text, "", "a comma-separated list of controller.params names")
+    out = {}
+    for n in names:
+        v = params.k3s1_value if n == "k3s1" else getattr(params, n, None)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+            raise ConfigError("--gains", n, "", "names of positive numbers of controller.params "
+                              "(e.g. k1,k2s1,k3s1,observer_pressure)")
+        out[n] = float(v)
+    return out
+
+
+def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, seeds: Sequence[int] = (0, 1),
+         generations: int = 15, popsize: int | None = None, sigma0: float = 0.4, seed: int = 1, jobs: int | None = None,
+         force: bool = False, args: Sequence[str] = (), progress: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run (or resume) the search of the module docstring into the folder ``out``."""
+    import concurrent.futures as cf
+    import multiprocessing
+
+    import cma
+
+    from arfic.io import LongRunFolder, PartWriter, consolidate, digest, read_parts, read_table
+    from arfic.report.files import atomic_write_text, write_json
+
+    import tomli_w
+
+    names = list(names_values)
+    x0 = np.log(np.array([names_values[n] for n in names]))
+    identity = {"scenarios": digest(list(sources)), "gains": names, "seeds": list(seeds), "generations": generations,
+                "popsize": popsize, "sigma0": sigma0, "seed": seed}
+    t0 = time.perf_counter()
+    with LongRunFolder(out, command="tune", args=args, identity=identity, force=force) as lf:
+        hist_dir = lf.path / "history"
+        stored = read_parts(hist_dir) if hist_dir.is_dir() else None
+        if (stored is None or not len(stored)) and (lf.path / "history.parquet").is_file():
+            stored = read_table(lf.path / "history.parquet")
+        done: dict[tuple[int, int], dict] = {}
+        if stored is not None and len(stored):
+            for i in range(len(stored)):
+                done[(int(stored["generation"][i]), int(stored["index"][i]))] = {
+                    k: float(stored[k][i]) for k in stored.columns}
+        opts = {"seed": seed, "bounds": [list(x0 + math.log(0.1)), list(x0 + math.log(10.0))], "verbose": -9,
+                "maxiter": generations}
+        if popsize:
+            opts["popsize"] = popsize
+        es = cma.CMAEvolutionStrategy(x0, sigma0, opts)
+        units = {"J": "", "e_rms": "m/s", "chatter": "V", "u_rms": "V", "F_rms": "N"}
+        pw = PartWriter(hist_dir, units, rows_per_part=10_000)
+        ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+        n_jobs = jobs or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
+        history = []
+        with cf.ProcessPoolExecutor(n_jobs, mp_context=ctx) as pool:
+            for g in range(generations):
+                X = es.ask()
+                # generation -1 is the starting gains, evaluated with the first generation
+                todo = [(-1, 0, x0)] if g == 0 and (-1, 0) not in done else []
+                todo += [(g, i, np.asarray(x)) for i, x in enumerate(X) if (g, i) not in done]
+                futs = {pool.submit(_work, (list(sources), dict(zip(names, np.exp(x))), list(seeds))): (gg, i, x)
+                        for gg, i, x in todo}
+                for f in cf.as_completed(futs):
+                    gg, i, x = futs[f]
+                    r = f.result()
+                    row = {"generation": gg, "index": i, **{f"log_{n}": float(v) for n, v in zip(names, x)},
+                           **{n: float(math.exp(v)) for n, v in zip(names, x)},
+                           **{k: r.get(k, math.nan) for k in ("J", "e_rms", "chatter", "u_rms", "F_rms",
+                                                              "check_failures")}}
+                    done[(gg, i)] = row
+                    pw.append(row)
+                pw.flush()
+                lf.update()
+                for i, x in enumerate(X):
+                    stored_x = np.array([done[(g, i)][f"log_{n}"] for n in names])
+                    if not np.allclose(stored_x, x, rtol=0, atol=1e-9):
+                        raise ConfigError("--out", str(out), "", "a folder of this same search (its stored candidates "
+                                          "differ from what the seeded search asks now)")
+                J = [done[(g, i)]["J"] for i in range(len(X))]
+                es.tell(X, J)
+                best = min(done.values(), key=lambda r: r["J"])
+                history.append((g, min(J), float(np.median(J)), best["J"]))
+                progress(f"tune: generation {g + 1}/{generations}: best J {min(J):.4g} (overall {best['J']:.4g})")
+                if es.stop() and "maxiter" not in es.stop():
+                    break
+        pw.close()
+        consolidate(hist_dir, lf.path / "history.parquet")
+        start = done[(-1, 0)]
+        best = min(done.values(), key=lambda r: r["J"])
+        tuned = {n: best[n] for n in names}
+        (lf.path / "tuned").mkdir(exist_ok=True)
+        for k, s in enumerate(sources):
+            text = tomli_w.dumps(with_gains(s, tuned))
+            atomic_write_text(lf.path / "tuned" / f"{s.get('name', f'scenario{k}')}.toml", text)
+            if k == 0:
+                atomic_write_text(lf.path / "scenario.toml", text)
+        summary = {"gains": {n: {"start": names_values[n], "tuned": tuned[n]} for n in names},
+                   "J_start": start["J"], "J_tuned": best["J"], "ratio": best["J"] / start["J"],
+                   "terms_start": {k: start[k] for k in units}, "terms_tuned": {k: best[k] for k in units},
+                   "evaluations": len(done), "seeds": list(seeds), "weights": WEIGHTS,
+                   "seconds": time.perf_counter() - t0}
+        write_json(lf.path / "tune.json", summary)
+        _plot(lf.path / "convergence.png", read_table(lf.path / "history.parquet"))
+        lf.finish()
+    return summary
+
+
+def _plot(path: Path, hist) -> None:
+    from matplotlib.figure import Figure
+
+    g = np.asarray(hist["generation"])
+    J = np.asarray(hist["J"])
+    gens = sorted(set(int(x) for x in g if x >= 0))
+    best = [np.min(J[g == k]) for k in gens]
+    med = [np.median(J[g == k]) for k in gens]
+    fig = Figure(figsize=(6, 3.5))
+    ax = fig.subplots()
+    ax.semilogy(gens, med, "o-", ms=3, label="median of the generation")
+    ax.semilogy(gens, np.minimum.accumulate(best), "s-", ms=3, label="best so far")
+    if np.any(g < 0):
+        ax.axhline(float(J[g < 0][0]), color="k", lw=0.8, ls="--", label="starting gains")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("cost J")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)

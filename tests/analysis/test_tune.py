@@ -1,0 +1,59 @@
+"""arfic tune: CMA-ES over gains, check-constrained, resumable after an interruption."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+pytest.importorskip("cma")
+
+from arfic.analysis.tune import CHECK_FAIL_COST, evaluate, tune  # noqa: E402
+from arfic.cli import main  # noqa: E402
+from arfic.io import read_table  # noqa: E402
+
+SHORT = {"name": "short_arc", "duration": 1.5, "reference": {"kind": "constant", "value": 0.03},
+         "load": {"kind": "cylinder", "u_L": -2.0}, "controller": {"kind": "arc", "params": {"law": "paper"}},
+         "metrics": {"settle_time": 0.5}}
+
+
+def test_unstable_gains_are_refused_by_the_check_not_simulated():
+    r = evaluate([SHORT], {"k2s1": 1.86e7 * 6}, seeds=[0])
+    assert r["J"] >= 2 * CHECK_FAIL_COST and r["check_failures"] >= 1 and np.isnan(r["e_rms"])
+    ok = evaluate([SHORT], {"k2s1": 1.86e7}, seeds=[0])
+    assert ok["J"] < CHECK_FAIL_COST and ok["check_failures"] == 0
+
+
+def test_tune_resumes_and_writes_its_results(tmp_path):
+    gains = {"k2s1": 1.86e7, "k3s1": 5e-7}
+    kw = dict(seeds=(0,), generations=2, popsize=3, jobs=1, progress=lambda m: None)
+    whole = tune([SHORT], gains, tmp_path / "whole", **kw)
+
+    calls = []
+
+    def stop_after_first(msg):
+        calls.append(msg)
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        tune([SHORT], gains, tmp_path / "cut", **{**kw, "progress": stop_after_first})
+    man = json.loads((tmp_path / "cut" / "manifest.json").read_text())
+    assert man["status"] == "incomplete"
+    assert len(read_table(next((tmp_path / "cut" / "history").glob("part-*.parquet")))) == 4  # start + 3
+    resumed = tune([SHORT], gains, tmp_path / "cut", **kw)
+    assert resumed["J_tuned"] == whole["J_tuned"] and resumed["gains"] == whole["gains"]
+    assert resumed["evaluations"] == whole["evaluations"] == 7
+    for f in ("scenario.toml", "history.parquet", "tune.json", "convergence.png", "tuned/short_arc.toml"):
+        assert (tmp_path / "cut" / f).is_file(), f
+    assert json.loads((tmp_path / "cut" / "manifest.json").read_text())["status"] == "complete"
+    assert resumed["J_tuned"] <= resumed["J_start"]
+
+
+def test_cli_tune_bad_input(tmp_path):
+    sc = tmp_path / "s.toml"
+    sc.write_text('[controller]\nkind = "arc"\n')
+    r = CliRunner().invoke(main, ["tune", str(sc), "--gains", "k1,G", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and r.output.count("arfic: error:") == 1 and "--gains" in r.output
+    sc.write_text('[controller]\nkind = "pi"\n')
+    r = CliRunner().invoke(main, ["tune", str(sc), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "ARC-based" in r.output
