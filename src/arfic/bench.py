@@ -657,6 +657,10 @@ def run_benchmarks(size: str = "full", progress: bool = True, only: str | None =
         from arfic.experiments.soak import bench_soak
 
         out["soak"] = bench_soak(size, say)
+    if only == "analysis" or (only is None and size == "full"):  # tiny: tests/analysis has quick variants
+        from arfic.analysis.acceptance import run_all as bench_analysis
+
+        out["analysis"] = bench_analysis(size, say)
     out["targets"] = targets_met(out)
     out["total_wall_s"] = time.perf_counter() - t_start
     return out
@@ -671,7 +675,8 @@ def targets_met(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
     part = {**(sweep_targets(r["sweep"]) if "sweep" in r else {}),
             **(realtime_targets(r["realtime"]) if "realtime" in r else {}),
-            **(soak_targets(r["soak"]) if "soak" in r else {})}
+            **(soak_targets(r["soak"]) if "soak" in r else {}),
+            **({f"analysis.{k}": t for k, t in r["analysis"]["targets"].items()} if "analysis" in r else {})}
     if "closed_loop" not in r:  # only="sweep" or "realtime"
         return part
     cl, st, fz = r["closed_loop"], r["controller_step_us"]["arfic"], r["fuzzy"]
@@ -724,6 +729,10 @@ def format_table(results: dict[str, Any]) -> str:
             return _render(r, "the sweep benchmark alone", sweep_rows(r["sweep"], tg, _g))
         if "soak" in r:
             return _render(r, "the soak benchmark alone", soak_rows(r["soak"], tg, _g))
+        if "analysis" in r:
+            from arfic.analysis.acceptance import format_rows as analysis_rows
+
+            return _render(r, "the issue 14 acceptance runs alone", analysis_rows(r["analysis"]))
         return _render(r, "the real-time benchmark alone", realtime_rows(r["realtime"]))
     m, cl, cs, fz, sw = r["machine"], r["closed_loop"], r["controller_step_us"], r["fuzzy"], r["sweep"]
 
@@ -780,6 +789,10 @@ def format_table(results: dict[str, Any]) -> str:
     if "realtime" in r:
         rows.extend(realtime_rows(r["realtime"]))
     rows.extend(soak_rows(r["soak"], tg, _g))
+    if "analysis" in r:
+        from arfic.analysis.acceptance import format_rows as analysis_rows
+
+        rows.extend(analysis_rows(r["analysis"]))
     return _render(r, cl["note"], rows)
 
 
