@@ -38,10 +38,10 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from arfic.control.base import MEAS, N_MEAS
-from arfic.plant.dynamics import N_EXO, rk4_advance
+from arfic.layout import MEAS, N_MEAS
+from arfic.plant.dynamics import N_EXO
 from arfic.plant.sensors import N_SENSOR_STATE
-from arfic.simulation.simulate import EVENTS, _sense, prepare_run
+from arfic.simulation.simulate import EVENTS, load_parts, prepare_run
 
 ENV_ID = "arfic/EHA-v0"
 DEFAULT_SCENARIO = Path(__file__).parent / "experiments" / "scenarios" / "fig09_arfic.toml"
@@ -87,11 +87,12 @@ class EHAEnv(gymnasium.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(7,), dtype=np.float64)
         self._actuator = sc.actuator()
+        _, self._sense, self._rk4 = load_parts(type(self._actuator.load))  # the simulator's compiled parts
         self._k = 0
 
     def _observe(self) -> np.ndarray:
         k = min(self._k, self.n - 1)
-        self._FL = _sense(self._k * self.dt, self._x, self._p, self._load, self._E[k], self._sp,
+        self._FL = self._sense(self._k * self.dt, self._x, self._p, self._load, self._E[k], self._sp,
                           self._noise[k], self._sstate, self._meas)
         m = self._meas
         return np.array([m[MEAS.x_p], m[MEAS.v], m[MEAS.P1], m[MEAS.P2], m[MEAS.F_L],
@@ -121,7 +122,7 @@ class EHAEnv(gymnasium.Env):
         cost = ((v - xd) / V_SCALE) ** 2 + W_U * (u / self.u_max) ** 2 + W_DU * ((u - self._u_prev) / self.u_max) ** 2
         if self.F_ref:
             cost += W_F * ((self._FL - self.F_ref) / self.F_ref) ** 2
-        ev = rk4_advance(self._x, u, self._E[k], self.dt / self.scenario.substeps, self.scenario.substeps,
+        ev = self._rk4(self._x, u, self._E[k], self.dt / self.scenario.substeps, self.scenario.substeps,
                          self._p, self._load)
         self._u_prev = u
         self._k += 1

@@ -35,7 +35,6 @@ import numpy as np
 
 from arfic.analysis.closed_loop import DYNAMIC_STATE, PeriodMap, Stability, discrete_stability
 from arfic.control.arc import ARC_P, ARC_S, alpha2_terms
-from arfic.control.base import K_ARC, K_ARFIC
 from arfic.errors import ConfigError
 from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
 from arfic.simulation.references import Sine
@@ -229,7 +228,7 @@ def check(sc, controller=None) -> CheckReport:
     if sc.F_Ln_calibrate or sc.calibration.start_at_nominal_force:
         sc = sc.resolve()
     ctrl = sc.make_controller() if controller is None else controller
-    if int(ctrl.kind) not in DYNAMIC_STATE:
+    if str(ctrl.kind) not in DYNAMIC_STATE:
         raise ConfigError("controller.kind", sc.controller_kind, "", "a feedback controller (arc, drc, arfic, "
                           "fixed_impedance, pi) for a closed-loop check")
     xp = _position(sc)
@@ -245,7 +244,7 @@ def check(sc, controller=None) -> CheckReport:
         pms.append(pm)
         zs.append(z)
     eq18 = eq26 = None
-    if int(ctrl.kind) in (K_ARC, K_ARFIC) and pms:
+    if str(ctrl.kind) != "pi" and pms:
         th0 = ctrl.initial_state[[ARC_S.theta1, ARC_S.theta2, ARC_S.theta3]]
         eq18, eq26 = gain_conditions(pms, zs, ctrl.arc_params, th0)
     return CheckReport(sc.name, sc.controller_kind, sc.dt, eq18, eq26, stab, failures)

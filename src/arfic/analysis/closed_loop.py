@@ -32,15 +32,13 @@ import numpy as np
 
 from arfic.control.arc import ARC_P, ARC_S
 from arfic.control.arfic import ARFIC_S
-from arfic.control.base import CTRL_P, K_ARC, K_ARFIC, K_PI, N_DIAG, N_MEAS
-from arfic.control.kernel import controller_step
 from arfic.control.pi import PI_S
+from arfic.layout import CTRL_P, N_MEAS
 from arfic.errors import ConfigError
-from arfic.plant.dynamics import load_force, rk4_advance
 from arfic.plant.iosys import operating_point
-from arfic.plant.params import PLANT
 from arfic.plant.loads import LOAD_CYLINDER, LOAD_FORCE, PrescribedForce, ThrottlingCylinder
-from arfic.plant.sensors import N_NOISE, N_SENSOR_STATE, SENSOR_P, SENSOR_S, sense
+from arfic.plant.sensors import N_NOISE, N_SENSOR_STATE, SENSOR_P, SENSOR_S
+from arfic.simulation.simulate import load_parts
 from arfic.schedule import Schedule
 
 #: Controller state entries that are dynamics (the rest are estimates, flags and caches): (index, name, size).
@@ -49,7 +47,9 @@ _ARC_DYN = ((ARC_S.integ, "int_z1", 1e-4), (ARC_S.FL_prev, "F_L_prev", 1e4), (AR
 _ARC_OBS = ((ARC_S.obs_P1, "obs_P1", 1e6), (ARC_S.obs_P2, "obs_P2", 1e6), (ARC_S.obs_F, "obs_F", 1e4),
             (ARC_S.obs_Fd, "obs_Fd", 1e3), (ARC_S.obs_Fdd, "obs_Fdd", 1e4), (ARC_S.obs_x_prev, "obs_dx", 1e-5),
             (ARC_S.obs_u_prev, "obs_u_prev", 1.0))
-DYNAMIC_STATE = {K_ARC: _ARC_DYN, K_ARFIC: _ARC_DYN + ((ARFIC_S.w, "w", 1e-3),), K_PI: ((PI_S.integ, "pi_int", 1.0),)}
+_IMP = _ARC_DYN + ((ARFIC_S.w, "w", 1e-3),)
+DYNAMIC_STATE = {"arc": _ARC_DYN, "drc": _ARC_DYN, "arfic": _IMP, "fixed_impedance": _IMP,
+                 "pi": ((PI_S.integ, "pi_int", 1.0),)}
 
 
 @dataclass
@@ -81,7 +81,7 @@ class PeriodMap:
     def __post_init__(self) -> None:
         sc = self.scenario
         ctrl = sc.make_controller() if self.controller is None else self.controller
-        self.kind = int(ctrl.kind)
+        self.kind = str(ctrl.kind)
         if self.kind not in DYNAMIC_STATE:
             raise ConfigError("controller.kind", sc.controller_kind, "", "a feedback controller (arc, drc, arfic, "
                               "fixed_impedance, pi) for a closed-loop check")
@@ -89,7 +89,7 @@ class PeriodMap:
         self.params, self.fuzzy = ctrl.params, ctrl.fuzzy
         self.state0 = ctrl.initial_state
         self.dyn = DYNAMIC_STATE[self.kind]
-        if self.kind in (K_ARC, K_ARFIC):
+        if self.kind != "pi":
             self.state0[ARC_S.FL_seeded] = 1.0
             if self.params[ARC_P.robust] != 0.0:  # the observers replace the paper's Ḟ_L filter
                 self.state0[ARC_S.obs_seeded] = 1.0
@@ -101,7 +101,8 @@ class PeriodMap:
             load = PrescribedForce(Schedule.constant(self.load_input, name="load.force"))
         self.actuator = sc.actuator(load=load)
         self.p, self.load, _ = self.actuator.packed
-        self.cylinder = int(self.load[0]) == LOAD_CYLINDER
+        _, self._sense, self._rk4 = load_parts(type(load))
+        self.cylinder = bool(type(load).chamber)
         self.exo = np.array([self.load_input if int(self.load[0]) in (LOAD_CYLINDER, LOAD_FORCE) else 0.0, 0.0])
         sp = sc.sensors.pack(sc.dt).copy()
         sp[SENSOR_P.q] = sp[SENSOR_P.sigma_x] = sp[SENSOR_P.sigma_p] = 0.0  # no quantisation, no noise
@@ -143,19 +144,18 @@ class PeriodMap:
         """``(measurement, controller state)`` the controller sees at ``z`` (before its step)."""
         x, sstate, cstate = self._unpack(z)
         meas = np.zeros(N_MEAS)
-        FL = load_force(x, self.exo, self.p, self.load)
-        sense(self.t, x, FL, self.p[PLANT.A3], self.cylinder, self.sp, self._noise, sstate, meas)
+        self._sense(self.t, x, self.p, self.load, self.exo, self.sp, self._noise, sstate, meas)
         return meas, cstate
 
     def step(self, z: np.ndarray) -> tuple[np.ndarray, float]:
         """``(Φ(z), u)``: the reduced state after one period and the valve voltage applied [V]."""
         x, sstate, cstate = self._unpack(z)
         meas = np.zeros(N_MEAS)
-        diag = np.zeros(N_DIAG)
-        FL = load_force(x, self.exo, self.p, self.load)
-        sense(self.t, x, FL, self.p[PLANT.A3], self.cylinder, self.sp, self._noise, sstate, meas)
-        u = controller_step(self.kind, self.params, cstate, self.fuzzy, meas, self.ref, diag)
-        rk4_advance(x, u, self.exo, self.dt / self.n_sub, self.n_sub, self.p, self.load)
+        self._sense(self.t, x, self.p, self.load, self.exo, self.sp, self._noise, sstate, meas)
+        self.ctrl.set_state(cstate)
+        u = self.ctrl.step(meas, self.ref)   # the controller's compiled step in its safety shell
+        cstate = self.ctrl.get_state()
+        self._rk4(x, u, self.exo, self.dt / self.n_sub, self.n_sub, self.p, self.load)
         out = [x[1], x[2], x[3]] + ([x[4]] if self.cylinder else [])
         if self.realistic:
             out += [x[0] - self.x_p, sstate[SENSOR_S.s1], sstate[SENSOR_S.s2]]
@@ -173,7 +173,8 @@ class PeriodMap:
                               self.sp[SENSOR_P.a2])
             v = x[1]
             z += [v * sc.dt, (b1 - a1 + b2 - a2) * v, (b2 - a2) * v]
-        FL = load_force(x, self.exo, self.p, self.load)
+        FL = self._sense(self.t, x, self.p, self.load, self.exo, self.sp, self._noise, np.zeros(N_SENSOR_STATE),
+                         np.zeros(N_MEAS))
         start = {"int_z1": 0.0, "F_L_prev": FL, "F_L_dot": 0.0, "w": 0.0, "pi_int": float(op.u[0]),
                  "obs_P1": x[2], "obs_P2": x[3], "obs_F": FL, "obs_Fd": 0.0, "obs_Fdd": 0.0,
                  "obs_dx": x[1] * sc.dt, "obs_u_prev": float(op.u[0])}

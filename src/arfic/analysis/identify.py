@@ -42,11 +42,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
-
 from arfic.errors import ConfigError
-from arfic.plant.dynamics import N_STATE, rk4_advance
-from arfic.plant.loads import LOAD_CYLINDER, ThrottlingCylinder
+from arfic.plant.dynamics import N_STATE, plant_kernels
+from arfic.plant.loads import ThrottlingCylinder
 from arfic.schedule import Schedule
 
 #: Parameters that can be fitted, their units and typical sizes (for parameters starting at 0).
@@ -159,19 +157,21 @@ def _sample(schedule: Schedule, t: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- the model's run
-@njit(cache=True)
-def _simulate_log(x0, t, U, UL, F, p, load, n_sub, out):
-    """Open-loop run over the log's sample times, u (and u_L, f) held over each interval; NaN after an event."""
+def _simulate_log(rk4, x0, t, U, UL, F, p, load, n_sub, out):
+    """Open-loop run over the log's sample times, u (and u_L, f) held over each interval; NaN after an event.
+
+    ``rk4`` is the load kind's compiled RK4 (:func:`arfic.plant.dynamics.plant_kernels`), the
+    simulator's own; one call per sample interval.
+    """
     x = x0.copy()
     n = len(t)
-    event = 0
+    out[:] = np.nan
     for k in range(n):
-        for i in range(N_STATE):
-            out[k, i] = x[i] if event == 0 else np.nan
-        if k + 1 < n and event == 0:
-            exo = (UL[k], F[k])
-            event = rk4_advance(x, U[k], exo, (t[k + 1] - t[k]) / n_sub, n_sub, p, load)
-    return event
+        out[k] = x
+        if k + 1 < n:
+            if rk4(x, float(U[k]), (float(UL[k]), float(F[k])), (t[k + 1] - t[k]) / n_sub, n_sub, p, load) != 0:
+                break
+    return out
 
 
 class Problem:
@@ -188,6 +188,7 @@ class Problem:
         self.plant0 = sc.plant
         self.act0 = sc.actuator(plant=sc.plant)
         _, self.load, dist = self.act0.packed
+        self.rk4 = plant_kernels(type(sc.load)).rk4_advance
         t = log.t - log.t[0]
         if log.u_L is not None and self.cylinder:
             self.UL = log.u_L
@@ -241,8 +242,8 @@ class Problem:
         act = dataclasses.replace(self.act0, plant=plant)
         p, load, _ = act.packed
         n = self.n_use
-        _simulate_log(self.initial_state(plant), self.t[:n], self.log.u[:n], self.UL[:n], self.F[:n], p, load,
-                      self.n_sub, self.out[:n])
+        _simulate_log(self.rk4, self.initial_state(plant), self.t[:n], self.log.u[:n], self.UL[:n], self.F[:n],
+                      p, load, self.n_sub, self.out[:n])
         return self.out[:n]
 
     def residuals(self, th: np.ndarray) -> np.ndarray:
