@@ -406,6 +406,19 @@ def _dask_warm(warm: list, name: str) -> float:
     return warm_up(warm, name)[0]
 
 
+def check_dask(scheduler: str | None) -> None:
+    """Refuse ``--executor dask`` before any work: distributed missing, or ``scheduler`` unreachable."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ConfigError("--executor", "dask", "", "installed with the 'dask' extra (pip install 'arfic[dask]')") from None
+    if scheduler is not None:
+        try:
+            Client(scheduler, timeout="10s").close()
+        except (OSError, TimeoutError) as e:
+            raise ConfigError("--scheduler", scheduler, "", f"a reachable Dask scheduler ({e})") from None
+
+
 class DaskEngine:
     """Points on a Dask cluster: a loopback :class:`distributed.LocalCluster` or ``scheduler``.
 
@@ -416,12 +429,10 @@ class DaskEngine:
 
     def __init__(self, jobs: int | None = None, warm: Sequence[Mapping[str, Any]] = (), name: str = "scenario",
                  scheduler: str | None = None) -> None:
-        try:
-            import dask
-            from distributed import Client, LocalCluster
-        except ImportError:
-            raise ConfigError("--executor", "dask", "", "installed with the 'dask' extra "
-                              "(pip install 'arfic[dask]')") from None
+        check_dask(None)
+        import dask
+        from distributed import Client, LocalCluster
+
         self.name = name
         self.warm = [copy.deepcopy(dict(w)) for w in warm]
         t0 = time.perf_counter()
@@ -433,7 +444,10 @@ class DaskEngine:
                                         dashboard_address=None, silence_logs=40)
             self.client = Client(self.cluster)
         else:
-            self.client = Client(scheduler, timeout="30s")
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as e:
+                raise ConfigError("--scheduler", scheduler, "", f"a reachable Dask scheduler ({e})") from None
         self.jobs = len(self.client.scheduler_info()["workers"])
         try:
             self.client.run(_dask_warm, self.warm, name)

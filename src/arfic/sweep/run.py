@@ -191,6 +191,10 @@ def sweep_command(scenario: Path, *, vary: Sequence[str], sample: Sequence[str],
     if scheduler is not None and not scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
         raise ConfigError("--scheduler", scheduler, "", "a Dask scheduler address such as tcp://HOST:8786")
     reqs = parse_require(require, sorted(METRIC_UNITS))
+    if executor == "dask":
+        from arfic.sweep.engine import check_dask
+
+        check_dask(scheduler)
     plan = expand(load_base(scenario), parse_vary(vary), parse_sample(sample), n=n, seed=seed,
                   name=Path(scenario).stem)
     for note in plan.notices:
