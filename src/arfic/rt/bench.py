@@ -65,7 +65,10 @@ def bench_realtime(size: str = "full", say: Callable[[str], None] = lambda s: No
                    modes: tuple[str, ...] = ("rt", "no_rt")) -> dict[str, Any]:
     """Median of ``runs`` runs per mode; ``runs`` lists each run's figures."""
     cfg = SIZES[size]
-    out: dict[str, Any] = {"periods": cfg["periods"], "scenario": "fig09_arfic", "transport": "UDP loopback"}
+    import os
+
+    out: dict[str, Any] = {"periods": cfg["periods"], "scenario": "fig09_arfic", "transport": "UDP loopback",
+                           "load_average_at_start": os.getloadavg()[0]}
     with tempfile.TemporaryDirectory(prefix="arfic-rt-bench-") as tmp:
         for mode in modes:
             runs = []
@@ -97,8 +100,9 @@ def realtime_targets(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
 def format_rows(r: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     """Rows (benchmark, value, target, met) for :func:`arfic.bench.format_table`."""
     tg = realtime_targets(r)
-    rows = [(f"real time: Fig 9 over {r['transport']}, {r['periods']} periods, median of "
-             f"{len(next(iter(v['runs'] for k, v in r.items() if k in ('rt', 'no_rt'))))}", "", "", "")]
+    n_runs = len(next(v["runs"] for k, v in r.items() if k in ("rt", "no_rt")))
+    rows = [(f"real time: Fig 9 over {r['transport']}, {r['periods']} periods, median of {n_runs}",
+             f"load average {r.get('load_average_at_start', float('nan')):.1f} at start", "", "")]
 
     def g(v, spec=".0f"):
         return "-" if v is None else format(v, spec)

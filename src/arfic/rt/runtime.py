@@ -210,7 +210,10 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     nan = math.nan
 
     tr.start()
-    m0 = recv(clock() + start_timeout)
+    t_give_up = clock() + start_timeout
+    m0 = recv(0.0)
+    while m0 is None and clock() < t_give_up and tr.bye is None:  # spin: measurement 0's arrival sets the anchor
+        m0 = recv(0.0)
     if m0 is None:
         res.reason = "no_start"
         res.message = "the rig accepted the handshake but sent no measurement"
@@ -343,7 +346,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             break
         # Follow the rig's clock: nudge the anchor towards arrivals one guard after their deadline
         # (only from arrivals the loop was already waiting for, whose times are exact).
-        if early and 0.0 < arrival < half:
+        if early and -spin_s < arrival < half:
             anchor += (arrival - guard_s) * (1.0 / 64.0)
     res.periods = j
     res.last_seq = last_seq
