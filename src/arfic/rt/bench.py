@@ -61,6 +61,39 @@ def one_run(periods: int, rt: bool, workdir: Path, timeout: float = 600.0) -> di
             "affinity": t["affinity"], "mlock": t["mlock"], "rig": rig_err.strip().splitlines()[-1:]}
 
 
+def baseline_loop(periods: int, rt: bool, cpu: int | None) -> dict[str, Any]:
+    """The runtime's wait alone (sleep then spin to absolute 1 ms deadlines, no I/O, no work): what the
+    machine allows.  Run in its own process (:func:`baseline`)."""
+    import gc
+    import time
+
+    import numpy as np
+
+    from arfic.rt.osrt import not_requested, setup_realtime
+    from arfic.rt.transport import wait_until
+
+    granted = setup_realtime(cpu) if rt else not_requested()
+    T, late = 1e-3, np.empty(periods)
+    gc.disable()
+    t0 = time.perf_counter() + 0.01
+    for k in range(periods):
+        D = t0 + k * T
+        late[k] = wait_until(D, 3e-4) - D
+    late *= 1e6
+    p = np.percentile(late, [50, 99, 99.9])
+    return {"lateness_p50_us": p[0], "lateness_p99_us": p[1], "lateness_p999_us": p[2], "lateness_max_us": late.max(),
+            "misses_per_10k": float(np.count_nonzero(late > 100.0)) * 1e4 / periods, "fifo": granted["fifo"]}
+
+
+def baseline(periods: int, rt: bool) -> dict[str, Any]:
+    from arfic.rt.osrt import default_cpu
+
+    cpu = default_cpu("controller")
+    r = subprocess.run([sys.executable, "-m", "arfic.rt.bench", str(periods), "1" if rt else "0",
+                        "" if cpu is None else str(cpu)], capture_output=True, text=True, timeout=600)
+    return json.loads(r.stdout)
+
+
 def bench_realtime(size: str = "full", say: Callable[[str], None] = lambda s: None,
                    modes: tuple[str, ...] = ("rt", "no_rt")) -> dict[str, Any]:
     """Median of ``runs`` runs per mode; ``runs`` lists each run's figures."""
@@ -77,7 +110,9 @@ def bench_realtime(size: str = "full", say: Callable[[str], None] = lambda s: No
                 runs.append(one_run(cfg["periods"], mode == "rt", Path(tmp)))
             med = {k: statistics.median(r[k] for r in runs if r[k] is not None) if any(r[k] is not None for r in runs)
                    else None for k in _KEYS}
-            out[mode] = {"median": med, "runs": runs, "granted": {k: runs[0][k] for k in ("fifo", "affinity", "mlock")}}
+            say(f"real time ({mode}): the wait alone, {cfg['periods']} periods")
+            out[mode] = {"median": med, "runs": runs, "granted": {k: runs[0][k] for k in ("fifo", "affinity", "mlock")},
+                         "wait_alone": baseline(cfg["periods"], mode == "rt")}
     return out
 
 
@@ -123,6 +158,15 @@ def format_rows(r: dict[str, Any]) -> list[tuple[str, str, str, str]]:
                      f"{g(m['rtt_max_us'])} us",
                      *((tg["rt_rtt_p99_us"]["target"] + " us (p99)", "yes" if tg["rt_rtt_p99_us"]["met"] else "NO")
                        if mode == "rt" else ("", ""))))
+        b = r[mode].get("wait_alone")
+        if b:
+            rows.append(("    the wait alone (no I/O, same process set-up): p99.9 / max, misses",
+                         f"{g(b['lateness_p999_us'], '.1f')} / {g(b['lateness_max_us'])} us, "
+                         f"{g(b['misses_per_10k'], '.1f')} per 10 000", "", ""))
         rows.append(("    lost / dropped / late commands", f"{g(m['lost'])} / {g(m['dropped'])} / {g(m['late_commands'])}",
                      *(("0 lost", "yes" if tg["rt_lost"]["met"] else "NO") if mode == "rt" else ("", ""))))
     return rows
+
+
+if __name__ == "__main__":
+    print(json.dumps(baseline_loop(int(sys.argv[1]), sys.argv[2] == "1", int(sys.argv[3]) if sys.argv[3] else None)))
