@@ -167,3 +167,55 @@ def test_signals_stop_cleanly(tmp_path, sig, code):
     rig.send_signal(signal.SIGINT)  # the rig has already ended its session on the controller's BYE
     rig.wait(20)
     assert rig.returncode in (0, 130)
+
+
+def test_rig_holds_late_commands_and_its_watchdog_centres_the_valve():
+    """A client that answers the first 30 measurements only: the rig holds, then centres the valve after 50 ms."""
+    from arfic.rt import protocol as pr
+    from arfic.rt.transport import PacketTransport, UDPLink, clock
+
+    rig, port = _rig("--duration", "1")
+    tr = PacketTransport(UDPLink.connect("127.0.0.1", port))
+    try:
+        info = tr.open(1e-3, 30.0)
+        assert info.periods == 1000 and info.period_s == 1e-3
+        tr.start()
+        got = []
+        t_end = clock() + 30.0
+        while clock() < t_end:
+            m = tr.recv_measurement(clock() + 1.0)
+            if m is None:
+                break
+            got.append(m)
+            if m.seq < 30:
+                tr.send_command(m.seq, m.t, 0.5, 0)
+            if m.status & pr.ST_LAST:
+                break
+    finally:
+        tr.close()
+    rig.wait(30)
+    assert got[-1].status & pr.ST_LAST and got[-1].seq == 1000
+    held = [m for m in got if m.status & pr.ST_HELD]
+    wd = [m for m in got if m.status & pr.ST_WATCHDOG]
+    assert len(held) >= 1000 - 31 and got[-1].late_commands >= 1000 - 30
+    assert wd and all(m.u_applied == 0.0 for m in wd)  # the valve centred
+    first_wd = wd[0].seq
+    last_cmd = max(m.applied_seq for m in got)
+    assert last_cmd <= 29 and first_wd > last_cmd + 5  # 50 ms after the last command (not timed here)
+    assert all(m.u_applied in (0.0, 0.5) for m in got) and any(m.u_applied == 0.5 for m in got)
+    assert not any(m.status & pr.ST_WATCHDOG for m in got if m.seq <= last_cmd + 1)
+
+
+def test_rig_sigterm_mid_session(tmp_path):
+    rig, port = _rig("--duration", "30")
+    out = tmp_path / "out"
+    c = _control(port, out, "--duration", "30", "--watchdog", "100000")
+    _running(out, c)
+    rig.send_signal(signal.SIGTERM)
+    rig.wait(30)
+    assert rig.returncode == 143
+    _, err = c.communicate(timeout=60)
+    assert c.returncode == 1
+    assert _one_error_line("\n".join(l for l in err.splitlines() if l.startswith("arfic: error"))).endswith(
+        "the rig ended the session: stopped by a signal")
+    assert json.loads((out / "manifest.json").read_text())["status"] == "incomplete"
