@@ -213,42 +213,54 @@ class Problem:
         self.out = np.empty((log.n, N_STATE))
         self.n_sub = int(sc.substeps)
         self.n_use = log.n  # samples simulated and compared (a prefix while the horizon grows)
+        # The initial state is fitted too (offsets of x_p, P1, P2, P_L from the first sample): a 20 kPa
+        # error in the starting pressures would shift the simulated position for the whole log.
+        self.n_par = len(names)
+        self.extra_scale = np.array([1e-6, 1e4, 1e4] + ([1e4] if self.cylinder else []))
 
     # θ ↔ parameters
     def values(self, th: np.ndarray) -> np.ndarray:
+        th = th[:self.n_par]
         return np.where(self.log_scale, self.start * np.exp(np.where(self.log_scale, th, 0.0)), th * self.typical)
 
     def theta(self, values: np.ndarray) -> np.ndarray:
+        """The fitted parameters' part of θ for ``values`` (initial-state offsets zero)."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(self.log_scale, np.log(np.where(self.log_scale, values / self.start, 1.0)),
-                            values / self.typical)
+            th = np.where(self.log_scale, np.log(np.where(self.log_scale, values / self.start, 1.0)),
+                          values / self.typical)
+        return np.concatenate([th, np.zeros(len(self.extra_scale))])
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        lo = np.where(self.log_scale, math.log(0.2), 0.0)
-        hi = np.where(self.log_scale, math.log(5.0), np.inf)
+        n_x = len(self.extra_scale)
+        lo = np.concatenate([np.where(self.log_scale, math.log(0.2), 0.0), np.full(n_x, -np.inf)])
+        hi = np.concatenate([np.where(self.log_scale, math.log(5.0), np.inf), np.full(n_x, np.inf)])
         return lo, hi
 
     def plant(self, values: np.ndarray):
         return self.plant0.replace(**{nm: float(v) for nm, v in zip(self.names, values)})
 
-    def initial_state(self, plant) -> np.ndarray:
+    def initial_state(self, plant, offsets: np.ndarray) -> np.ndarray:
+        """The first valid sample (at rest) plus the fitted offsets ``offsets`` (SI)."""
         lg = self.log
         i0 = int(np.argmax(self.valid))
         PL = (lg.F_L[i0] / plant.A3) if (self.use_F and np.isfinite(lg.F_L[i0])) else plant.initial_state()[4]
-        return np.array([lg.x_p[i0], 0.0, lg.P1[i0], lg.P2[i0], PL])
+        x0 = np.array([lg.x_p[i0], 0.0, lg.P1[i0], lg.P2[i0], PL])
+        x0[[0, 2, 3, 4][:len(offsets)]] += offsets
+        return x0
 
-    def simulate(self, values: np.ndarray) -> np.ndarray:
+    def simulate(self, values: np.ndarray, offsets: np.ndarray | None = None) -> np.ndarray:
         plant = self.plant(values)
+        offsets = np.zeros(len(self.extra_scale)) if offsets is None else offsets
         act = dataclasses.replace(self.act0, plant=plant)
         p, load, _ = act.packed
         n = self.n_use
-        _simulate_log(self.rk4, self.initial_state(plant), self.t[:n], self.log.u[:n], self.UL[:n], self.F[:n],
+        _simulate_log(self.rk4, self.initial_state(plant, offsets), self.t[:n], self.log.u[:n], self.UL[:n], self.F[:n],
                       p, load, self.n_sub, self.out[:n])
         return self.out[:n]
 
     def residuals(self, th: np.ndarray) -> np.ndarray:
         try:
-            X = self.simulate(self.values(th))
+            X = self.simulate(self.values(th), th[self.n_par:] * self.extra_scale)
         except ConfigError:  # a parameter set the plant refuses
             X = np.full((self.n_use, N_STATE), np.nan)
         lg, v = self.log, self.valid.copy()
@@ -360,8 +372,8 @@ def fit(log: Log, sc, names: tuple[str, ...] = DEFAULT_FIT, *, equation_start: b
     if pb.valid.sum() < 10:
         raise ConfigError("LOG", log.source, "", "a log with at least 10 samples that are neither NaN nor flagged")
     lo, hi = pb.bounds()
-    th0 = np.zeros(len(names))
-    th0[~pb.log_scale] = pb.start[~pb.log_scale] / pb.typical[~pb.log_scale]
+    th0 = np.zeros(len(names) + len(pb.extra_scale))
+    th0[:len(names)][~pb.log_scale] = pb.start[~pb.log_scale] / pb.typical[~pb.log_scale]
     ee = equation_error_start(pb) if equation_start else {}
     cand = th0.copy()
     for i, nm in enumerate(names):
@@ -386,12 +398,12 @@ def fit(log: Log, sc, names: tuple[str, ...] = DEFAULT_FIT, *, equation_start: b
         start, nfev = sol.x, nfev + sol.nfev
     values = pb.values(sol.x)
     J = sol.jac
-    dof = max(len(sol.fun) - len(names), 1)
+    dof = max(len(sol.fun) - len(sol.x), 1)
     s2 = 2.0 * sol.cost / dof
     cov = s2 * np.linalg.pinv(J.T @ J)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     ci = np.column_stack([pb.values(sol.x - 1.96 * se), pb.values(sol.x + 1.96 * se)])
-    X = pb.simulate(values).copy()
+    X = pb.simulate(values, sol.x[len(names):] * pb.extra_scale).copy()
     v = pb.valid
     rms = {"x_p_m": float(np.sqrt(np.nanmean((X[v, 0] - log.x_p[v]) ** 2))),
            "P1_Pa": float(np.sqrt(np.nanmean((X[v, 2] - log.P1[v]) ** 2))),
