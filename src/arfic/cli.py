@@ -179,12 +179,22 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), default=Path("results"),
               show_default=True, help="Folder for the figures, metrics and report.html.")
 @click.option("--quick", is_flag=True, help="Shorter runs: a smoke test of the whole pipeline, not the paper's numbers.")
-def reproduce(out: Path, quick: bool) -> None:
+@click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
+def reproduce(out: Path, quick: bool, force: bool) -> None:
     """Rerun the paper's experiments (its Section 6): figures, metrics and an HTML report."""
+    from arfic.io import ResultFolder
+
+    folder = ResultFolder(out, command="reproduce", args=sys.argv[2:], force=force)
     from arfic.experiments.paper import reproduce as run_all
 
-    _prepare_out(out)
-    run_all(out, quick=quick, progress=True)
+    with folder:
+        summary = run_all(folder.path, quick=quick, progress=True)
+        folder.timings["total_s"] = round(summary["wall_s"], 3)
+        folder.extra["quick"] = quick
+    figs = [f for f in folder.written if f.endswith((".png", ".svg"))]
+    others = [f for f in folder.written if f not in figs]
+    _wrote(folder.out, others + [f"{len(figs)} figures (figNN.png/.svg)", "manifest.json"])
+    click.echo(f"report: {folder.out / 'report.html'}")
 
 
 @main.command()

@@ -254,7 +254,7 @@ def run_variant(exp: Experiment, sensors: str, plant: str, quick: bool = False) 
 
 
 def run_all(experiments: list[Experiment], quick: bool = False, progress: bool = False) -> list[Run]:
-    from tqdm import tqdm
+    from tqdm.auto import tqdm
 
     jobs = plan(experiments)
     runs: list[Run] = []
@@ -419,7 +419,7 @@ def reproduce(out: Path, quick: bool = False, progress: bool = True, scenario_di
 
     Returns a summary: ``{"runs": [...metrics rows], "claims": [...], "files": [...], "wall_s": ...}``.
     """
-    from tqdm import tqdm
+    from tqdm.auto import tqdm
 
     from arfic.experiments.claims import evaluate_claims
     from arfic.report import figures

@@ -12,12 +12,13 @@ import functools
 import hashlib
 import json
 import math
+import os
 import platform
 import subprocess
 from pathlib import Path
 from typing import Any
 
-_PACKAGES = ("numpy", "numba", "scipy", "pyarrow", "click")
+_PACKAGES = ("numpy", "numba", "scipy", "pyarrow")
 
 
 def now_utc() -> str:
@@ -25,18 +26,31 @@ def now_utc() -> str:
     return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
-@functools.lru_cache(maxsize=None)
 def versions() -> dict[str, str | None]:
-    """arfic, Python and the numeric libraries' versions (``None`` when not installed)."""
-    from importlib.metadata import PackageNotFoundError, version
+    """arfic, Python and the numeric libraries' versions (``None`` when not installed).
+
+    A library already imported gives its ``__version__``; the others are read
+    from their installed metadata (importing ``importlib.metadata`` costs 0.1 s,
+    so only when needed).
+    """
+    import sys
 
     out: dict[str, str | None] = {"arfic": None, "python": platform.python_version()}
     for name in ("arfic",) + _PACKAGES:
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = None
+        mod = sys.modules.get(name)
+        v = getattr(mod, "__version__", None) if mod is not None else None
+        out[name] = v if isinstance(v, str) else _installed_version(name)
     return out
+
+
+@functools.lru_cache(maxsize=None)
+def _installed_version(name: str) -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return None
 
 
 @functools.lru_cache(maxsize=None)
@@ -55,6 +69,11 @@ def git_commit() -> tuple[str | None, bool | None]:
         return head.stdout.strip(), bool(st.stdout.strip()) if st.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         return None, None
+
+
+def _platform() -> str:
+    u = os.uname() if hasattr(os, "uname") else None
+    return f"{u.sysname}-{u.release}-{u.machine}" if u else platform.system()
 
 
 def _plain(o: Any) -> Any:
@@ -93,7 +112,7 @@ def provenance(*, seed: int | None = None, scenario: dict | None = None, start: 
         "arfic_version": v["arfic"], "git_commit": commit, "git_dirty": dirty, "seed": seed,
         "scenario_digest": digest(scenario) if scenario is not None else None,
         "scenario": _plain(scenario) if scenario is not None else None,
-        "versions": dict(v), "platform": platform.platform(), "start": start or now_utc(),
+        "versions": dict(v), "platform": _platform(), "start": start or now_utc(),
     }
     out.update(_plain(extra))
     return out

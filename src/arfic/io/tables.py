@@ -42,13 +42,29 @@ class Table:
         return len(next(iter(self.columns.values()))) if self.columns else 0
 
 
+_NUMERIC = {np.dtype(np.float64): "float64", np.dtype(np.float32): "float32", np.dtype(np.int64): "int64",
+            np.dtype(np.int32): "int32"}
+
+
+def _column(pa, values):
+    """One Arrow array; numeric numpy data without a copy and without pyarrow importing pandas."""
+    if isinstance(values, (list, tuple)):
+        return pa.array(values)
+    a = np.asarray(values)
+    kind = _NUMERIC.get(a.dtype)
+    if kind is None or a.ndim != 1:
+        return pa.array(a)
+    a = np.ascontiguousarray(a)
+    return pa.Array.from_buffers(getattr(pa, kind)(), len(a), [None, pa.py_buffer(a)])
+
+
 def _arrow(columns: Mapping[str, Any], units: Mapping[str, str] | None, provenance: Mapping | None):
     import pyarrow as pa
 
     units = units or {}
     arrays, fields = [], []
     for name, values in columns.items():
-        arr = pa.array(np.asarray(values)) if not isinstance(values, (list, tuple)) else pa.array(values)
+        arr = _column(pa, values)
         unit = units.get(name, "")
         fields.append(pa.field(name, arr.type, metadata={UNIT_KEY: unit.encode()} if unit else None))
         arrays.append(arr)

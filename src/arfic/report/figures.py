@@ -13,15 +13,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # a canvas per figure: no backend switch
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")  # before anything imports pyplot; we never use pyplot ourselves
-
-import numpy as np  # noqa: E402
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from arfic.report.files import atomic_write_bytes  # noqa: E402
+from arfic.report.files import atomic_write_bytes
 
 MAX_POINTS = 4000
 DPI = 110

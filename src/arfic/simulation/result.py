@@ -73,6 +73,67 @@ class SimulationResult:
     def completed(self) -> bool:
         return self.event == "completed"
 
+    def __repr__(self) -> str:
+        n = len(self.signals.get("t", ())) if self.signals else (self.periods or 0)
+        span = f"{n * self.dt:.6g} s" if n else "no samples"
+        end = "completed" if self.completed else f"{self.event} at t = {self.event_time:.6g} s"
+        ctrl = self.parameters.get("controller", {}).get("type", "")
+        name = self.metadata.get("name", "")
+        what = ", ".join(x for x in (name, ctrl) if x)
+        return (f"<SimulationResult{' ' + what if what else ''}: {span} at {1 / self.dt:.6g} Hz, {end}, "
+                f"seed {self.seed}, {len(self.signals)} signals>")
+
+    def _repr_html_(self) -> str:
+        """A short table for notebooks: the run, then each signal's unit and range."""
+        import html
+
+        rows = []
+        for k, v in self.signals.items():
+            if k == "t" or len(v) == 0:
+                continue
+            finite = v[np.isfinite(v)]
+            rng = f"{finite.min():.4g} … {finite.max():.4g}" if len(finite) else "no finite value"
+            rows.append(f"<tr><td><code>{html.escape(k)}</code></td><td>{html.escape(SIGNAL_UNITS.get(k, ''))}"
+                        f"</td><td>{rng}</td></tr>")
+        head = html.escape(repr(self))
+        msg = f"<p>{html.escape(self.message)}</p>" if self.message else ""
+        return (f"<div><p><b>{head}</b></p>{msg}<details><summary>signals</summary><table>"
+                f"<tr><th>signal</th><th>unit</th><th>range</th></tr>{''.join(rows)}</table></details></div>")
+
+    def plot(self, *names: str, ax=None, **kwargs):
+        """Plot signals against time (default ``v``, ``xd_dot``, ``u``, ``F_L``), one axis per unit.
+
+        Returns the matplotlib axes.  Uses pyplot's current figure when ``ax``
+        is not given (the notebook's backend, untouched); ``kwargs`` go to
+        ``Axes.plot``.
+        """
+        names = names or tuple(n for n in ("v", "xd_dot", "u", "F_L") if n in self.signals)
+        for n in names:
+            if n not in self.signals:
+                raise KeyError(f"no signal {n!r}; recorded: {', '.join(self.signals)}")
+        groups: dict[str, list[str]] = {}
+        for n in names:
+            groups.setdefault(SIGNAL_UNITS.get(n, ""), []).append(n)
+        if ax is None:
+            import matplotlib.pyplot as plt
+
+            fig, axes = plt.subplots(len(groups), 1, sharex=True, squeeze=False,
+                                     figsize=(7, 1.9 * len(groups) + 0.6))
+            axes = list(axes[:, 0])
+        else:
+            axes = list(np.atleast_1d(ax))
+            if len(axes) != len(groups):
+                raise ValueError(f"{len(groups)} units ({', '.join(groups)}) need {len(groups)} axes, got {len(axes)}")
+        t = self.signals["t"]
+        for a, (unit, members) in zip(axes, groups.items()):
+            for n in members:
+                a.plot(t, self.signals[n], label=n, **kwargs)
+            a.set_ylabel(f"[{unit}]" if unit else "[-]")
+            a.legend(loc="best", fontsize="small")
+            a.grid(True, alpha=0.3)
+        axes[-1].set_xlabel("t [s]")
+        return axes[0] if len(axes) == 1 else axes
+
     def to_pandas(self):
         """The signals as a :class:`pandas.DataFrame` indexed by time (needs pandas)."""
         import pandas as pd

@@ -16,6 +16,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
+import sys
 
 import numpy as np
 from arfic.cache import njit, variant
@@ -285,6 +287,7 @@ def simulate_chunks(
     if use_compiled and not isinstance(controller, CompiledController):
         raise TypeError("compiled=True needs a built-in (CompiledController) controller")
     chunk = n if chunk_periods is None else max(1, min(int(chunk_periods), n))
+    _say_if_compiling(_run_compiled if use_compiled else _open_loop_inputs)
     inp = _Inputs(reference, actuator, sensors, chunk, dt, seed)
     p, load, sp = inp.p, inp.load, inp.sp
     x = actuator.initial_state()
@@ -317,6 +320,23 @@ def simulate_chunks(
     return SimulationResult(signals={}, dt=dt, event=event, event_time=t_end if ev else None,
                             message=message, seed=seed, metadata=dict(metadata or {}), parameters=params,
                             periods=rows)
+
+
+_COMPILE_NOTED = False
+
+
+def _say_if_compiling(dispatcher) -> None:
+    """One line on stderr when the compiled loop is not in numba's cache: the first call compiles."""
+    global _COMPILE_NOTED
+    if _COMPILE_NOTED or dispatcher.signatures:
+        return
+    index = getattr(getattr(getattr(dispatcher, "_cache", None), "_cache_file", None), "_index_path", None)
+    if index is None or os.path.exists(index):
+        return
+    _COMPILE_NOTED = True
+    sys.stderr.write("arfic: compiling the simulation loop for this version of arfic and numba "
+                     f"(once: 0.5-2 min; cached in {os.path.dirname(index)})\n")
+    sys.stderr.flush()
 
 
 def _parameters(controller, reference, actuator, sensors, duration, dt, substeps, seed) -> dict:
