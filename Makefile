@@ -23,7 +23,7 @@ golden: $(VENV)/.installed
 	$(PY) tests/golden/golden.py
 
 bench: $(VENV)/.installed
-	$(VENV)/bin/arfic bench --json $(OUT)/bench.json
+	$(VENV)/bin/arfic bench --check --json $(OUT)/bench.json
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

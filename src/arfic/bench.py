@@ -649,6 +649,10 @@ def run_benchmarks(size: str = "full", progress: bool = True, only: str | None =
         from arfic.sweep.bench import bench_sweeps
 
         out["sweep"] = bench_sweeps(size, say, out["machine"]["cores"])
+    if only in (None, "outputs"):
+        from arfic.report.bench import bench_outputs
+
+        out["outputs"] = bench_outputs(size, say)
     if only == "realtime" or (only is None and size == "full"):  # tiny: tests/rt runs its own quick variant
         from arfic.rt.bench import bench_realtime
 
@@ -672,8 +676,10 @@ def targets_met(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
     from arfic.rt.bench import realtime_targets
 
     from arfic.experiments.soak import targets as soak_targets
+    from arfic.report.bench import outputs_targets
 
     part = {**(sweep_targets(r["sweep"]) if "sweep" in r else {}),
+            **(outputs_targets(r["outputs"]) if "outputs" in r else {}),
             **(realtime_targets(r["realtime"]) if "realtime" in r else {}),
             **(soak_targets(r["soak"]) if "soak" in r else {}),
             **({f"analysis.{k}": t for k, t in r["analysis"]["targets"].items()} if "analysis" in r else {})}
@@ -723,8 +729,11 @@ def format_table(results: dict[str, Any]) -> str:
     from arfic.rt.bench import format_rows as realtime_rows
 
     from arfic.experiments.soak import rows as soak_rows
+    from arfic.report.bench import format_rows as outputs_rows
 
-    if "closed_loop" not in r:  # only="sweep", "realtime" or "soak"
+    if "closed_loop" not in r:  # only="sweep", "outputs", "realtime" or "soak"
+        if "outputs" in r:
+            return _render(r, "the outputs benchmark alone", outputs_rows(r["outputs"], tg))
         if "sweep" in r:
             return _render(r, "the sweep benchmark alone", sweep_rows(r["sweep"], tg, _g))
         if "soak" in r:
@@ -786,6 +795,8 @@ def format_table(results: dict[str, Any]) -> str:
         add(f"                               simpful ({fz['simpful_grid_points']} pts)",
             _g(fz["simpful_max_error"]))
     rows.extend(sweep_rows(sw, tg, _g))
+    if "outputs" in r:
+        rows.extend(outputs_rows(r["outputs"], tg))
     if "realtime" in r:
         rows.extend(realtime_rows(r["realtime"]))
     rows.extend(soak_rows(r["soak"], tg, _g))
