@@ -18,7 +18,11 @@ def test_importing_arfic_leaves_the_matplotlib_backend_alone():
     code = ("import matplotlib, pkgutil, importlib, arfic\n"
             "matplotlib.use('svg')\n"
             "mods = [m.name for m in pkgutil.walk_packages(arfic.__path__, 'arfic.') if 'cli' not in m.name]\n"
-            "for m in mods: importlib.import_module(m)\n"
+            "for m in mods:\n"
+            "    try:\n"
+            "        importlib.import_module(m)\n"
+            "    except ModuleNotFoundError as e:  # an optional extra (gymnasium, dask) not installed\n"
+            "        assert not e.name.startswith('arfic'), e\n"
             "print(matplotlib.get_backend(), len(mods))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out[0] == "svg" and int(out[1]) > 20
