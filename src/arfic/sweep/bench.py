@@ -23,6 +23,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -59,6 +60,14 @@ def _base(duration: float) -> dict[str, Any]:
     return base
 
 
+def _load() -> list[float] | None:
+    """The 1, 5 and 15 min load averages (other processes on the machine), where the OS gives them."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
+
+
 def _plan(base: dict, n: int):
     from arfic.sweep import expand, parse_sample
 
@@ -86,11 +95,22 @@ def _cli(args: list[str], cold_cache: str | None = None) -> tuple[float, subproc
     if cold_cache is not None:
         env.pop("NUMBA_CACHE_DIR", None)  # set by importing arfic here: the child would inherit our warm cache
         env["XDG_CACHE_HOME"] = cold_cache
+    cpu0 = _children_cpu()
     t0 = time.time()
     r = subprocess.run(cmd + args, capture_output=True, text=True, env=env)
+    r.cpu_s = _children_cpu() - cpu0  # user + system time of the process and its workers
     if r.returncode not in (0, 1):
         raise RuntimeError(f"arfic {' '.join(args)} exited {r.returncode}: {r.stderr.strip()[-500:]}")
     return t0, r
+
+
+def _children_cpu() -> float:
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not POSIX
+        return math.nan
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
 
 
 def bench_sweeps(size: str, progress: Callable[[str], None], cores: int) -> dict[str, Any]:
@@ -100,7 +120,9 @@ def bench_sweeps(size: str, progress: Callable[[str], None], cores: int) -> dict
     cfg = SIZES[size]
     base = _base(cfg["duration"])
     out: dict[str, Any] = {"cores": cores, "scenario": "fig09_arfic", "duration_s": cfg["duration"],
-                           "sample": "plant_scale.m=uniform(0.8,1.3)"}
+                           "sample": "plant_scale.m=uniform(0.8,1.3)", "load_average_start": _load()}
+    progress("sweep: an untimed 2-point sweep (imports pyarrow and matplotlib for every timed one)")
+    _sweep_wall(_plan(base, 2), 1)
     for key, n in (("points_200", cfg["n_large"]), ("points_24", cfg["n_small"])):
         plan = _plan(base, n)
         one, many = [], []
@@ -145,14 +167,17 @@ def bench_sweeps(size: str, progress: Callable[[str], None], cores: int) -> dict
             progress("sweep: cold numba cache, `arfic run` of Fig 9")
             t0, r = _cli(["run", str(sc), "--out", f"{d}/cold_run"], cold_cache=f"{d}/cache1")
             out["cold_run_s"] = time.time() - t0
+            out["cold_run_cpu_s"] = r.cpu_s
             progress("sweep: cold numba cache, a 24-point sweep")
             t0, r = _cli(["sweep", str(sc), "--sample", "plant_scale.m=uniform(0.8,1.3)", "--n", "24", "--jobs",
                           str(cores), "--out", f"{d}/cold_sweep"], cold_cache=f"{d}/cache2")
             m = json.loads((Path(d) / "cold_sweep" / "manifest.json").read_text())
-            out["cold_sweep"] = {"wall_s": time.time() - t0, "compiled_in_parent": m["compiled"]["here"],
+            out["cold_sweep"] = {"wall_s": time.time() - t0, "cpu_s": r.cpu_s,
+                                 "compiled_in_parent": m["compiled"]["here"],
                                  "compiled_in_workers": m["compiled"].get("workers"),
                                  "warm_up_s": m["timings"]["warm_up_s"]}
 
+    out["load_average_end"] = _load()
     progress("sweep: 8 plants advanced one after another vs together")
     out["lanes"] = bench_lanes(periods=cfg["lane_periods"])
     out["dask"] = None
@@ -204,7 +229,8 @@ def rows(sw: dict[str, Any], tg: dict[str, dict[str, Any]], g: Callable[..., str
         return tg[k]["target"], "yes" if tg[k]["met"] else ("-" if tg[k]["value"] is None else "NO")
 
     c = sw["cores"]
-    out = []
+    out = [("sweep: load average (1/5/15 min) at start / end of the sweep runs",
+            f"{sw.get('load_average_start')} / {sw.get('load_average_end')}", f"{c} cores", "")]
     for key, tk in (("points_200", "sweep_200_speedup"), ("points_24", "sweep_24_speedup")):
         s = sw[key]
         out.append((f"sweep: {s['points']} Fig 9 points, --jobs {c} / --jobs 1",
@@ -214,7 +240,8 @@ def rows(sw: dict[str, Any], tg: dict[str, dict[str, Any]], g: Callable[..., str
                 *met("first_result_cli_s")))
     out.append(("  first result after submit, warm engine", f"{g(sw['first_result_api_s'] * 1e3)} ms",
                 *met("first_result_api_s")))
-    out.append(("cold cache: `arfic run` Fig 9", f"{g(sw['cold_run_s'])} s", *met("cold_run_s")))
+    out.append(("cold cache: `arfic run` Fig 9, wall (CPU)",
+                f"{g(sw['cold_run_s'])} s ({g(sw.get('cold_run_cpu_s'))} s)", *met("cold_run_s")))
     cold = sw.get("cold_sweep") or {}
     out.append(("cold cache: 24-point sweep, signatures compiled in parent / workers",
                 f"{cold.get('compiled_in_parent', '-')} / {cold.get('compiled_in_workers', '-')}",

@@ -411,7 +411,8 @@ def check_dask(scheduler: str | None) -> None:
     try:
         from distributed import Client
     except ImportError:
-        raise ConfigError("--executor", "dask", "", "installed with the 'dask' extra (pip install 'arfic[dask]')") from None
+        raise ConfigError("--executor", "dask", "",
+                          "installed with the 'dask' extra (pip install 'arfic[dask]')") from None
     if scheduler is not None:
         try:
             Client(scheduler, timeout="10s").close()
@@ -436,7 +437,8 @@ class DaskEngine:
         self.name = name
         self.warm = [copy.deepcopy(dict(w)) for w in warm]
         t0 = time.perf_counter()
-        dask.config.set({"distributed.scheduler.allowed-failures": 1})
+        # one retry of a task whose worker died; no statistical profiler sampling every worker thread
+        dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.profile.enabled": False})
         self.cluster = None
         if scheduler is None:
             jobs = default_jobs() if jobs is None else jobs
