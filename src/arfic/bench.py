@@ -21,7 +21,7 @@ noisy: compare ratios across machines, not absolute times).
    Fig 9 closed loop (slowly varying, realistic), each call timed with
    ``time.perf_counter_ns`` after a warm-up; p50/p99/p99.9 in µs.
 3. **Fuzzy evaluation** (``fuzzy``): the paper's system (Tables 1–2, the
-   membership functions of NOTES #17 exactly as
+   membership functions of [D17] exactly as
    :func:`arfic.fuzzy.paper_impedance_system` builds them) in arfic, in
    scikit-fuzzy (``skfuzzy.control.ControlSystemSimulation`` on 1001-point
    universes, cache off) and in simpful (1000 subdivisions, its default);
@@ -47,25 +47,13 @@ import os
 import platform
 import statistics
 import time
-import tomllib
 import warnings
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
+from arfic.experiments.paper import shortened_fig09 as _fig09
 from arfic.fuzzy.reference import membership, rule_activations
-
-#: The Fig 9 ARFIC scenario, as shipped.
-FIG09_PATH = Path(__file__).resolve().parent / "experiments" / "scenarios" / "fig09_arfic.toml"
-FIG09: dict[str, Any] = tomllib.loads(FIG09_PATH.read_text(encoding="utf-8"))
-
-def _fig09(duration: float) -> dict[str, Any]:
-    """The Fig 9 scenario shortened to ``duration`` s (its metrics window kept inside the run)."""
-    metrics = dict(FIG09.get("metrics", {}))
-    metrics["settle_time"] = min(metrics.get("settle_time", 1.0), 0.5 * duration)
-    return dict(FIG09, duration=duration, metrics=metrics)
-
 
 #: Per size: closed-loop duration and repeats, scipy horizon, controller calls,
 #: fuzzy grid, fuzzy latency calls (the sweep's sizes: :data:`arfic.sweep.bench.SIZES`).

@@ -26,7 +26,6 @@ import ast
 import functools
 import hashlib
 import os
-import sys
 import types
 from pathlib import Path
 from typing import Any, Callable, Mapping

@@ -147,7 +147,7 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
             res, metrics = sc.run(rec, resolved=resolved)
         t3 = time.perf_counter()
         clock["simulate_and_record_s"] = t3 - t2
-        from arfic.report.files import write_json
+        from arfic.io.files import write_json
 
         write_json(folder.path / "metrics.json", {**metrics, "provenance": {
             k: v for k, v in prov.items() if k != "scenario"}})
@@ -185,7 +185,7 @@ def reproduce(out: Path, quick: bool, force: bool) -> None:
     from arfic.io import ResultFolder
 
     folder = ResultFolder(out, command="reproduce", args=sys.argv[2:], force=force)
-    from arfic.experiments.paper import reproduce as run_all
+    from arfic.report.reproduce import reproduce as run_all
 
     with folder:
         summary = run_all(folder.path, quick=quick, progress=True)
@@ -208,7 +208,7 @@ def reproduce(out: Path, quick: bool, force: bool) -> None:
 def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> None:
     """Measure arfic against the tools a user would pick instead (scipy, scikit-fuzzy, simpful)."""
     from arfic.bench import format_table, run_benchmarks
-    from arfic.report.files import write_json
+    from arfic.io.files import write_json
 
     results = run_benchmarks(size=size, progress=True, only=only)
     click.echo(format_table(results))

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from arfic.experiments.paper import (COLUMNS, PLANTS, SENSOR_PROFILES, default_scenario_dir, load_experiments,
-                                     reproduce)
+from arfic.experiments.paper import COLUMNS, PLANTS, SENSOR_PROFILES, default_scenario_dir, load_experiments
+from arfic.report.reproduce import reproduce
 from arfic.simulation.scenario import load_scenario
 
 REQUIRED = ["experiment", "controller", "sensors", "plant", "rms_velocity_error", "max_velocity_error",
@@ -115,12 +115,12 @@ def _die(*args, **kwargs):  # a drawing worker that crashes
 
 
 def test_figures_survive_a_dead_worker(tmp_path, monkeypatch):
-    import arfic.experiments.paper as paper
+    import arfic.report.reproduce as reproduce_mod
 
-    if paper._jobs(2) < 2:
+    if reproduce_mod._jobs(2) < 2:
         pytest.skip("no fork start method: figures are drawn in-process anyway")
-    monkeypatch.setattr(paper, "_render_index", _die)
-    paper.reproduce(tmp_path, quick=True, progress=False, formats=("png",), jobs=2)
+    monkeypatch.setattr(reproduce_mod, "_render_index", _die)
+    reproduce_mod.reproduce(tmp_path, quick=True, progress=False, formats=("png",), jobs=2)
     pngs = {p.stem for p in tmp_path.glob("*.png")}
     assert {"fig02", "fig03", "fuzzy_surfaces", "fig05", "fig08", "fig09", "fig12_perturbed"} <= pngs
     assert (tmp_path / "report.html").is_file()

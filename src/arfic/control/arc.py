@@ -1,6 +1,6 @@
 """Adaptive robust velocity control (ARC, paper Sec. 4) and its deterministic variant (DRC).
 
-Derivation (re-done with θ̃ = θ − θ̂, θ = [1/m, d_n, β_e], NOTES.md #2–#10)
+Derivation (re-done with θ̃ = θ − θ̂, θ = [1/m, d_n, β_e], [D2]–[D10])
 -------------------------------------------------------------------------
 Step 1 (velocity loop).  With z1 = x2 − ẋ_s and z2 = z1 + k1∫z1 (Eq 16),
 ż2 = ẋ2 − ẋ2eq, ẋ2eq = ẍ_s − k1 z1.  The virtual pressure command (Eq 18,
@@ -8,7 +8,7 @@ erratum #2: the acceleration is divided by θ̂1, not multiplied) is
 
     α2  = α2a + α2s,
     α2a = [b x2 + F_L − G + F_fc(x2) + (ẋ2eq − θ̂2)/θ̂1] / A1,
-    α2s = −k2s1 z2 − h2 tanh(z2/ε2)        (h2 = 0 by default, NOTES #7).
+    α2s = −k2s1 z2 − h2 tanh(z2/ε2)        (h2 = 0 by default, [D7]).
 
 Substituting x̄3 = z3 + α2 gives ż2 = θ1 A1 z3 + θ1 A1 α2s + θ̃ᵀφ2 + d̃ with
 φ2 = [(ẋ2eq − θ̂2)/θ̂1, 1, 0] (Eq 19, whose first entry A1α2a − b x2 − F_L + G
@@ -16,7 +16,7 @@ Substituting x̄3 = z3 + α2 gives ż2 = θ1 A1 z3 + θ1 A1 α2s + θ̃ᵀφ2 + 
 
 Step 2 (pressure loop).  z3 = x̄3 − α2, x̄3 = P1 − (A2/A1) P2, and
 ż3 = θ3 [Q + k_qx f3 u] − α̇2 with Q = −f1 x2 − f2 C_t (P1 − P2).  α2 depends on
-x2, F_L, ẋ_s, ẍ_s, ∫z1 and θ̂ (not on x1), so (NOTES #5)
+x2, F_L, ẋ_s, ẍ_s, ∫z1 and θ̂ (not on x1), so ([D5])
 
     α̇2c = ∂α2/∂x2·x̂̇2 + ∂α2/∂F_L·Ḟ_L + ∂α2/∂ẋ_s·ẍ_s + ∂α2/∂ẍ_s·x⃛_s + ∂α2/∂(∫z1)·z1,
     x̂̇2  = θ̂1 Φ + θ̂2,   Φ = A1 x̄3 − b x2 − F_L + G − F_fc     (Eq 25)
@@ -26,17 +26,17 @@ and the uncomputable rest is ∂α2/∂x2 (θ̃1 Φ + θ̃2 + d̃) + ∂α2/∂�
 
     N  = N_a + N_s,
     N_a = f1 x2 + f2 C_t (P1 − P2) + [α̇2c − (w2/w3) θ̂1 A1 z2 + ∂α2/∂θ̂·θ̂̇] / θ̂3,
-    N_s = −k3s1 z3 − h3 tanh(z3/ε3)            (h3 = 0 by default, NOTES #7),
+    N_s = −k3s1 z3 − h3 tanh(z3/ε3)            (h3 = 0 by default, [D7]),
 
 which leaves ż3 = −(w2/w3) θ̂1 A1 z2 + θ3 k_qx f3 u_s + θ̃ᵀφ3 − ∂α2/∂x2 d̃ with
 (Eq 27) φ3 = [(w2/w3) A1 z2 − ∂α2/∂x2 Φ, −∂α2/∂x2, Q + N_a] and τ = τ2 + w3 φ3 z3.
 
-sign(u) (NOTES #9): f3 = h1 g1 + (A2/A1) h2 g2 > 0 whatever the sign, so
+sign(u) ([D9]): f3 = h1 g1 + (A2/A1) h2 g2 > 0 whatever the sign, so
 sign(u) = sign(N) and u = N / (k_qx f3(sign N)) exactly; N = 0 gives u = 0.
 
 Discretisation at the control period T (all explicit, one step per call):
 
-* Ḟ_L: filtered backward difference (NOTES #6), a first-order low-pass of
+* Ḟ_L: filtered backward difference ([D6]), a first-order low-pass of
   (F_L,k − F_L,k−1)/T with time constant ``tau_FL_dot`` (a = e^(−T/τ)); the
   first sample returns 0 and seeds the filter, so there is no start-up spike.
 * Robust law (``law = "robust"``, the default; docs/robustness.md): the law runs on
@@ -87,7 +87,7 @@ ADAPT_DEFAULTS = {"paper": (0.0, 0.0), "robust": (0.0, 1.0e-3)}
 
 @declared()
 class ARCParams:
-    """Gains of the adaptive robust velocity controller (paper Tables 4–5, NOTES #6–#8).
+    """Gains of the adaptive robust velocity controller (paper Tables 4–5, [D6]–[D8]).
 
     ``gamma`` is in units of θ_i²/(τ_i·s); all zeros gives the deterministic robust controller
     (DRC).  θ = [1/m (1/kg), d_n (N/kg = m/s²), β_e (Pa)].  Every field (unit, bound, equation,
@@ -97,7 +97,7 @@ class ARCParams:
     law: str = param("robust", "", choices=LAWS, doc=(
         "'robust': the law on observed signals (observer_pressure, observer_force, desired_compensation) "
         "with the robust default k3s1 (docs/robustness.md); 'paper': the literal law of Sec. 4 on the raw "
-        "measurements (Ḟ_L from the NOTES #6 filter, Table 5's k3s1), ignoring those three fields"))
+        "measurements (Ḟ_L from the [D6] filter, Table 5's k3s1), ignoring those three fields"))
     k1: float = param(56.0, "1/s", "positive", eq="Eq 16, Table 5", doc="Integral weight of the sliding surface z2 = z1 + k1∫z1")
     k2s1: float = param(1.86e7, "Pa*s/m", "positive", eq="Eq 18, Table 5", doc="Velocity-loop feedback gain in α2s1 = −k2s1 z2")
     k3s1: float | None = param(None, "1/(Pa*s)", "positive", optional=True, packed=False, eq="Eq 26, Table 5", doc=(
@@ -106,20 +106,20 @@ class ARCParams:
         "turns the 20 kPa pressure noise into valve chatter)"))
     gamma: tuple[float, float, float] = param((1.0e-18, 5.0e-12, 1.0e4), "", "nonneg", size=3, eq="Eq 14, Table 4",
                                               doc="Adaptation rates Γ = diag(Γ1, Γ2, Γ3); zeros: DRC")
-    w2: float = param(1.0, "", "positive", eq="Eq 21 (NOTES #8)", doc="Lyapunov weight of the velocity loop")
-    w3: float = param(1.0, "", "positive", eq="Eq 29 (NOTES #8)", doc="Lyapunov weight of the pressure loop")
+    w2: float = param(1.0, "", "positive", eq="Eq 21 ([D8])", doc="Lyapunov weight of the velocity loop")
+    w3: float = param(1.0, "", "positive", eq="Eq 29 ([D8])", doc="Lyapunov weight of the pressure loop")
     theta_min: tuple[float, float, float] = param((5.0e-4, -30.0, 7.0e7), ("1/kg", "N/kg", "Pa"), size=3,
                                                   eq="Eq 13, Table 4", doc="Lower bounds of θ = [1/m, d_n, β_e]")
     theta_max: tuple[float, float, float] = param((6.0e-2, 30.0, 7.0e9), ("1/kg", "N/kg", "Pa"), size=3,
                                                   eq="Eq 13, Table 4", doc="Upper bounds of θ")
     theta0: tuple[float, float, float] | None = param(None, ("1/kg", "N/kg", "Pa"), size=3, optional=True, packed=False,
                                                       doc="Initial estimates; omitted: the nominal model [1/m, 0, β_e]")
-    tau_FL_dot: float = param(2.0e-3, "s", "nonneg", eq="NOTES #6", doc="Time constant of the Ḟ_L filter; 0 = raw backward difference")
-    include_theta_dot: bool = param(True, "", "bool", eq="Eq 26 (NOTES #3)", doc="Feed the + (1/θ̂3) ∂α2/∂θ̂·θ̂̇ term forward in u_a")
+    tau_FL_dot: float = param(2.0e-3, "s", "nonneg", eq="[D6]", doc="Time constant of the Ḟ_L filter; 0 = raw backward difference")
+    include_theta_dot: bool = param(True, "", "bool", eq="Eq 26 ([D3])", doc="Feed the + (1/θ̂3) ∂α2/∂θ̂·θ̂̇ term forward in u_a")
     adapt_when_saturated: bool = param(False, "", "bool", doc="Keep adapting while the valve saturates (False: freeze θ̂, anti-windup)")
-    h2: float = param(0.0, "Pa", "nonneg", eq="Eq 18 (NOTES #7)", doc="Smooth robust term α2s2 = −h2 tanh(z2/eps2); 0 = off")
+    h2: float = param(0.0, "Pa", "nonneg", eq="Eq 18 ([D7])", doc="Smooth robust term α2s2 = −h2 tanh(z2/eps2); 0 = off")
     eps2: float = param(1.0e-3, "m/s", "positive", eq="Eq 18", doc="Width of the α2s2 term")
-    h3: float = param(0.0, "1/s", "nonneg", eq="Eq 26 (NOTES #7)", doc="Smooth robust term u_s2 = −h3 tanh(z3/eps3)/(k_qx f3); 0 = off")
+    h3: float = param(0.0, "1/s", "nonneg", eq="Eq 26 ([D7])", doc="Smooth robust term u_s2 = −h3 tanh(z3/eps3)/(k_qx f3); 0 = off")
     eps3: float = param(1.0e5, "Pa", "positive", eq="Eq 26", doc="Width of the u_s2 term")
     dp_min: float | None = param(None, "Pa", "positive", optional=True, packed=False,
                                  doc="Floor of the pressure drops under the valve square roots; omitted: 1e-3·(P_s − P_t) of the model")
@@ -129,7 +129,7 @@ class ARCParams:
         "corrects toward the measurement at this bandwidth: no sensor noise and no filter lag"))
     observer_force: float = param(3.0, "Hz", "nonneg", packed=False, doc=(
         "Robust law: bandwidth of the critically damped α-β-γ tracking filter of the load force (0 = raw F_L "
-        "and the NOTES #6 Ḟ_L filter); F̂_L feeds α2, Ḟ̂_L replaces the differentiated measurement in α̇2c "
+        "and the [D6] Ḟ_L filter); F̂_L feeds α2, Ḟ̂_L replaces the differentiated measurement in α̇2c "
         "and in the impedance layer"))
     desired_compensation: bool = param(True, "", "bool", packed=False, doc=(
         "Robust law: the flow compensation f1·x2 of Eq 26 uses ẋ_s instead of the measured velocity "
@@ -229,7 +229,7 @@ def common_values(dt: float, u_max: float, u_safe: float) -> dict[str, float]:
 # ----------------------------------------------------------------------------- compiled maths
 @njit(cache=True, inline="always")
 def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
-    """Virtual pressure command α2 (Eq 18 with NOTES #2) and all its partial derivatives.
+    """Virtual pressure command α2 (Eq 18 with [D2]) and all its partial derivatives.
 
     Parameters
     ----------
@@ -261,7 +261,7 @@ def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
     th_ = math.tanh(eta * x2)
     f_fc = F_fc0 * th_
     df_fc = F_fc0 * eta * (1.0 - th_ * th_)                # d/dx2 of F_fc0 tanh(η x2)
-    a2a = (b * x2 + F_L - G + f_fc + (x2eq - th2) / th1) / A1   # Eq 18, NOTES #2
+    a2a = (b * x2 + F_L - G + f_fc + (x2eq - th2) / th1) / A1   # Eq 18, [D2]
     a2s = -k2s1 * z2                                       # α2s1
     da2s = -k2s1                                           # dα2s/dz2
     if h2 != 0.0:                                          # α2s2
@@ -280,7 +280,7 @@ def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
 
 @njit(cache=True, inline="always")
 def load_rate_update(params, state, F_L):
-    """Ḟ_L estimate [N/s]: low-pass filtered backward difference (NOTES #6); 0 on the first sample."""
+    """Ḟ_L estimate [N/s]: low-pass filtered backward difference ([D6]); 0 on the first sample."""
     T, a = params[ARC_P.dt], params[ARC_P.FL_a]
     seeded, f_prev, fd_prev = state[ARC_S.FL_seeded], state[ARC_S.FL_prev], state[ARC_S.FL_dot]
     fd = a * fd_prev + (1.0 - a) * (F_L - f_prev) / T if seeded != 0.0 else 0.0
@@ -297,7 +297,7 @@ def _sroot(d):
 def observe(params, state, meas):
     """The signals the law uses: ``(meas with P̂1, P̂2, F̂_L in place of P1, P2, F_L, Ḟ_L)``.
 
-    Paper law: the raw measurement and the filtered backward-difference Ḟ_L (NOTES #6).
+    Paper law: the raw measurement and the filtered backward-difference Ḟ_L ([D6]).
     Robust law (see :class:`ARCParams`), per period T:
 
     * pressures: P̂ ← P̂ + T·θ̂3/V·(Q(u_{k−1}, P̂) ∓ A·Δx/T − leakage), then
@@ -305,7 +305,7 @@ def observe(params, state, meas):
       nominal chamber model, correction toward the measurement);
     * load force: the α-β-γ filter with gains 3ωT, 3(ωT)², (ωT)³ (all three poles
       near e^(−ωT), ω = 2π f_F), giving F̂_L and Ḟ̂_L (f_F = 0: the raw F_L and the
-      Ḟ_L filter of NOTES #6).
+      Ḟ_L filter of [D6]).
 
     The first sample seeds every observer with the measurement.  Arrays are read
     first and written last (see :func:`arfic.plant.dynamics.derivatives`).
@@ -367,7 +367,7 @@ def _project_step(th, inc, lo, hi):
 
 @njit(cache=True, inline="always")
 def _valve_input(n, valve):
-    """u = N / (k_qx f3(sign N)) [V] (Eq 26, NOTES #9: k_qx f3 > 0, so sign(u) = sign(N)).
+    """u = N / (k_qx f3(sign N)) [V] (Eq 26, [D9]: k_qx f3 > 0, so sign(u) = sign(N)).
 
     ``valve = (P1, P2, h1, h2, A2/A1, P_s, P_t, dp_min, k_qx)``; the pressure drops
     under the roots are floored at dp_min so f3 stays positive.
@@ -384,7 +384,7 @@ def _valve_input(n, valve):
 
 @njit(cache=True, inline="always")
 def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
-    """ARC law (Eqs 16–27, NOTES #2–#10) tracking ẋ_s; updates ∫z1 and θ̂; returns u [V] unlimited."""
+    """ARC law (Eqs 16–27, [D2]–[D10]) tracking ẋ_s; updates ∫z1 and θ̂; returns u [V] unlimited."""
     p = params
     T = p[ARC_P.dt]
     A1, A2 = p[ARC_P.A1], p[ARC_P.A2]
@@ -402,7 +402,7 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     z3 = x3b - a2
     phi = A1 * x3b - p[ARC_P.b] * x2 - F_L + p[ARC_P.G] - p[ARC_P.F_fc0] * math.tanh(p[ARC_P.eta] * x2)
     x2hat_dot = th1 * phi + th2                                                  # Eq 25
-    a2c_dot = d_x2 * x2hat_dot + d_fl * fl_dot + d_xs * xs_d1 + d_xs1 * xs_d2 + d_int * z1  # NOTES #5
+    a2c_dot = d_x2 * x2hat_dot + d_fl * fl_dot + d_xs * xs_d1 + d_xs1 * xs_d2 + d_int * z1  # [D5]
 
     h1 = 1.0 / (p[ARC_P.V01] + A1 * x1)
     h2 = 1.0 / (p[ARC_P.V02] - A2 * x1)

@@ -70,7 +70,7 @@ def _impedance_gains(params, state, fuzzy, xd):
 
 @njit(cache=True, inline="always")
 def _arfic_step(params, state, fuzzy, meas, ref, diag):
-    """Impedance layer (Eq 9, NOTES #13–#15) feeding the ARC law."""
+    """Impedance layer (Eq 9, [D13]–[D15]) feeding the ARC law."""
     obs, fl_dot = observe(params, state, meas)
     xd, xd1, xd2 = ref[REF.xd_dot], ref[REF.xd_ddot], ref[REF.xd_dddot]
     m_c, b_c = _impedance_gains(params, state, fuzzy, xd)

@@ -1,12 +1,12 @@
-"""The impedance layer of ARFIC (paper Sec. 3, Eqs 9–10, NOTES.md #12–#15).
+"""The impedance layer of ARFIC (paper Sec. 3, Eqs 9–10, [D12]–[D15]).
 
 With w = ė_x (the velocity correction) the impedance rule of Eq 9,
-m_c ë_x + b_c ė_x = e_F, reads (NOTES #13)
+m_c ë_x + b_c ė_x = e_F, reads ([D13])
 
     ẇ = (e_F − b_c w) / m_c,   ẋ_s = ẋ_d − w,   ẍ_s = ẍ_d − ẇ,
     x⃛_s = x⃛_d − (ė_F − b_c ẇ) / m_c.
 
-Force deviation with a continuous deadzone (NOTES #14): with e = F_L − F_Ln and
+Force deviation with a continuous deadzone ([D14]): with e = F_L − F_Ln and
 the band β·|F_Ln| (β = ``band``, 10 % by default)
 
     e_F = e − sign(e)·β|F_Ln|  if |e| > β|F_Ln|,  else 0,
@@ -21,7 +21,7 @@ back-and-forth run ends at the stroke end.  Two options bound this: ``v_max``/``
 (:func:`limit_command`, |ẋ_s| ≤ 0.05 m/s by default) and ``band_sides = "excess"``, which
 acts only on a force above the band (protection against excess force).
 
-Discretisation (NOTES #15): Eq 9 is integrated exactly over one control period
+Discretisation ([D15]): Eq 9 is integrated exactly over one control period
 T with e_F held (zero-order hold), a = b_c/m_c:
 
     w_{k+1} = e^{−aT} w_k + (1 − e^{−aT}) e_F,k / b_c,
@@ -61,7 +61,7 @@ class ImpedanceParams:
     load has built up.  Every field is declared below; ``docs/parameters.md`` lists them.
     """
 
-    F_Ln: float = param(17950.0, "N", "finite", eq="Eq 9-10 (NOTES #12)", allowed="a finite force",
+    F_Ln: float = param(17950.0, "N", "finite", eq="Eq 9-10 ([D12])", allowed="a finite force",
                         doc="Nominal load force F_L,d = F_Ln measured in advance; the default is the steady "
                         "force at 0.02 m/s and −1 V, set it from a calibration run for any other operating point")
     mode: str = param("fuzzy", "", choices=("fuzzy", "fixed"), eq="Eq 10",
@@ -70,7 +70,7 @@ class ImpedanceParams:
                        doc="Fixed impedance mass (mode fixed); default the centre of Table 6's range")
     b_c: float = param(5.5e5, "N*s/m", "positive", eq="Eq 9, Table 6",
                        doc="Fixed impedance damping (mode fixed); default the centre of Table 6's range")
-    band: float = param(0.10, "", "fraction", eq="NOTES #14", doc="Relative deadzone half-width β of the force deviation")
+    band: float = param(0.10, "", "fraction", eq="[D14]", doc="Relative deadzone half-width β of the force deviation")
     t_enable: float = param(0.0, "s", "nonneg", allowed="a finite time >= 0", doc="Time from which the layer acts")
     v_max: float | None = param(0.05, "m/s", "positive", optional=True, packed=False, doc=(
         "Limit of the regulated command, |ẋ_s| ≤ v_max (the impedance state is held so that it does not wind "
@@ -78,7 +78,7 @@ class ImpedanceParams:
     a_max: float | None = param(None, "m/s^2", "positive", optional=True, packed=False, doc=(
         "Rate limit of the regulated command, |ẍ_s| ≤ a_max; omitted: none (the paper)"))
     band_sides: str = param("both", "", choices=("both", "excess"), doc=(
-        "'both': the deadzone acts on both sides of F_Ln (the paper, NOTES #14); 'excess': only a force above "
+        "'both': the deadzone acts on both sides of F_Ln (the paper, [D14]); 'excess': only a force above "
         "F_Ln(1 + band) moves the command (protection against excess force; a force deficit, e.g. free space "
         "or retraction, leaves ẋ_s = ẋ_d)"))
     scaling: ImpedanceScaling = param(None, "", None, packed=False, factory=ImpedanceScaling, eq="Eq 10, Table 6",
@@ -107,7 +107,7 @@ IMPEDANCE_SLOTS = ("mode",) + slot_names(ImpedanceParams) + slot_names(Impedance
 
 @njit(cache=True, inline="always")
 def force_deviation(F_L, F_L_dot, F_Ln, band):
-    """(e_F [N], ė_F [N/s]) with the continuous deadzone of NOTES #14."""
+    """(e_F [N], ė_F [N/s]) with the continuous deadzone of [D14]."""
     e = F_L - F_Ln
     half = band * abs(F_Ln)
     if e > half:
@@ -119,14 +119,14 @@ def force_deviation(F_L, F_L_dot, F_Ln, band):
 
 @njit(cache=True, inline="always")
 def impedance_outputs(w, e_F, e_F_dot, m_c, b_c, xd, xd_d1, xd_d2):
-    """Regulated command (ẋ_s, ẍ_s, x⃛_s) from Eq 9 in the form of NOTES #13."""
+    """Regulated command (ẋ_s, ẍ_s, x⃛_s) from Eq 9 in the form of [D13]."""
     w_dot = (e_F - b_c * w) / m_c
     return xd - w, xd_d1 - w_dot, xd_d2 - (e_F_dot - b_c * w_dot) / m_c
 
 
 @njit(cache=True, inline="always")
 def impedance_advance(w, e_F, m_c, b_c, T):
-    """w after one period T with e_F held: the exact solution of Eq 9 (NOTES #15)."""
+    """w after one period T with e_F held: the exact solution of Eq 9 ([D15])."""
     decay = math.exp(-b_c / m_c * T)
     return decay * w + (1.0 - decay) * e_F / b_c
 

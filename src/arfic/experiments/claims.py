@@ -184,7 +184,7 @@ def evaluate_claims(runs) -> list[Claim]:
         claims.append(Claim("C6", "Figs 9–12 d", "the load force is regulated to an acceptable range (strict reading: back inside F_Ln ± 10 %)",
                             _verdict(ok, len(ratios)),
                             f"ARFIC's peak deviation within the band in {ok}/{len(ratios)} runs; the impedance acts "
-                            "only on the excess beyond the band (NOTES #14 deadzone), so the force settles beyond the "
+                            "only on the excess beyond the band ([D14] deadzone), so the force settles beyond the "
                             "band edge, closer than ARC's but not inside the band — "
                             + "; ".join(parts) + " (realistic sensors, nominal plant)"))
 

@@ -236,7 +236,7 @@ def save(system: MamdaniSystem, path: str | Path) -> Path:
     writers = {".fis": to_fis, ".fll": to_fll}
     if p.suffix.lower() not in writers:
         raise ConfigError("path", str(path), "", "a file name ending in .fis or .fll")
-    from arfic.report.files import atomic_write_text
+    from arfic.io.files import atomic_write_text
 
     atomic_write_text(p, writers[p.suffix.lower()](system))
     return p

@@ -3,7 +3,7 @@
 Inputs V_c (normalised velocity command) and F_c (normalised nominal load
 force), five terms LS, S, M, B, LB on [0, 1]; outputs M (desired mass) and B
 (desired damping), seven terms LS, MS, S, M, B, MB, LB on [0, 1].  Figures 2
-and 3 (the membership functions) are lost; the defaults follow NOTES #17:
+and 3 (the membership functions) are lost; the defaults follow [D17]:
 evenly spaced triangles, the end terms shoulders reaching the universe's edge.
 With the default peaks at the edges the end terms are right-angled triangles
 (e.g. output LB = (5/6, 1, 1)), so the outputs span [1/18, 17/18], not [0, 1]:
@@ -78,9 +78,9 @@ def paper_impedance_system(
     Parameters
     ----------
     input_peaks : sequence of 5 floats
-        Peaks of LS, S, M, B, LB of both inputs (NOTES #17: 0, ¼, ½, ¾, 1).
+        Peaks of LS, S, M, B, LB of both inputs ([D17]: 0, ¼, ½, ¾, 1).
     output_peaks : sequence of 7 floats
-        Peaks of LS, MS, S, M, B, MB, LB of both outputs (NOTES #17: k/6).
+        Peaks of LS, MS, S, M, B, MB, LB of both outputs ([D17]: k/6).
     implication : {"min", "prod"}
     fallback : float or None
         Output value when no rule fires (None = 0.5; cannot happen with the

@@ -89,7 +89,7 @@ def write_fuzzy_plots(out_dir: str | Path, system: MamdaniSystem | None = None,
     """
     import io
 
-    from arfic.report.files import atomic_write_bytes
+    from arfic.io.files import atomic_write_bytes
 
     out = Path(out_dir)
     figs = {

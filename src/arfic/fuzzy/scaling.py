@@ -12,7 +12,7 @@ from arfic.cache import njit
 
 @njit(cache=True)
 def normalise(v, vmin, vmax):
-    """Physical value -> [0, 1]: ½ + (v − (vmax+vmin)/2)/(vmax − vmin), clipped (Eq 10, NOTES #12).
+    """Physical value -> [0, 1]: ½ + (v − (vmax+vmin)/2)/(vmax − vmin), clipped (Eq 10, [D12]).
 
     Used for V_c from the velocity command [m/s] and F_c from the nominal load
     force [N].  NaN propagates.

@@ -145,7 +145,7 @@ def derivatives(s: tuple, u: float, c: PlantNumbers) -> tuple:
     leak = c.C_t * (P1 - P2)
     dP1 = r * V2 * VL * (Q1 - A1 * v - leak)
     dP2 = r * V1 * VL * (-Q2 + A2 * v + leak)
-    # Load chamber (NOTES.md, "The load cylinder"); other loads hold P_L.
+    # Load chamber ([D18], the load cylinder); other loads hold P_L.
     dPL = r * V1 * V2 * (A3 * v - c.k_qxL * abs(c.u_L) * ssqrt(PL - c.P_t, c.dp_tr)) if cylinder else 0.0
     return v, acc, dP1, dP2, dPL
 

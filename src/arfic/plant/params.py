@@ -1,4 +1,4 @@
-"""Parameters of the electro-hydraulic actuator (paper Table 3, NOTES.md #1, #11).
+"""Parameters of the electro-hydraulic actuator (paper Table 3, [D1], [D11]).
 
 All quantities are SI.  :class:`PlantParams` is a frozen dataclass: build a
 variant with :meth:`PlantParams.replace`.  ``pack()`` gives the flat float64
@@ -21,11 +21,11 @@ from arfic.errors import ConfigError
 class PlantParams:
     """Physical parameters of the drive cylinder, servo valve, mass and load cylinder.
 
-    Defaults are the paper's Table 3 with the corrections of NOTES.md:
+    Defaults are the paper's Table 3 with the corrections of docs/decisions.md:
     ``P_s`` = 21 MPa (erratum #1; the printed 2.1 MPa is one parameter away),
     ``m`` = 1/θ1 = 175 kg and ``beta_e`` = θ3 = 7e8 Pa (Table 4 nominal values),
     a 1 m stroke starting 0.1 m from the cap end with 1e-4 m³ dead volume per
-    chamber (#11), and the throttling load cylinder of NOTES.md.
+    chamber ([D11]), and the throttling load cylinder of [D18].
 
     Positions ``x_p`` are measured from the start position (Eq 2 uses
     ``V01 + A1 x_p``), so the stroke spans ``[-x_start, stroke - x_start]``.
@@ -45,7 +45,7 @@ class PlantParams:
     P_s: float = param(2.1e7, "Pa", "positive", eq="Eq 3, Table 3 (erratum: 21 MPa)", doc="Supply pressure")
     P_t: float = param(0.0, "Pa", "nonneg", eq="Eq 3", doc="Tank pressure (below P_s)")
     C_t: float = param(0.0, "m^5/(N*s)", "nonneg", eq="Eq 2",
-                       doc="Internal leakage coefficient (= m⁴·s/kg, NOTES.md #16)")
+                       doc="Internal leakage coefficient (= m⁴·s/kg, [D16])")
     k_qx: float = param(3.5635e-8, "m^3/(s*V*sqrt(Pa))", "positive", eq="Eq 3, Table 3",
                         doc="Drive valve flow gain k_q·k_x")
     beta_e: float = param(7.0e8, "Pa", "positive", eq="Eq 2, Table 4", doc="Effective bulk modulus of the oil")
@@ -91,12 +91,12 @@ class PlantParams:
     # Derived quantities -------------------------------------------------------
     @property
     def V01(self) -> float:
-        """Chamber-1 volume at ``x_p = 0``, m³ (NOTES.md #11)."""
+        """Chamber-1 volume at ``x_p = 0``, m³ ([D11])."""
         return self.V_dead1 + self.A1 * self.x_start
 
     @property
     def V02(self) -> float:
-        """Chamber-2 volume at ``x_p = 0``, m³ (NOTES.md #11)."""
+        """Chamber-2 volume at ``x_p = 0``, m³ ([D11])."""
         return self.V_dead2 + self.A2 * (self.stroke - self.x_start)
 
     @property

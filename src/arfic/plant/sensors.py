@@ -31,7 +31,7 @@ import math
 import numpy as np
 from arfic.cache import njit
 
-from arfic.control.base import MEAS
+from arfic.layout import MEAS
 from arfic.declare import declared, pack, param, slots
 from arfic.errors import ConfigError
 

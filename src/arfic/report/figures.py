@@ -239,9 +239,9 @@ def fuzzy_specs() -> list[FigureSpec]:
         return build
 
     return [
-        FigureSpec("fig02", "Fig. 2: membership functions of the fuzzy inputs (V_c, F_c), NOTES #17.",
+        FigureSpec("fig02", "Fig. 2: membership functions of the fuzzy inputs (V_c, F_c), [D17].",
                    canvas(lambda: plot_membership_functions(None, "inputs")), group="fuzzy"),
-        FigureSpec("fig03", "Fig. 3: membership functions of the fuzzy outputs (M, B), NOTES #17.",
+        FigureSpec("fig03", "Fig. 3: membership functions of the fuzzy outputs (M, B), [D17].",
                    canvas(lambda: plot_membership_functions(None, "outputs")), group="fuzzy"),
         FigureSpec("fuzzy_surfaces", "Output surfaces M(V_c, F_c) and B(V_c, F_c) of the fuzzy impedance rule.",
                    canvas(lambda: plot_surfaces(None)), group="fuzzy"),

@@ -364,7 +364,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
 
 
 def _write_json(path: Path, data) -> None:
-    from arfic.report.files import write_json
+    from arfic.io.files import write_json
 
     write_json(path, data)
 

@@ -35,7 +35,7 @@ A scenario file (every key optional; units in brackets)::
     [controller.impedance]     # ImpedanceParams (arfic, fixed_impedance); F_Ln = "calibrate" or [N]
     [controller.schedule]      # open_loop: times [s], values [V], interpolation
 
-    [calibration]              # the nominal load force "measured in advance" (NOTES #12)
+    [calibration]              # the nominal load force "measured in advance" ([D12])
     duration = 8.0             # [s] an ARC run at the reference velocity and the first load command
     window = 1.0               # [s] F_Ln = mean measured F_L over the last `window`
     start_at_nominal_force = false   # start the load chamber at F_Ln/A3 (steady state)
@@ -191,7 +191,7 @@ def _load(t: Mapping[str, Any]):
 
 @dataclass(frozen=True)
 class Calibration:
-    """How the nominal load force F_Ln is "measured in advance" (NOTES #12).
+    """How the nominal load force F_Ln is "measured in advance" ([D12]).
 
     Attributes
     ----------

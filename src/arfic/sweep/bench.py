@@ -51,7 +51,7 @@ SIZES = {
 
 
 def _base(duration: float) -> dict[str, Any]:
-    from arfic.bench import _fig09
+    from arfic.experiments.paper import shortened_fig09 as _fig09
 
     base = _fig09(duration)
     if duration < 2.0:

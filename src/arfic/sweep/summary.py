@@ -101,7 +101,7 @@ def figure(rows: Sequence[Mapping[str, Any]], inputs: Sequence[str],
 def write_summary(out: Path, rows: Sequence[Mapping[str, Any]], inputs: Sequence[str],
                   requirements: Sequence[Requirement], info: Mapping[str, Any]) -> dict[str, Any]:
     """``summary.json``, ``summary.png`` and ``summary.html`` (the figure embedded); returns the summary."""
-    from arfic.report.files import atomic_write_bytes, atomic_write_text
+    from arfic.io.files import atomic_write_bytes, atomic_write_text
 
     events: dict[str, int] = {}
     for r in rows:
