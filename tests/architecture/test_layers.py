@@ -21,7 +21,7 @@ LAYERS: dict[str, int] = {
     "arfic.control": 3,
     "arfic.simulation": 4,
     "arfic.io": 0,
-    "arfic.sweep": 6, "arfic.rt": 6, "arfic.experiments": 6,
+    "arfic.sweep": 6, "arfic.rt": 6, "arfic.experiments": 6, "arfic.analysis": 6, "arfic.gym": 6,
     "arfic.report": 7,
     "arfic.cli": 8, "arfic.bench": 8,
 }
@@ -47,7 +47,7 @@ MODULES = _modules()
 def layer(mod: str) -> int:
     best = None
     for prefix, n in LAYERS.items():
-        if mod == prefix or mod.startswith(prefix + "."):
+        if mod == prefix or (prefix != "arfic" and mod.startswith(prefix + ".")):
             if best is None or len(prefix) > len(best[0]):
                 best = (prefix, n)
     assert best is not None, f"{mod} has no layer in LAYERS"

@@ -140,7 +140,7 @@ def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, 
     import cma
 
     from arfic.io import LongRunFolder, PartWriter, consolidate, digest, read_parts, read_table
-    from arfic.report.files import atomic_write_text, write_json
+    from arfic.io.files import atomic_write_text, write_json
 
     import tomli_w
 
