@@ -310,7 +310,8 @@ main.add_command(control)
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Also write check.json (and manifest.json) to this folder.")
 @click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
-def check_cmd(scenario: Path, out: Path | None, force: bool) -> None:
+@click.option("--v3", "v3", is_flag=True, help="Also log the Lyapunov function V3 (Eq 29) along a run (with --out).")
+def check_cmd(scenario: Path, out: Path | None, force: bool, v3: bool) -> None:
     """Check SCENARIO's gains before closing the loop: Eqs 18, 26 and the sampled loop's stability.
 
     Exit status 0 when every condition holds, 1 when one fails.
@@ -319,6 +320,8 @@ def check_cmd(scenario: Path, out: Path | None, force: bool) -> None:
     from arfic.simulation.scenario import load_scenario
 
     sc = load_scenario(scenario)
+    if v3 and out is None:
+        raise ConfigError("--v3", True, "", "given with --out (V3 is written to DIR/v3.parquet)")
     rf = None
     if out is not None:
         from arfic.io import ResultFolder, digest
@@ -333,6 +336,12 @@ def check_cmd(scenario: Path, out: Path | None, force: bool) -> None:
 
         with rf:
             write_json(rf.path / "check.json", report.to_dict())
+            if v3:
+                from arfic.analysis.check import lyapunov_log
+                from arfic.io import write_table
+
+                write_table(rf.path / "v3.parquet", lyapunov_log(sc),
+                            units={"t": "s", "z2": "m/s", "z3": "Pa", "V3": "(m/s)^2 + Pa^2 (w2, w3 weighted)"})
             rf.extra["passed"] = report.passed
     if not report.passed:
         sys.exit(1)

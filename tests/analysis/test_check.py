@@ -117,3 +117,21 @@ def test_cli_check(tmp_path):
     assert r.exit_code == 2 and r.output.count("arfic: error:") == 1 and "k2s1" in r.output
     r = CliRunner().invoke(main, ["check", str(ROOT / "scenarios" / "open_loop_valve_steps.toml")])
     assert r.exit_code == 2 and "feedback controller" in r.output
+
+
+def test_v3_log_matches_the_simulators_run(fig5):
+    """z2 = z1 + k1 ∫z1 rebuilt from simulate()'s record; V3 = ½ z2² + ½ z3² decays after the start."""
+    from arfic.analysis.check import lyapunov_log
+
+    sc = dataclasses.replace(fig5, duration=2.0)
+    log = lyapunov_log(sc)
+    res, _ = sc.run()
+    z1 = res["z1"]
+    k1, dt = sc.controller_args["params"].k1, sc.dt
+    integ = np.concatenate([[0.0], np.cumsum(z1)[:-1] * dt])   # ∫z1 before each step (no saturation here)
+    np.testing.assert_allclose(log["z2"], z1 + k1 * integ, rtol=1e-9, atol=1e-12)
+    V3 = log["V3"]
+    assert np.all(np.isfinite(V3)) and np.all(V3 >= 0)
+    assert np.median(V3[-500:]) < 1e-3 * np.max(V3[:100])
+    r = CliRunner().invoke(main, ["check", str(FIG5), "--v3"])
+    assert r.exit_code == 2 and "--out" in r.output

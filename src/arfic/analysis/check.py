@@ -248,3 +248,49 @@ def check(sc, controller=None) -> CheckReport:
         th0 = ctrl.initial_state[[ARC_S.theta1, ARC_S.theta2, ARC_S.theta3]]
         eq18, eq26 = gain_conditions(pms, zs, ctrl.arc_params, th0)
     return CheckReport(sc.name, sc.controller_kind, sc.dt, eq18, eq26, stab, failures)
+
+
+def lyapunov_log(sc) -> dict[str, np.ndarray]:
+    """V3 = ½ w2 z2² + ½ w3 z3² (Eq 29) along a run of an ARC-based scenario: ``{t, z2, z3, V3}``.
+
+    The run is the simulator's (same inputs, noise, sensors and compiled plant and controller
+    step), stepped from Python so that z2 = z1 + k1∫z1 (Eq 16) and z3 = x̄3 − α2 (Eq 18) are
+    taken from the controller's state before each step, as its law computes them.  With the
+    robust law they are formed from the raw measurements, not from its observers.
+    """
+    from arfic.layout import DIAG
+    from arfic.plant.sensors import N_SENSOR_STATE
+    from arfic.simulation.simulate import load_parts, prepare_run
+
+    if sc.F_Ln_calibrate or sc.calibration.start_at_nominal_force:
+        sc = sc.resolve()
+    ctrl = sc.make_controller()
+    if str(ctrl.kind) not in ("arc", "drc", "arfic", "fixed_impedance"):
+        raise ConfigError("controller.kind", sc.controller_kind, "", "an ARC-based controller for V3")
+    act = sc.actuator()
+    n = int(round(sc.duration / sc.dt))
+    p, load, R, E, sp, noise, _ = prepare_run(sc.reference, act, sc.sensors, n, sc.dt, sc.seed)
+    _, sense, rk4 = load_parts(type(act.load))
+    x = act.initial_state()
+    ctrl.reset()
+    sstate = np.zeros(N_SENSOR_STATE)
+    meas = np.zeros(6)
+    cp = ctrl.params
+    A1, ar, w2, w3 = cp[ARC_P.A1], cp[ARC_P.A2] / cp[ARC_P.A1], cp[ARC_P.w2], cp[ARC_P.w3]
+    out = {k: np.full(n, np.nan) for k in ("t", "z2", "z3", "V3")}
+    for k in range(n):
+        t = k * sc.dt
+        sense(t, x, p, load, E[k], sp, noise[k], sstate, meas)
+        st = ctrl.get_state()
+        u = ctrl.step(meas, R[k])
+        xs, xs1 = ctrl.diag[DIAG.xs_dot], ctrl.diag[DIAG.xs_ddot]
+        if np.isfinite(xs):
+            a2, *_, z2 = alpha2_terms(cp, meas[2], meas[5], xs, xs1, st[ARC_S.integ], st[ARC_S.theta1],
+                                      st[ARC_S.theta2])
+            z3 = meas[3] - ar * meas[4] - a2
+            out["z2"][k], out["z3"][k] = z2, z3
+            out["V3"][k] = 0.5 * w2 * z2 * z2 + 0.5 * w3 * z3 * z3
+        out["t"][k] = t
+        if rk4(x, u, E[k], sc.dt / sc.substeps, sc.substeps, p, load) != 0:
+            break
+    return out
