@@ -425,9 +425,11 @@ def identify_design(scenario: Path | None, duration: float, seed: int, out: Path
 @click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for scenario.toml (tuned), history.parquet, tune.json and convergence.png.")
+@click.option("--check-corners", "corners", is_flag=True,
+              help="Also require arfic check on the 16 corner plants (m, b, F_fc0, beta_e x 0.7 or x 1.3).")
 @click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
 def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: int, popsize: int | None,
-             jobs: int | None, out: Path, force: bool) -> None:
+             jobs: int | None, corners: bool, out: Path, force: bool) -> None:
     """Tune controller gains against SCENARIOS (CMA-ES, constrained by arfic check); resumes when rerun."""
     from arfic.analysis.tune import parse_gains, tune
     from arfic.simulation.scenario import load_scenario
@@ -448,7 +450,7 @@ def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: i
         raise ConfigError("--jobs", jobs, "", "an integer >= 1")
     sources = [dict(sc.source, name=sc.name) for sc in scs]
     summary = tune(sources, start, out, seeds=seed_list, generations=generations, popsize=popsize, jobs=jobs,
-                   force=force, args=sys.argv[2:], progress=lambda m: click.echo(m, err=True))
+                   force=force, args=sys.argv[2:], progress=lambda m: click.echo(m, err=True), corners=corners)
     for n, g in summary["gains"].items():
         click.echo(f"{n:18s} {g['start']:.4g} -> {g['tuned']:.4g}")
     click.echo(f"J {summary['J_start']:.4g} -> {summary['J_tuned']:.4g} (x {summary['ratio']:.3f}); results in {out}")

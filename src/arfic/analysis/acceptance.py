@@ -163,7 +163,7 @@ def identification(n_seeds: int = 5, duration: float = 10.0, progress: Callable[
 FIG9 = FIG5.with_name("fig09_arfic.toml")
 
 
-def tuning(generations: int = 12, popsize: int = 8, duration: float | None = None,
+def tuning(generations: int = 20, popsize: int = 8, duration: float | None = None,
            progress: Callable[[str], None] = print) -> dict:
     """The tuning acceptance run of the module docstring."""
     import itertools
@@ -180,7 +180,7 @@ def tuning(generations: int = 12, popsize: int = 8, duration: float | None = Non
     start = parse_gains("k1,k2s1,k3s1", parse_scenario(src))
     with tempfile.TemporaryDirectory() as d:
         summary = tune([src], start, Path(d) / "tune", seeds=(0, 1), generations=generations, popsize=popsize,
-                       progress=progress)
+                       progress=progress, corners=True)
     tuned = {n: g["tuned"] for n, g in summary["gains"].items()}
     unseen = list(range(10, 15))
     J_start = evaluate([src], start, unseen, check_first=False)["J"]

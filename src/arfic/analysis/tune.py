@@ -3,8 +3,8 @@
 The search runs over the logarithms of the chosen ARC gains (any positive number of
 ``[controller.params]``: k1, k2s1, k3s1, observer bandwidths, …) relative to the first
 scenario's values, within ×0.1 … ×10, with ``cma`` (CMA-ES).  Each candidate is
-first checked (:func:`arfic.analysis.check.check` on every scenario: Eqs 18 and 26
-and the sampled loop's spectral radius); a candidate that fails is not simulated and
+first checked (:func:`arfic.analysis.check.check` on every scenario, and with
+``corners`` on its 16 corner plants: Eqs 18 and 26 and the sampled loop's spectral radius); a candidate that fails is not simulated and
 gets ``J = 1000·(1 + number of failed conditions)``.  The others run every scenario
 at every training seed, in parallel worker processes, and get the mean of the
 default cost (docs/tuning.md)::
@@ -71,16 +71,27 @@ def with_gains(source: dict, values: dict[str, float]) -> dict:
     return data
 
 
+CORNERS = tuple(dict(zip(("m", "b", "F_fc0", "beta_e"), f))
+                for f in __import__("itertools").product((0.7, 1.3), repeat=4))
+
+
 def evaluate(sources: Sequence[dict], values: dict[str, float], seeds: Sequence[int],
-             check_first: bool = True) -> dict[str, float]:
-    """Mean cost terms of ``values`` over every scenario and seed (the check first)."""
+             check_first: bool = True, corners: bool = False) -> dict[str, float]:
+    """Mean cost terms of ``values`` over every scenario and seed (the check first).
+
+    ``corners``: the check also runs on the 16 corner plants (m, b, F_fc0, β_e × 0.7 or × 1.3)
+    of every scenario, so the tuned gains keep the conditions on a plant 30 % off.
+    """
     from arfic.analysis.check import check
     from arfic.simulation.scenario import parse_scenario
 
     scs = [parse_scenario(with_gains(s, values), name=str(s.get("name", "scenario"))) for s in sources]
     if check_first:
         fails = 0
-        for sc in scs:
+        checked = list(scs)
+        if corners:
+            checked += [parse_scenario(dict(with_gains(s, values), plant_scale=c)) for s in sources for c in CORNERS]
+        for sc in checked:
             try:
                 r = check(sc)
                 fails += sum(not c.holds for c in (r.eq18, r.eq26) if c is not None)
@@ -103,9 +114,9 @@ def evaluate(sources: Sequence[dict], values: dict[str, float], seeds: Sequence[
 
 
 def _work(args):
-    sources, values, seeds = args
+    sources, values, seeds, corners = args
     try:
-        return evaluate(sources, values, seeds)
+        return evaluate(sources, values, seeds, corners=corners)
     except Exception as e:  # a candidate that cannot run is a bad candidate, not a crash
         return {"J": EARLY_END_COST, "e_rms": math.nan, "chatter": math.nan, "u_rms": math.nan,
                 "F_rms": math.nan, "check_failures": math.nan, "error": f"{type(e).__name__}: {e}"}
@@ -132,7 +143,8 @@ def parse_gains(text: str, sc) -> dict[str, float]:
 
 def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, seeds: Sequence[int] = (0, 1),
          generations: int = 15, popsize: int | None = None, sigma0: float = 0.4, seed: int = 1, jobs: int | None = None,
-         force: bool = False, args: Sequence[str] = (), progress: Callable[[str], None] = print) -> dict[str, Any]:
+         force: bool = False, args: Sequence[str] = (), progress: Callable[[str], None] = print,
+         corners: bool = False) -> dict[str, Any]:
     """Run (or resume) the search of the module docstring into the folder ``out``."""
     import concurrent.futures as cf
     import multiprocessing
@@ -147,7 +159,7 @@ def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, 
     names = list(names_values)
     x0 = np.log(np.array([names_values[n] for n in names]))
     identity = {"scenarios": digest(list(sources)), "gains": names, "seeds": list(seeds), "generations": generations,
-                "popsize": popsize, "sigma0": sigma0, "seed": seed}
+                "popsize": popsize, "sigma0": sigma0, "seed": seed, "corners": corners}
     t0 = time.perf_counter()
     with LongRunFolder(out, command="tune", args=args, identity=identity, force=force) as lf:
         hist_dir = lf.path / "history"
@@ -175,7 +187,8 @@ def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, 
                 # generation -1 is the starting gains, evaluated with the first generation
                 todo = [(-1, 0, x0)] if g == 0 and (-1, 0) not in done else []
                 todo += [(g, i, np.asarray(x)) for i, x in enumerate(X) if (g, i) not in done]
-                futs = {pool.submit(_work, (list(sources), dict(zip(names, np.exp(x))), list(seeds))): (gg, i, x)
+                futs = {pool.submit(_work, (list(sources), dict(zip(names, np.exp(x))), list(seeds), corners)):
+                        (gg, i, x)
                         for gg, i, x in todo}
                 for f in cf.as_completed(futs):
                     gg, i, x = futs[f]
