@@ -178,7 +178,9 @@ def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, 
         es = cma.CMAEvolutionStrategy(x0, sigma0, opts)
         units = {"J": "", "e_rms": "m/s", "chatter": "V", "u_rms": "V", "F_rms": "N"}
         pw = PartWriter(hist_dir, units, rows_per_part=10_000)
-        ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+        # forkserver: workers forked from a clean server, never from this process's threads (pyarrow, numba)
+        methods = multiprocessing.get_all_start_methods()
+        ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         n_jobs = jobs or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
         history = []
         with cf.ProcessPoolExecutor(n_jobs, mp_context=ctx) as pool:
