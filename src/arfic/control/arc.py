@@ -77,6 +77,7 @@ from arfic.control.base import CTRL_P, CTRL_S, DIAG, MEAS, REF, CompiledControll
 from arfic.declare import declared, field_values, pack, param, slot_names, slots
 from arfic.errors import ConfigError
 from arfic.plant.params import PLANT, PlantParams
+from arfic.plant.physics import chamber_volumes, friction, ssqrt, valve_drops
 
 LAWS = ("robust", "paper")
 #: Pressure-loop gain of each law, 1/(Pa·s): Table 5's, and the robust law's (see ARCParams.k3s1).
@@ -258,9 +259,7 @@ def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
     z1 = x2 - xs
     z2 = z1 + k1 * integ                                   # Eq 16
     x2eq = xs_d1 - k1 * z1                                 # ẋ2eq, Eq 17
-    th_ = math.tanh(eta * x2)
-    f_fc = F_fc0 * th_
-    df_fc = F_fc0 * eta * (1.0 - th_ * th_)                # d/dx2 of F_fc0 tanh(η x2)
+    f_fc, df_fc = friction(F_fc0, eta, x2)                 # F_fc0 tanh(η x2) and its slope
     a2a = (b * x2 + F_L - G + f_fc + (x2eq - th2) / th1) / A1   # Eq 18, [D2]
     a2s = -k2s1 * z2                                       # α2s1
     da2s = -k2s1                                           # dα2s/dz2
@@ -286,11 +285,6 @@ def load_rate_update(params, state, F_L):
     fd = a * fd_prev + (1.0 - a) * (F_L - f_prev) / T if seeded != 0.0 else 0.0
     state[ARC_S.FL_seeded], state[ARC_S.FL_prev], state[ARC_S.FL_dot] = 1.0, F_L, fd
     return fd
-
-
-@njit(cache=True, inline="always")
-def _sroot(d):
-    return math.sqrt(d) if d >= 0.0 else -math.sqrt(-d)
 
 
 @njit(cache=True, inline="always")
@@ -324,14 +318,13 @@ def observe(params, state, meas):
     if lp > 0.0:
         x1 = min(max(xm, xmin), xmax)
         kq = kqx * u_prev
-        if u_prev >= 0.0:
-            q1, q2 = kq * _sroot(ps - p1), kq * _sroot(p2 - pt)
-        else:
-            q1, q2 = kq * _sroot(p1 - pt), kq * _sroot(ps - p2)
+        d1, d2 = valve_drops(u_prev >= 0.0, p1, p2, ps, pt)
+        q1, q2 = kq * ssqrt(d1, 0.0), kq * ssqrt(d2, 0.0)
         dx = xm - x_prev
         leak = ct * (p1 - p2) * T
-        p1 += th3 / (V01 + A1 * x1) * (q1 * T - A1 * dx - leak)
-        p2 += th3 / (V02 - A2 * x1) * (-q2 * T + A2 * dx + leak)
+        V1, V2 = chamber_volumes(V01, V02, A1, A2, x1)
+        p1 += th3 / V1 * (q1 * T - A1 * dx - leak)
+        p2 += th3 / V2 * (-q2 * T + A2 * dx + leak)
         p1 += lp * (P1m - p1)
         p2 += lp * (P2m - p2)
     else:
@@ -373,12 +366,9 @@ def _valve_input(n, valve):
     under the roots are floored at dp_min so f3 stays positive.
     """
     P1, P2, h1, h2, ar, ps, pt, dpm, kqx = valve
-    if n >= 0.0:
-        g1 = math.sqrt(max(ps - P1, dpm))
-        g2 = math.sqrt(max(P2 - pt, dpm))
-    else:
-        g1 = math.sqrt(max(P1 - pt, dpm))
-        g2 = math.sqrt(max(ps - P2, dpm))
+    d1, d2 = valve_drops(n >= 0.0, P1, P2, ps, pt)
+    g1 = math.sqrt(max(d1, dpm))
+    g2 = math.sqrt(max(d2, dpm))
     return n / (kqx * (h1 * g1 + ar * h2 * g2))
 
 
@@ -400,12 +390,13 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     z1 = x2 - xs
     x3b = P1 - ar * P2
     z3 = x3b - a2
-    phi = A1 * x3b - p[ARC_P.b] * x2 - F_L + p[ARC_P.G] - p[ARC_P.F_fc0] * math.tanh(p[ARC_P.eta] * x2)
+    phi = A1 * x3b - p[ARC_P.b] * x2 - F_L + p[ARC_P.G] - friction(p[ARC_P.F_fc0], p[ARC_P.eta], x2)[0]
     x2hat_dot = th1 * phi + th2                                                  # Eq 25
     a2c_dot = d_x2 * x2hat_dot + d_fl * fl_dot + d_xs * xs_d1 + d_xs1 * xs_d2 + d_int * z1  # [D5]
 
-    h1 = 1.0 / (p[ARC_P.V01] + A1 * x1)
-    h2 = 1.0 / (p[ARC_P.V02] - A2 * x1)
+    V1, V2 = chamber_volumes(p[ARC_P.V01], p[ARC_P.V02], A1, A2, x1)
+    h1 = 1.0 / V1
+    h2 = 1.0 / V2
     f1 = h1 * A1 + ar * h2 * A2                                                   # Eq 8
     f2 = h1 + ar * h2
     x2c = xs if p[ARC_P.dc] != 0.0 else x2                                       # desired compensation

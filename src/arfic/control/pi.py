@@ -39,6 +39,7 @@ from arfic.control.arc import common_values
 from arfic.control.base import CTRL_P, CTRL_S, DIAG, MEAS, REF, CompiledController, register_controller
 from arfic.declare import declared, pack, param, slots
 from arfic.plant.params import PlantParams
+from arfic.plant.physics import valve_drops
 
 #: Parameter slots of the PI controller: the common prefix, the gains k_p [V·s/m], k_i [V/m], the
 #: feed-forward's model numbers (A1, k_qx, P_s, P_t), its switch, its fixed pressure drop (0: measured)
@@ -87,10 +88,8 @@ def _pi_step(params, state, fuzzy, meas, ref, diag):
     if p[PI_P.feedforward] != 0.0:
         if p[PI_P.dp_ff] > 0.0:
             dp = p[PI_P.dp_ff]
-        elif xd >= 0.0:
-            dp = p[PI_P.P_s] - meas[MEAS.P1]
-        else:
-            dp = meas[MEAS.P1] - p[PI_P.P_t]
+        else:  # the metering edge of chamber 1 (P2 is not used: the feed-forward is chamber 1's flow)
+            dp = valve_drops(xd >= 0.0, meas[MEAS.P1], meas[MEAS.P1], p[PI_P.P_s], p[PI_P.P_t])[0]
         u_ff = p[PI_P.A1] * xd / (p[PI_P.k_qx] * math.sqrt(max(dp, p[PI_P.dp_min])))
     integ = state[PI_S.integ]
     u = u_ff + p[PI_P.kp] * e + integ

@@ -25,26 +25,12 @@ from arfic.plant.loads import (
     LoadModel, ThrottlingCylinder, _cylinder_force, _no_params, _schedule_input, load_class,
 )
 from arfic.plant.params import PLANT, PlantParams
+from arfic.plant.physics import chamber_volumes, friction, ssqrt, valve_drops  # noqa: F401 (ssqrt re-exported)
 from arfic.schedule import Schedule, schedule_eval
 
 N_STATE = 5
 STATE_NAMES = ("x_p", "v", "P1", "P2", "P_L")
 X_P, X_V, X_P1, X_P2, X_PL = range(5)
-
-
-@njit(cache=True, inline="always")
-def ssqrt(d: float, d_tr: float) -> float:
-    """Orifice law: signed square root sign(d)·√|d| [√Pa], so flow reverses with Δp.
-
-    With ``d_tr > 0`` the root is regularised as ``d / (d² + d_tr²)^¼``: equal
-    to the signed root to a relative 1e-3 for |d| > 22·d_tr, linear (laminar)
-    near d = 0, and smooth everywhere, so that fixed-step RK4 keeps its fourth
-    order when a pressure difference crosses zero (a pure root has an infinite
-    slope there).  ``d_tr = 0`` gives the pure signed root.
-    """
-    if d_tr > 0.0:
-        return d / math.sqrt(math.sqrt(d * d + d_tr * d_tr))
-    return math.sqrt(d) if d >= 0.0 else -math.sqrt(-d)
 
 
 @njit(cache=True, inline="always")
@@ -57,9 +43,8 @@ def orifice_flows(u: float, P1: float, P2: float, k_qx: float, P_s: float, P_t: 
     chamber pressure crosses the supply or tank pressure.
     """
     kq = k_qx * u
-    if u >= 0.0:
-        return kq * ssqrt(P_s - P1, dp_tr), kq * ssqrt(P2 - P_t, dp_tr)
-    return kq * ssqrt(P1 - P_t, dp_tr), kq * ssqrt(P_s - P2, dp_tr)
+    d1, d2 = valve_drops(u >= 0.0, P1, P2, P_s, P_t)
+    return kq * ssqrt(d1, dp_tr), kq * ssqrt(d2, dp_tr)
 
 
 @njit(cache=True, inline="always")
@@ -133,12 +118,11 @@ def derivatives(s: tuple, u: float, c: PlantNumbers) -> tuple:
     A1, A2, A3 = c.A1, c.A2, c.A3
     cylinder = LOAD_CHAMBER
     FL = LOAD_FORCE(xp, v, PL, c.u_L, A3, c.lp)
-    Ffc = c.F_fc0 * math.tanh(c.eta * v)
+    Ffc = friction(c.F_fc0, c.eta, v)[0]
     # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
     acc = (A1 * P1 - A2 * P2 - c.b * v - FL + c.G - Ffc + c.f) * c.inv_m
     # Eqs 2–3: chamber pressures; β_e/V of the chambers from one division.
-    V1 = c.V01 + A1 * xp
-    V2 = c.V02 - A2 * xp
+    V1, V2 = chamber_volumes(c.V01, c.V02, A1, A2, xp)
     VL = c.VL0 - A3 * xp if cylinder else 1.0
     r = c.beta / (V1 * V2 * VL)
     Q1, Q2 = orifice_flows(u, P1, P2, c.k_qx, c.P_s, c.P_t, c.dp_tr)
