@@ -10,7 +10,9 @@ def test_realtime_bench_tiny_no_rt():
     for key in ("lateness_p999_us", "misses_per_10k", "lost"):
         assert m[key] is not None and m[key] >= 0
     assert m["rtt_p99_us"] is None or m["rtt_p99_us"] > 0  # None: no command came back in time (a loaded machine)
-    assert r["no_rt"]["runs"][0]["fifo"] is False
+    run = r["no_rt"]["runs"][0]
+    assert run["fifo"] is False
+    assert run["identical_to_run"] is True and 0 <= run["identical_periods"] <= 500  # up to the first late command
     assert r["no_rt"]["wait_alone"]["lateness_max_us"] >= r["no_rt"]["wait_alone"]["lateness_p50_us"] >= 0
     assert realtime_targets(r) == {}  # targets apply to the SCHED_FIFO runs only
     assert any("--no-rt" in row[0] for row in format_rows(r))

@@ -52,13 +52,15 @@ def one_run(periods: int, rt: bool, workdir: Path, timeout: float = 600.0) -> di
             rig.kill()
             rig.wait()
     t = json.loads((out / "timing.json").read_text())
+    same, until = identical_to_simulation(out / "log.parquet", periods) if (out / "log.parquet").exists() else (None, 0)
     lat, rtt = t["lateness_us"], t["rtt_us"]
     return {"exit": c.returncode, "periods": t["periods"], "lateness_p50_us": lat["p50"], "lateness_p99_us": lat["p99"],
             "lateness_p999_us": lat["p999"], "lateness_max_us": lat["max"], "rtt_p50_us": rtt["p50"],
             "rtt_p99_us": rtt["p99"], "rtt_max_us": rtt["max"], "misses": t["misses"],
             "misses_per_10k": t["misses"] * 1e4 / max(t["periods"], 1), "overruns": t["overruns"], "lost": t["lost"],
             "dropped": t["dropped"], "late_commands": t["late_commands"], "fifo": t["fifo"],
-            "affinity": t["affinity"], "mlock": t["mlock"], "rig": rig_err.strip().splitlines()[-1:]}
+            "affinity": t["affinity"], "mlock": t["mlock"], "rig": rig_err.strip().splitlines()[-1:],
+            "identical_to_run": same, "identical_periods": until}
 
 
 def baseline_loop(periods: int, rt: bool, cpu: int | None) -> dict[str, Any]:
@@ -92,6 +94,31 @@ def baseline(periods: int, rt: bool) -> dict[str, Any]:
     r = subprocess.run([sys.executable, "-m", "arfic.rt.bench", str(periods), "1" if rt else "0",
                         "" if cpu is None else str(cpu)], capture_output=True, text=True, timeout=600)
     return json.loads(r.stdout)
+
+
+def identical_to_simulation(log_path: Path, periods: int) -> tuple[bool, int]:
+    """Is the rig run bit-identical to ``arfic run`` up to its first late or lost command?
+
+    Returns ``(identical, n)``: the commands of measurements ``0 .. n-1`` (n = the first
+    measurement after a held command or a gap) compared with the simulation's, bit for bit.
+    """
+    import dataclasses
+
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from arfic.rt.logring import F_RIG_HELD
+    from arfic.simulation.scenario import load_scenario
+
+    log = pq.read_table(log_path, columns=["seq", "u", "flags"]).to_pydict()
+    seq, u, flags = (np.asarray(log[k]) for k in ("seq", "u", "flags"))
+    ok = seq >= 0
+    seq, u, flags = seq[ok], u[ok], flags[ok]
+    bad = np.flatnonzero((seq != np.arange(len(seq))) | ((flags & F_RIG_HELD) != 0))
+    n = int(bad[0]) - 1 if bad.size else len(seq)  # a held command shows in the next measurement
+    n = max(n, 0)
+    res, _ = dataclasses.replace(load_scenario(_scenario()), duration=periods * 1e-3).run()
+    return bool(np.array_equal(u[:n], res["u"][:n])), n
 
 
 def bench_realtime(size: str = "full", say: Callable[[str], None] = lambda s: None,
@@ -163,6 +190,11 @@ def format_rows(r: dict[str, Any]) -> list[tuple[str, str, str, str]]:
             rows.append(("    the wait alone (no I/O, same process set-up): p99.9 / max, misses",
                          f"{g(b['lateness_p999_us'], '.1f')} / {g(b['lateness_max_us'])} us, "
                          f"{g(b['misses_per_10k'], '.1f')} per 10 000", "", ""))
+        runs = r[mode]["runs"]
+        if all(x.get("identical_to_run") is not None for x in runs):
+            rows.append(("    bit-identical to arfic run until the first late command",
+                         f"{sum(x['identical_to_run'] for x in runs)}/{len(runs)} runs (median "
+                         f"{g(statistics.median(x['identical_periods'] for x in runs))} periods)", "", ""))
         rows.append(("    lost / dropped / late commands", f"{g(m['lost'])} / {g(m['dropped'])} / {g(m['late_commands'])}",
                      *(("0 lost", "yes" if tg["rt_lost"]["met"] else "NO") if mode == "rt" else ("", ""))))
     return rows
