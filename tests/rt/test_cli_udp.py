@@ -33,10 +33,25 @@ def _env():
     return {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 
+_STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_process_left():
+    """Whatever a test asserts, the rigs and controllers it started do not outlive it."""
+    yield
+    while _STARTED:
+        p = _STARTED.pop()
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
 def _rig(*args) -> tuple[subprocess.Popen, int]:
     """Start a rig on a free loopback port; returns it and its port once it waits for a controller."""
     p = subprocess.Popen(ARFIC + ["rig", "serve", str(FIG9), "--listen", "127.0.0.1:0", "--no-rt", *args],
                          stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=_env())
+    _STARTED.append(p)
     line = p.stderr.readline()
     m = re.search(r"on 127\.0\.0\.1:(\d+)", line)
     assert m, line + p.stderr.read()
@@ -44,9 +59,11 @@ def _rig(*args) -> tuple[subprocess.Popen, int]:
 
 
 def _control(port: int, out: Path, *args, **kw) -> subprocess.Popen:
-    return subprocess.Popen(ARFIC + ["control", str(FIG9), "--rig", f"udp://127.0.0.1:{port}", "--out", str(out),
-                                     "--no-rt", *args], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
-                            env=_env(), **kw)
+    p = subprocess.Popen(ARFIC + ["control", str(FIG9), "--rig", f"udp://127.0.0.1:{port}", "--out", str(out),
+                                  "--no-rt", *args], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                         env=_env(), **kw)
+    _STARTED.append(p)
+    return p
 
 
 def _running(out: Path, c: subprocess.Popen, timeout: float = 90.0) -> None:

@@ -123,7 +123,8 @@ def identical_to_simulation(log_path: Path, periods: int) -> tuple[bool, int]:
 
 def bench_realtime(size: str = "full", say: Callable[[str], None] = lambda s: None,
                    modes: tuple[str, ...] = ("rt", "no_rt")) -> dict[str, Any]:
-    """Median of ``runs`` runs per mode; ``runs`` lists each run's figures."""
+    """Median of ``runs`` runs per mode; ``runs`` lists each run's figures (``exit`` 1: stopped by the
+    controller's watchdog, its figures cover the periods it ran)."""
     cfg = SIZES[size]
     import os
 
@@ -135,6 +136,7 @@ def bench_realtime(size: str = "full", say: Callable[[str], None] = lambda s: No
             for i in range(cfg["runs"]):
                 say(f"real time ({mode}): run {i + 1}/{cfg['runs']}, {cfg['periods']} periods")
                 runs.append(one_run(cfg["periods"], mode == "rt", Path(tmp)))
+            say(f"real time ({mode}): {sum(r['exit'] == 0 for r in runs)}/{len(runs)} runs ran to the end")
             med = {k: statistics.median(r[k] for r in runs if r[k] is not None) if any(r[k] is not None for r in runs)
                    else None for k in _KEYS}
             say(f"real time ({mode}): the wait alone, {cfg['periods']} periods")
@@ -153,7 +155,10 @@ def realtime_targets(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
         v = m[key]
         return {"target": f"<= {limit:g}", "value": v, "met": v is not None and v <= limit}
 
-    return {"rt_lateness_p999_us": le("lateness_p999_us", T["lateness_p999_us"]),
+    runs = r["rt"]["runs"]
+    done = sum(x["exit"] == 0 for x in runs)
+    return {"rt_runs_to_the_end": {"target": f"{len(runs)}/{len(runs)}", "value": done, "met": done == len(runs)},
+            "rt_lateness_p999_us": le("lateness_p999_us", T["lateness_p999_us"]),
             "rt_misses_per_10k": le("misses_per_10k", T["misses_per_10k"]),
             "rt_rtt_p99_us": le("rtt_p99_us", T["rtt_p99_us"]),
             "rt_lost": {"target": "0", "value": m["lost"], "met": m["lost"] == 0}}
@@ -173,6 +178,11 @@ def format_rows(r: dict[str, Any]) -> list[tuple[str, str, str, str]]:
         if mode not in r:
             continue
         m = r[mode]["median"]
+        runs = r[mode]["runs"]
+        done = sum(x["exit"] == 0 for x in runs)
+        rows.append((f"  {label}: runs to the end (others stopped by the watchdog)", f"{done}/{len(runs)}",
+                     *((tg["rt_runs_to_the_end"]["target"], "yes" if tg["rt_runs_to_the_end"]["met"] else "NO")
+                       if mode == "rt" else ("", ""))))
         rows.append((f"  {label}: lateness p50 / p99 / p99.9 / max",
                      f"{g(m['lateness_p50_us'], '.1f')} / {g(m['lateness_p99_us'], '.1f')} / "
                      f"{g(m['lateness_p999_us'], '.1f')} / {g(m['lateness_max_us'])} us",
@@ -190,11 +200,11 @@ def format_rows(r: dict[str, Any]) -> list[tuple[str, str, str, str]]:
             rows.append(("    the wait alone (no I/O, same process set-up): p99.9 / max, misses",
                          f"{g(b['lateness_p999_us'], '.1f')} / {g(b['lateness_max_us'])} us, "
                          f"{g(b['misses_per_10k'], '.1f')} per 10 000", "", ""))
-        runs = r[mode]["runs"]
-        if all(x.get("identical_to_run") is not None for x in runs):
+        same = [x for x in runs if x.get("identical_to_run") is not None]
+        if same:
             rows.append(("    bit-identical to arfic run until the first late command",
-                         f"{sum(x['identical_to_run'] for x in runs)}/{len(runs)} runs (median "
-                         f"{g(statistics.median(x['identical_periods'] for x in runs))} periods)", "", ""))
+                         f"{sum(x['identical_to_run'] for x in same)}/{len(same)} complete runs (median "
+                         f"{g(statistics.median(x['identical_periods'] for x in same))} periods)", "", ""))
         rows.append(("    lost / dropped / late commands", f"{g(m['lost'])} / {g(m['dropped'])} / {g(m['late_commands'])}",
                      *(("0 lost", "yes" if tg["rt_lost"]["met"] else "NO") if mode == "rt" else ("", ""))))
     return rows
