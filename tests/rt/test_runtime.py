@@ -152,10 +152,10 @@ def test_injected_faults_are_counted_never_fatal(tmp_path, loop_compiles):
     assert inj["corrupt"] > 0 and inj["drop"] > 0 and inj["duplicate"] > 0 and inj["reorder"] > 0
     assert t["malformed_by_reason"].get("crc", 0) >= 1
     assert t["dropped"] >= 1 and t["lost"] >= 1
-    assert all(math.isfinite(u) for _, u in rig.commands) and len(rig.commands) > 50
     log = _log(out)
     sent = log["u"][log["seq"] >= 0]
     assert np.all(np.isfinite(sent))
+    assert [u for _, u in rig.commands] == list(sent)  # one finite command per measurement used, all on the wire
     assert np.all(np.diff(log["seq"][log["seq"] >= 0]) > 0)  # only ever newer measurements used
     assert loop_compiles.n == 0
 

@@ -291,7 +291,7 @@ class SimRig:
         self.late_commands = 0
         self.T0 = 0.0
         self.outbox: list[bytes] = []
-        self.commands: list[tuple[int, float]] = []  # every valid command received (seq, u)
+        self.commands: list[tuple[int, float]] = []  # every command received (seq, u)
         plant.warm()
 
     def _measure(self, status: int, applied_seq: int) -> None:
@@ -345,8 +345,8 @@ class SimRig:
             self._measure(0, -1)
         elif kind == pr.CMD and self.started:
             _, c = pr.decode(data)
+            self.commands.append((c.seq, c.u))
             if c.seq == self.plant.k and math.isfinite(c.u):
-                self.commands.append((c.seq, c.u))
                 if self.lockstep:
                     self._finish_period(c.u, 0, c.seq)
                 elif clock() <= self.T0 + (c.seq + 0.5) * self.T:
