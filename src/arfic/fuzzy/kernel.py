@@ -49,12 +49,18 @@ import numpy as np
 from numba import prange
 
 from arfic.cache import njit
+from arfic.declare import slots
 
 MAGIC = 7.4656e6
 VERSION = 1.0
-H_MAGIC, H_VERSION, H_NIN, H_NOUT, H_NRULES, H_IMPL, H_LEN, H_WORK, H_RULES, H_MAXT = range(10)
-H_VARS = 10
-V_LO, V_HI, V_FALLBACK, V_NTERMS, V_WORK, V_TERMS = range(6)
+#: The packed system's header (magic, version, inputs, outputs, rules, implication, length, scratch
+#: size, offset of the rules, most terms of a variable); the variables follow at ``H_VARS``.
+HEADER = slots("HEADER", __name__, "magic version n_in n_out n_rules impl length work rules max_terms")
+H_MAGIC, H_VERSION, H_NIN, H_NOUT, H_NRULES, H_IMPL, H_LEN, H_WORK, H_RULES, H_MAXT = HEADER
+H_VARS = len(HEADER)
+#: Each variable's record: universe [lo, hi], fallback output, number of terms, scratch offset; its terms follow.
+VARIABLE = slots("VARIABLE", __name__, "lo hi fallback n_terms work terms")
+V_LO, V_HI, V_FALLBACK, V_NTERMS, V_WORK, V_TERMS = VARIABLE
 IMPL_MIN, IMPL_PROD = 0, 1
 
 FLAG_CLAMPED = 1
