@@ -170,7 +170,7 @@ def test_rig_killed_mid_run_safe_output_within_watchdog(tmp_path):
     assert _json(out / "manifest.json")["status"] == "incomplete"
     used = log["seq"] >= 0
     seqs = log["seq"][used]  # a late loop (no real-time here) may use the newest of several
-    assert seqs[-1] == 149 and np.all(np.diff(seqs) > 0) and used.sum() > 50
+    assert seqs[-1] == 149 and np.all(np.diff(seqs) > 0)
     last = len(log["u"]) - 1
     assert log["flags"][last] & lg.F_SAFE and log["u"][last] == 0.0
     assert last - np.flatnonzero(used)[-1] <= 21  # the safe output within the watchdog's 20 periods

@@ -333,6 +333,9 @@ class SimRig:
             version, kind, seq = pr.peek(data)
         except pr.ProtocolError:
             return []
+        if kind == pr.CMD:  # recorded even after the session's end (the tests check every one)
+            c = pr.decode(data)[1]
+            self.commands.append((c.seq, c.u))
         if self.done:
             return []
         if kind == pr.HELLO:
@@ -345,7 +348,6 @@ class SimRig:
             self._measure(0, -1)
         elif kind == pr.CMD and self.started:
             _, c = pr.decode(data)
-            self.commands.append((c.seq, c.u))
             if c.seq == self.plant.k and math.isfinite(c.u):
                 if self.lockstep:
                     self._finish_period(c.u, 0, c.seq)
