@@ -171,3 +171,36 @@ def test_sweep_with_a_failing_point_exits_1_and_says_so(tmp_path):
     assert r.exit_code == 1, r.output
     assert "1 of 2 runs did not complete (stroke_end)" in r.output
     assert (tmp_path / "o" / "results.parquet").exists()
+
+
+@pytest.mark.parametrize("sig,code,word", [("SIGTERM", 143, "terminated"), ("SIGINT", 130, "interrupted")])
+def test_signal_during_run_leaves_the_previous_folder_untouched(tmp_path, sig, code, word):
+    import os
+    import signal
+    import time
+
+    sc = tmp_path / "s.toml"
+    out = tmp_path / "out"
+    sc.write_text('duration = 0.5\n[controller]\nkind = "arc"\n[metrics]\nsettle_time = 0.1\n')
+    assert CliRunner().invoke(main, ["run", str(sc), "--out", str(out)]).exit_code == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    sc.write_text('duration = 5000.0\n[controller]\nkind = "arc"\n[load]\nkind = "none"\n'
+                  '[reference]\nkind = "constant"\nvalue = 0.0\n')
+    proc = subprocess.Popen([sys.executable, "-m", "arfic.cli", "run", str(sc), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+
+    def streaming():  # the series is being written inside the temporary folder: the loop runs
+        return any(q.name.startswith(".timeseries") for p in tmp_path.iterdir() if p.name.endswith(".tmp")
+                   for q in p.iterdir())
+
+    while not streaming() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.communicate()
+    os.kill(proc.pid, getattr(signal, sig))
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("arfic: error:") and word in lines[0], err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "s.toml"]

@@ -18,16 +18,6 @@ def _fail(msg: str) -> None:
     sys.exit(2)
 
 
-def _prepare_out(out: Path) -> None:
-    """Create --out before any work, so an unwritable folder fails first, in one line."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        _fail(f"--out {out}: cannot create the folder ({e.strerror})")
-    if not os.access(out, os.W_OK):
-        _fail(f"--out {out}: the folder is not writable")
-
-
 def _terminate(signum, frame) -> None:
     # SIGTERM as an exception, so half-written temporary files are removed on the way out.
     raise SystemExit(128 + signum)

@@ -60,12 +60,15 @@ def _median(xs: list[float]) -> float:
 
 
 def _scenario_file(workdir: Path, duration: float) -> Path:
+    """Fig 9's scenario (ARFIC, realistic load steps) lasting ``duration`` s on a zero-mean sine."""
     import tomllib
 
     import tomli_w
 
     data = tomllib.loads(_fig09_path().read_text(encoding="utf-8"))
     data["duration"] = duration
+    # a zero-mean velocity (Fig 9's 0.02 m/s would reach the stroke end after 45 s): ±3.2 cm at 0.1 Hz
+    data["reference"] = {"kind": "sine", "offset": 0.0, "amplitude": 0.02, "frequency": 0.1}
     data["name"] = f"fig09_{duration:g}s"
     p = workdir / f"fig09_{duration:g}s.toml"
     p.write_text(tomli_w.dumps(data), encoding="utf-8")

@@ -287,13 +287,13 @@ def simulate_chunks(
     if use_compiled and not isinstance(controller, CompiledController):
         raise TypeError("compiled=True needs a built-in (CompiledController) controller")
     chunk = n if chunk_periods is None else max(1, min(int(chunk_periods), n))
-    _say_if_compiling(_run_compiled if use_compiled else _open_loop_inputs)
     inp = _Inputs(reference, actuator, sensors, chunk, dt, seed)
     p, load, sp = inp.p, inp.load, inp.sp
     x = actuator.initial_state()
     controller.reset()
     meas, diag, sstate = np.zeros(N_MEAS), np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE)
     loop = compiled_loop(type(controller).kernel, inp.load_cls) if use_compiled else None
+    _say_if_compiling(loop if use_compiled else load_parts(inp.load_cls)[0])
     rows, ev, k0 = 0, 0, 0
     while k0 < n and ev == 0:
         m = min(chunk, n - k0)
