@@ -60,15 +60,18 @@ def _median(xs: list[float]) -> float:
 
 
 def _scenario_file(workdir: Path, duration: float) -> Path:
-    """Fig 9's scenario (ARFIC, realistic load steps) lasting ``duration`` s on a zero-mean sine."""
+    """Fig 9's plant, sensors and load steps, ARC on a zero-mean sine, lasting ``duration`` s."""
     import tomllib
 
     import tomli_w
 
     data = tomllib.loads(_fig09_path().read_text(encoding="utf-8"))
     data["duration"] = duration
-    # a zero-mean velocity (Fig 9's 0.02 m/s would reach the stroke end after 45 s): ±3.2 cm at 0.1 Hz
+    # a zero-mean velocity (Fig 9's 0.02 m/s would reach the stroke end after 45 s): ±3.2 cm at 0.1 Hz,
+    # tracked by ARC (ARFIC yields to the load force, and its position drifts to a stop in 10 min)
     data["reference"] = {"kind": "sine", "offset": 0.0, "amplitude": 0.02, "frequency": 0.1}
+    data["controller"]["kind"] = "arc"
+    data["controller"].pop("impedance", None)
     data["name"] = f"fig09_{duration:g}s"
     p = workdir / f"fig09_{duration:g}s.toml"
     p.write_text(tomli_w.dumps(data), encoding="utf-8")
