@@ -11,7 +11,12 @@
   Ḟ_L [N/s], the impedance m_c [kg] and b_c [N·s/m] in use, the velocity error z1 = v − ẋ_s [m/s].
 * :data:`CTRL_P`, the parameter slots every controller starts with: control period ``dt`` [s],
   valve-voltage limit ``u_max`` [V], output after a fault ``u_safe`` [V]; :data:`CTRL_S`, the
-  state slot every controller starts with: the latched ``fault`` flag (1.0 = faulted).
+  state slot every controller starts with: the latched ``fault`` flag (1.0 = faulted).  Both go on
+  with the measurement plausibility (:mod:`arfic.control.plausibility`): in CTRL_P the implausible
+  periods in a row that latch (``n_bad``), whether a non-finite sample latches at once, and each
+  channel's range and rate limit (``lo_*``, ``hi_*``, ``rate_*``); in CTRL_S the implausible periods
+  in a row, the samples replaced so far (``n_replaced``), a seeded flag, and each channel's last
+  good value and its time [s].
 """
 
 from __future__ import annotations
@@ -29,5 +34,8 @@ DIAG = slots("DIAG", __name__, "xs_dot xs_ddot xs_dddot theta1 theta2 theta3 fau
 N_DIAG = len(DIAG)
 DIAG_NAMES = DIAG._fields
 
-CTRL_P = slots("CTRL_P", __name__, "dt u_max u_safe")
-CTRL_S = slots("CTRL_S", __name__, "fault")
+CHANNELS = ("x_p", "v", "P1", "P2", "F_L")
+CTRL_P = slots("CTRL_P", __name__, "dt u_max u_safe n_bad latch_nonfinite",
+               [f"{k}_{ch}" for ch in CHANNELS for k in ("lo", "hi", "rate")])
+CTRL_S = slots("CTRL_S", __name__, "fault bad_run n_replaced good_seeded",
+               [f"good_{ch}" for ch in CHANNELS], [f"good_t_{ch}" for ch in CHANNELS])

@@ -28,6 +28,7 @@ from arfic.errors import ConfigError
 from arfic.fuzzy.engine import MamdaniSystem
 from arfic.fuzzy.kernel import H_NIN, H_NOUT, H_WORK, eval_packed_work
 from arfic.fuzzy.scaling import denormalise, normalise
+from arfic.control.plausibility import Plausibility
 from arfic.plant.params import PlantParams
 
 #: Parameter slots of ARFIC: ARC's, then the impedance layer's.
@@ -120,7 +121,8 @@ class ARFIC(CompiledController):
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: ARCParams = ARCParams(),
                  impedance: ImpedanceParams = ImpedanceParams(), fuzzy_system: MamdaniSystem | None = None,
-                 dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0) -> None:
+                 dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0,
+                 plausibility: Plausibility = Plausibility()) -> None:
         if fuzzy_system is None:
             from arfic.fuzzy import paper_impedance_system
 
@@ -130,7 +132,8 @@ class ARFIC(CompiledController):
             raise ConfigError("fuzzy_system", fuzzy_system, "",
                               "a Mamdani system with 2 inputs (V_c, F_c) and 2 outputs (M, B)")
         self.model, self.arc_params, self.impedance = model, params, impedance
-        p = pack(ARFIC_P, {**common_values(dt, u_max, u_safe), **arc_values(model, params, dt), **impedance.values()})
+        p = pack(ARFIC_P, {**common_values(dt, u_max, u_safe, model, plausibility), **arc_values(model, params, dt),
+                             **impedance.values()})
         s = np.zeros(S_FZ_WORK + int(packed[H_WORK]))
         init_arc_state(s, params.initial_theta(model))
         super().__init__(p, s, packed)
@@ -145,6 +148,8 @@ class FixedImpedanceARC(ARFIC):
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: ARCParams = ARCParams(),
                  impedance: ImpedanceParams = ImpedanceParams(mode="fixed"), fuzzy_system: MamdaniSystem | None = None,
-                 dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0) -> None:
+                 dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0,
+                 plausibility: Plausibility = Plausibility()) -> None:
         super().__init__(model=model, params=params, impedance=dataclasses.replace(impedance, mode="fixed"),
-                         fuzzy_system=fuzzy_system, dt=dt, u_max=u_max, u_safe=u_safe)
+                         fuzzy_system=fuzzy_system, dt=dt, u_max=u_max, u_safe=u_safe,
+                         plausibility=plausibility)

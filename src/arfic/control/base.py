@@ -86,6 +86,9 @@ class CompiledController:
     def __init__(self, params: np.ndarray, state0: np.ndarray, fuzzy: np.ndarray | None = None) -> None:
         self._params = np.ascontiguousarray(params, dtype=np.float64)
         self._state0 = np.ascontiguousarray(state0, dtype=np.float64).copy()
+        if self._params.shape[0] < len(CTRL_P) or self._state0.shape[0] < len(CTRL_S):
+            raise ValueError(f"params need at least the {len(CTRL_P)} CTRL_P slots and state the {len(CTRL_S)} "
+                             "CTRL_S slots (build them with arfic.declare.pack and common_values)")
         self._fuzzy = np.zeros(1) if fuzzy is None else np.ascontiguousarray(fuzzy, dtype=np.float64)
         self.state = self._state0.copy()
         self.diag = np.zeros(N_DIAG)
@@ -116,6 +119,11 @@ class CompiledController:
     def fault(self) -> bool:
         """True once a non-finite input has latched the safe output (cleared by reset)."""
         return bool(self.state[CTRL_S.fault] != 0.0)
+
+    @property
+    def n_replaced(self) -> int:
+        """Implausible measurement samples replaced by their channel's last good value since reset."""
+        return int(self.state[CTRL_S.n_replaced])
 
     def reset(self) -> None:
         self.state[:] = self._state0

@@ -8,6 +8,7 @@ import numpy as np
 from arfic.control.arc import common_values
 from arfic.cache import njit
 from arfic.control.base import CTRL_P, CTRL_S, MEAS, CompiledController, register_controller
+from arfic.control.plausibility import Plausibility
 from arfic.declare import pack
 from arfic.errors import ConfigError
 from arfic.schedule import Schedule, schedule_eval
@@ -41,10 +42,10 @@ class OpenLoop(CompiledController):
     kernel = _open_loop_step
 
     def __init__(self, schedule: Schedule, *, dt: float = 1e-3, u_max: float = 10.0,
-                 u_safe: float = 0.0) -> None:
+                 u_safe: float = 0.0, plausibility: Plausibility = Plausibility()) -> None:
         if not isinstance(schedule, Schedule):
             raise ConfigError("schedule", schedule, "V", "an arfic.schedule.Schedule of valve voltages")
         self.schedule = schedule
         packed = schedule.pack()
-        p = np.concatenate((pack(CTRL_P, common_values(dt, u_max, u_safe)), packed))
+        p = np.concatenate((pack(CTRL_P, common_values(dt, u_max, u_safe, None, plausibility)), packed))
         super().__init__(p, np.zeros(len(CTRL_S)))

@@ -37,6 +37,7 @@ from arfic.cache import njit
 
 from arfic.control.arc import common_values
 from arfic.control.base import CTRL_P, CTRL_S, DIAG, MEAS, REF, CompiledController, register_controller
+from arfic.control.plausibility import Plausibility
 from arfic.declare import declared, pack, param, slots
 from arfic.plant.params import PlantParams
 from arfic.plant.physics import valve_drops
@@ -122,10 +123,11 @@ class PIVelocity(CompiledController):
     kernel = _pi_step
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: PIParams = PIParams(),
-                 dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0) -> None:
+                 dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0,
+                 plausibility: Plausibility = Plausibility()) -> None:
         self.model, self.pi_params = model, params
         kp, ki = params.gains(model)
-        p = pack(PI_P, {**common_values(dt, u_max, u_safe), "kp": kp, "ki": ki, "A1": model.A1,
+        p = pack(PI_P, {**common_values(dt, u_max, u_safe, model, plausibility), "kp": kp, "ki": ki, "A1": model.A1,
                         "k_qx": model.k_qx, "P_s": model.P_s, "P_t": model.P_t,
                         "feedforward": 1.0 if params.feedforward else 0.0,
                         "dp_ff": params.dp_ff if params.dp_ff is not None else 0.0, "dp_min": params.dp_min})

@@ -1,8 +1,9 @@
 """The safety shell every compiled controller step runs in, built once per controller kernel.
 
 :func:`controller_step` wraps a controller kernel ``KERNEL(params, state, fuzzy, meas, ref, diag)
--> u`` (``meas`` and ``ref`` as tuples): a non-finite measurement or reference, or a non-finite
-output, latches the fault flag and returns the safe output until ``reset()``; a finite output is
+-> u`` (``meas`` and ``ref`` as tuples): the measurement plausibility of
+:mod:`arfic.control.plausibility` (implausible samples replaced and kept out of every state,
+``n_bad`` in a row latch), and a non-finite reference or output, latch the fault flag and returns the safe output until ``reset()``; a finite output is
 limited to ``±params[CTRL_P.u_max]``.  :func:`step_for` makes the compiled copy for one kernel
 (cached on disk, rebuilt exactly when the kernel's or this file's sources change): the copy that
 ``Controller.step`` calls and the fast simulation loop calls.
@@ -15,7 +16,7 @@ import functools
 import numpy as np
 
 from arfic.cache import njit, variant
-from arfic.layout import CTRL_P, CTRL_S, DIAG, N_DIAG
+from arfic.layout import CTRL_P, CTRL_S, DIAG, MEAS, N_DIAG
 
 
 @njit(cache=True, inline="always")
@@ -36,21 +37,94 @@ def _no_kernel(params, state, fuzzy, meas, ref, diag):
 KERNEL = _no_kernel
 
 
+@njit(cache=True, inline="always")
+def _check_channel(v, t, lo, hi, rate, good, t_good, seeded, T):
+    """(bad, non-finite) for one sample against its range and its rate from the last good sample (at least one period T apart)."""
+    if not np.isfinite(v):
+        return True, True
+    if v < lo or v > hi:
+        return True, False
+    if seeded != 0.0 and abs(v - good) > rate * max(t - t_good, T) * (1.0 + 1e-9):
+        return True, False
+    return False, False
+
+
+@njit(cache=True, inline="always")
+def plausible(params, state, m):
+    """The measurement with implausible samples replaced: ``(m, n_replaced, non_finite_seen, unrecoverable)``.
+
+    Each channel's sample is checked against its range and rate limit (slots ``lo_*``, ``hi_*``,
+    ``rate_*`` of :data:`CTRL_P`, :mod:`arfic.control.plausibility`); a bad sample takes the
+    channel's last good value, a good one becomes the last good value.  A bad sample with no good
+    value before it (the first period) is unrecoverable.
+    """
+    P = CTRL_P
+    S = CTRL_S
+    t, T = m[MEAS.t], params[P.dt]
+    seeded = state[S.good_seeded]
+    lims = ((params[P.lo_x_p], params[P.hi_x_p], params[P.rate_x_p]), (params[P.lo_v], params[P.hi_v], params[P.rate_v]),
+            (params[P.lo_P1], params[P.hi_P1], params[P.rate_P1]), (params[P.lo_P2], params[P.hi_P2], params[P.rate_P2]),
+            (params[P.lo_F_L], params[P.hi_F_L], params[P.rate_F_L]))
+    goods = (state[S.good_x_p], state[S.good_v], state[S.good_P1], state[S.good_P2], state[S.good_F_L])
+    tgood = (state[S.good_t_x_p], state[S.good_t_v], state[S.good_t_P1], state[S.good_t_P2], state[S.good_t_F_L])
+    vals = (m[MEAS.x_p], m[MEAS.v], m[MEAS.P1], m[MEAS.P2], m[MEAS.F_L])
+    n_rep, nonfin = 0, False
+    out_v = [0.0, 0.0, 0.0, 0.0, 0.0]
+    out_g = [0.0, 0.0, 0.0, 0.0, 0.0]
+    out_t = [0.0, 0.0, 0.0, 0.0, 0.0]
+    for i in range(5):
+        lo, hi, rate = lims[i]
+        bad, nf = _check_channel(vals[i], t, lo, hi, rate, goods[i], tgood[i], seeded, T)
+        if bad:
+            n_rep += 1
+            nonfin = nonfin or nf
+            out_v[i], out_g[i], out_t[i] = goods[i], goods[i], tgood[i]
+        else:
+            out_v[i], out_g[i], out_t[i] = vals[i], vals[i], t
+    unrecoverable = n_rep > 0 and seeded == 0.0
+    state[S.good_x_p], state[S.good_v], state[S.good_P1], state[S.good_P2], state[S.good_F_L] = (
+        out_g[0], out_g[1], out_g[2], out_g[3], out_g[4])
+    state[S.good_t_x_p], state[S.good_t_v], state[S.good_t_P1], state[S.good_t_P2], state[S.good_t_F_L] = (
+        out_t[0], out_t[1], out_t[2], out_t[3], out_t[4])
+    if not unrecoverable:
+        state[S.good_seeded] = 1.0
+    return (t, out_v[0], out_v[1], out_v[2], out_v[3], out_v[4]), n_rep, nonfin, unrecoverable
+
+
 @njit(cache=True)
 def controller_step(params, state, fuzzy, meas, ref, diag):
     """One control period of ``KERNEL`` in the safety shell; returns the limited voltage [V].
 
-    One exit, and the read-only inputs passed on as tuples, keep most of numba's
-    reference counting out of the fast loop (see :func:`arfic.plant.dynamics.derivatives`).
+    The measurement first passes :func:`plausible`; a period with a replaced sample computes
+    its output without advancing any controller state, and ``n_bad`` such
+    periods in a row, a non-finite sample (``nonfinite = "latch"``), a non-finite reference or a
+    non-finite output latch the fault.  One exit, and the read-only inputs passed on as tuples,
+    keep most of numba's reference counting out of the fast loop (see
+    :func:`arfic.plant.dynamics.derivatives`).
     """
     m = (meas[0], meas[1], meas[2], meas[3], meas[4], meas[5])  # N_MEAS entries
     r = (ref[0], ref[1], ref[2])  # N_REF entries
-    if state[CTRL_S.fault] == 0.0 and not (_all_finite(m) and _all_finite(r)):
-        state[CTRL_S.fault] = 1.0
-    if state[CTRL_S.fault] != 0.0:  # latched: the safe output, no estimates
+    fault = state[CTRL_S.fault]
+    n_rep = 0
+    if fault == 0.0:
+        if not (_all_finite(r) and np.isfinite(m[MEAS.t])):
+            fault = 1.0
+        else:
+            m, n_rep, nonfin, unrecoverable = plausible(params, state, m)
+            run = state[CTRL_S.bad_run] + 1.0 if n_rep > 0 else 0.0
+            state[CTRL_S.bad_run] = run
+            state[CTRL_S.n_replaced] += n_rep
+            if unrecoverable or run >= params[CTRL_P.n_bad] or (nonfin and params[CTRL_P.latch_nonfinite] != 0.0):
+                fault = 1.0
+        state[CTRL_S.fault] = fault
+    if fault != 0.0:  # latched: the safe output, no estimates
         for i in range(N_DIAG):
             diag[i] = np.nan
         u = params[CTRL_P.u_safe]
+    elif n_rep > 0:
+        saved = state.copy()                    # held: the output, every controller state kept
+        u = KERNEL(params, state, fuzzy, m, r, diag)
+        state[len(CTRL_S):] = saved[len(CTRL_S):]
     else:
         u = KERNEL(params, state, fuzzy, m, r, diag)
     diag[DIAG.u_raw] = u

@@ -38,15 +38,40 @@ from arfic.errors import ConfigError
 #: Columns of the standard-normal noise draws: position, P1, P2, load pressure.
 NOISE = slots("NOISE", __name__, "x_p P1 P2 P_L")
 N_NOISE = len(NOISE)
+#: Most injected faults of one run (``[[faults]]`` of a scenario).
+MAX_FAULTS = 16
 #: Sensor state between samples: previous measured position [m], the biquad's two states [m/s],
-#: the seeded flag, and a spare slot.
-SENSOR_S = slots("SENSOR_S", __name__, "x_prev s1 s2 seeded spare")
+#: the seeded flag, a spare slot, and each injected fault's held value and whether it is held yet.
+SENSOR_S = slots("SENSOR_S", __name__, "x_prev s1 s2 seeded spare",
+                 [f"stuck_{i}" for i in range(MAX_FAULTS)], [f"stuck_set_{i}" for i in range(MAX_FAULTS)])
 N_SENSOR_STATE = len(SENSOR_S)
 #: Packed sensor numbers (:meth:`SensorParams.pack`): realistic flag, quantum [m], σ_x [m], σ_p [Pa],
 #: the biquad's b0, b1, b2, a1, a2 and the control period T [s].
 SENSOR_P = slots("SENSOR_P", __name__, "realistic q sigma_x sigma_p b0 b1 b2 a1 a2 T")
 
 PROFILES = ("ideal", "realistic")
+FAULT_CHANNELS = ("x_p", "v", "P1", "P2", "F_L")
+FAULT_KINDS = ("spike", "stuck", "offset", "dropout", "noise")
+#: Numbers per packed fault, after the sensor numbers: start [s], end [s], channel, kind, value.
+FAULT_ROW = 5
+
+
+@declared(prefix="faults.")
+class Fault:
+    """A fault injected into one measured channel from ``time`` for ``duration`` s.
+
+    ``spike``: the sample is replaced by ``value``; ``stuck``: the channel holds the sample it had
+    at ``time``; ``offset``: ``value`` is added; ``dropout``: the sample is NaN; ``noise``: Gaussian
+    noise of standard deviation ``value`` is added (deterministic under the period index).  Faults
+    act on the delivered channels: a position fault does not enter the realistic profile's
+    velocity estimate (a velocity-sensor fault is a ``v`` fault).
+    """
+
+    channel: str = param("v", "", choices=FAULT_CHANNELS, doc="The measured channel")
+    kind: str = param("spike", "", choices=FAULT_KINDS, doc="spike | stuck | offset | dropout | noise")
+    time: float = param(0.0, "s", "nonneg", packed=False, doc="Start of the fault")
+    duration: float = param(0.0, "s", "nonneg", packed=False, doc="Length of the fault; 0 = one control period")
+    value: float = param(0.0, "SI unit of the channel", packed=False, doc="spike: the sample; offset: added; noise: σ")
 
 
 @declared(prefix="sensors.")
@@ -61,6 +86,13 @@ class SensorParams:
                                   doc="Standard deviation of each pressure sensor's noise")
     velocity_cutoff: float = param(150.0, "Hz", "positive", packed=False,
                                    doc="Cut-off of the velocity estimator's Butterworth low-pass (below the Nyquist frequency)")
+    faults: tuple = param((), "", None, packed=False, doc="Injected faults (scenario table [[faults]]), any profile")
+
+    def _check(self) -> None:
+        fs = tuple(self.faults)
+        if len(fs) > MAX_FAULTS or not all(isinstance(f, Fault) for f in fs):
+            raise ConfigError("faults", list(fs), "", f"at most {MAX_FAULTS} [[faults]] tables")
+        object.__setattr__(self, "faults", fs)
 
     def pack(self, dt: float) -> np.ndarray:
         """Packed numbers for :func:`sense` (slots :data:`SENSOR_P`)."""
@@ -70,9 +102,15 @@ class SensorParams:
                               f"below the Nyquist frequency {nyquist:g} Hz of the control rate")
         b, a = butterworth2(min(self.velocity_cutoff, 0.99 * nyquist), dt)
         realistic = 1.0 if self.profile == "realistic" else 0.0
-        return pack(SENSOR_P, {"realistic": realistic, "q": self.position_resolution, "sigma_x": self.position_noise,
-                               "sigma_p": self.pressure_noise, "b0": b[0], "b1": b[1], "b2": b[2], "a1": a[1],
-                               "a2": a[2], "T": dt})
+        sp = pack(SENSOR_P, {"realistic": realistic, "q": self.position_resolution, "sigma_x": self.position_noise,
+                             "sigma_p": self.pressure_noise, "b0": b[0], "b1": b[1], "b2": b[2], "a1": a[1],
+                             "a2": a[2], "T": dt})
+        rows = [float(len(self.faults))]
+        for f in self.faults:     # one period at least; the half period keeps the window off rounding
+            end = f.time + max(f.duration, dt) - 0.5 * dt
+            rows += [f.time - 0.5 * dt, end, float(FAULT_CHANNELS.index(f.channel)), float(FAULT_KINDS.index(f.kind)),
+                     f.value]
+        return np.concatenate((sp, rows))
 
     def noise(self, n_samples: int, seed: int) -> np.ndarray:
         """Standard-normal draws, shape (n_samples, N_NOISE), reproducible under ``seed``."""
@@ -92,6 +130,10 @@ class SensorParams:
                 "position_noise": self.position_noise, "pressure_noise": self.pressure_noise,
                 "velocity_cutoff": self.velocity_cutoff}
 
+    def faults_to_list(self) -> list[dict]:
+        return [{"channel": f.channel, "kind": f.kind, "time": f.time, "duration": f.duration, "value": f.value}
+                for f in self.faults]
+
 
 def butterworth2(cutoff: float, dt: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """Second-order Butterworth low-pass, bilinear transform with pre-warping.
@@ -104,6 +146,48 @@ def butterworth2(cutoff: float, dt: float) -> tuple[tuple[float, float, float], 
     norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
     b0 = k * k * norm
     return (b0, 2.0 * b0, b0), (1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm)
+
+
+@njit(cache=True, inline="always")
+def _normal(k, i):
+    """A standard normal number fixed by the period ``k`` and the fault ``i`` (splitmix64, Box–Muller)."""
+    z = np.uint64(k) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(i + 1) * np.uint64(0xBF58476D1CE4E5B9)
+    us = [0.0, 0.0]
+    for j in range(2):
+        z = z + np.uint64(0x9E3779B97F4A7C15)
+        y = z
+        y = (y ^ (y >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        y = (y ^ (y >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        y = y ^ (y >> np.uint64(31))
+        us[j] = (float(y >> np.uint64(11)) + 0.5) / 9007199254740992.0
+    return math.sqrt(-2.0 * math.log(us[0])) * math.cos(2.0 * math.pi * us[1])
+
+
+@njit(cache=True)
+def apply_faults(t, channel, v, sp, sstate):
+    """``v`` of ``channel`` after the faults packed in ``sp`` (after :data:`SENSOR_P`) that are active at ``t``."""
+    base = len(SENSOR_P)
+    n = int(sp[base])
+    T = sp[SENSOR_P.T]
+    for i in range(n):
+        r = base + 1 + FAULT_ROW * i
+        if int(sp[r + 2]) != channel or not (sp[r] <= t < sp[r + 1]):
+            continue
+        kind, value = int(sp[r + 3]), sp[r + 4]
+        if kind == 0:
+            v = value
+        elif kind == 1:
+            if sstate[SENSOR_S.stuck_set_0 + i] == 0.0:
+                sstate[SENSOR_S.stuck_0 + i] = v
+                sstate[SENSOR_S.stuck_set_0 + i] = 1.0
+            v = sstate[SENSOR_S.stuck_0 + i]
+        elif kind == 2:
+            v = v + value
+        elif kind == 3:
+            v = np.nan
+        else:
+            v = v + value * _normal(int(round(t / T)), i)
+    return v
 
 
 @njit(cache=True, inline="always")
@@ -121,6 +205,7 @@ def sense(t: float, x: np.ndarray, F_L: float, A3: float, has_pressure: bool,
     b0, b1, b2, a1, a2 = sp[SENSOR_P.b0], sp[SENSOR_P.b1], sp[SENSOR_P.b2], sp[SENSOR_P.a1], sp[SENSOR_P.a2]
     nx, n1, n2, nL = noise_row[NOISE.x_p], noise_row[NOISE.P1], noise_row[NOISE.P2], noise_row[NOISE.P_L]
     x_prev, s1, s2, seeded = sstate[SENSOR_S.x_prev], sstate[SENSOR_S.s1], sstate[SENSOR_S.s2], sstate[SENSOR_S.seeded]
+    faulty = sp[len(SENSOR_P)] > 0.0
     if realistic:
         xm = xp + sx * nx
         if q > 0.0:
@@ -139,5 +224,11 @@ def sense(t: float, x: np.ndarray, F_L: float, A3: float, has_pressure: bool,
         FLm = A3 * (PL + sp_ * nL) if has_pressure else F_L + A3 * sp_ * nL
     else:
         xm, vm, P1m, P2m, FLm = xp, v, P1, P2, F_L
+    if faulty:
+        xm = apply_faults(t, 0, xm, sp, sstate)
+        vm = apply_faults(t, 1, vm, sp, sstate)
+        P1m = apply_faults(t, 2, P1m, sp, sstate)
+        P2m = apply_faults(t, 3, P2m, sp, sstate)
+        FLm = apply_faults(t, 4, FLm, sp, sstate)
     meas[MEAS.t], meas[MEAS.x_p], meas[MEAS.v], meas[MEAS.P1], meas[MEAS.P2], meas[MEAS.F_L] = t, xm, vm, P1m, P2m, FLm
     sstate[SENSOR_S.x_prev], sstate[SENSOR_S.s1], sstate[SENSOR_S.s2], sstate[SENSOR_S.seeded] = x_prev, s1, s2, seeded

@@ -41,6 +41,10 @@ A scenario file (every key optional; units in brackets)::
     start_at_nominal_force = false   # start the load chamber at F_Ln/A3 (steady state)
 
     [sensors]                  # SensorParams: profile = "ideal" | "realistic", …
+    [[faults]]                 # a fault injected into a measured channel (any number, at most 16):
+    channel = "v"              # x_p | v | P1 | P2 | F_L
+    kind = "spike"             # spike (value replaces) | stuck | offset (value added) | dropout (NaN) | noise (σ = value)
+    time = 5.0                 # [s]; duration = 0.0 [s] (0 = one control period); value [SI unit of the channel]
     [metrics]
     settle_time = 1.0          # [s] metrics leave out t < settle_time
     band = 0.1                 # regular force band, fraction of F_Ln
@@ -54,6 +58,7 @@ A scenario file (every key optional; units in brackets)::
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -66,7 +71,7 @@ from arfic.plant.dynamics import Actuator
 from arfic.plant.loads import PrescribedForce, ThrottlingCylinder
 from arfic.plant.params import UNITS as PLANT_UNITS
 from arfic.plant.params import PlantParams
-from arfic.plant.sensors import SensorParams
+from arfic.plant.sensors import Fault, SensorParams
 from arfic.registry import CONTROLLERS
 from arfic.schedule import Schedule
 from arfic.simulation.config import build, to_plain
@@ -79,7 +84,7 @@ from arfic.simulation.simulate import COLUMNS, MAX_PERIODS, simulate, simulate_c
 
 TOP_KEYS = {"name", "description", "duration", "control_rate", "substeps", "seed", "plant",
             "plant_scale", "reference", "load", "disturbance", "controller", "calibration",
-            "sensors", "metrics"}
+            "sensors", "metrics", "faults"}
 
 
 @dataclass(frozen=True)
@@ -263,6 +268,7 @@ class Scenario:
             "reference": self.reference.to_dict(), "load": self.load.to_dict(),
             "disturbance": self.disturbance.to_dict(), "controller": ctrl,
             "calibration": to_plain(self.calibration), "sensors": self.sensors.to_dict(),
+            **({"faults": self.sensors.faults_to_list()} if self.sensors.faults else {}),
             "metrics": to_plain(self.metrics),
         }
         if isinstance(self.load, PrescribedForce) and self.source.get("load", {}).get("kind") == "none":
@@ -315,7 +321,15 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     if kind not in CONTROLLERS:
         raise ConfigError("controller.kind", kind, "", f"one of {sorted(CONTROLLERS)}")
     keys = controller_keys(kind)
-    _check_keys("controller", ctrl, set(keys))
+    # One file runs under any compatible kind: a [controller] key of another kind that does not apply
+    # to this one is ignored with a note (an ARFIC file as ARC drops [controller.impedance]);
+    # ARCParams are shared by arc, drc, arfic and fixed_impedance, not by pi or open_loop.
+    any_kind = set().union(*(controller_keys(k) for k in CONTROLLERS))
+    _check_keys("controller", ctrl, any_kind)
+    for key in sorted(set(ctrl) - set(keys)):
+        warnings.warn(f"{name}: controller.{key} does not apply to controller.kind = '{kind}': ignored",
+                      stacklevel=2)
+        del ctrl[key]
     args: dict[str, Any] = {}
     F_cal = False
     for key, hint in keys.items():
@@ -336,7 +350,11 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             args[key] = build(hint, ctrl.get(key), f"controller.{key}")
         elif key in ctrl:
             args[key] = ctrl[key]
-    sensors = build(SensorParams, data.get("sensors"), "sensors")
+    faults = data.get("faults", [])
+    if not isinstance(faults, list) or not all(isinstance(f, Mapping) for f in faults):
+        raise ConfigError("faults", faults, "", "a list of [[faults]] tables (channel, kind, time, duration, value)")
+    fault_objs = tuple(build(Fault, f, f"faults[{i}]") for i, f in enumerate(faults))
+    sensors = build(SensorParams, data.get("sensors"), "sensors", faults=fault_objs)
     sensors.pack(dt)  # validates the velocity filter against the control rate
     cal = build(Calibration, data.get("calibration"), "calibration")
     metrics = build(MetricsSpec, data.get("metrics"), "metrics")
