@@ -1,7 +1,7 @@
 """Measurement plausibility: a declared range and rate limit per channel, derived from the plant.
 
 Every built-in controller checks each measured channel (x_p, v, P1, P2, F_L) before its law
-runs (:func:`arfic.control.kernel.controller_step`, the same code in the compiled loop, the
+runs (:func:`arfic.control.shell.controller_step`, the same code in the compiled loop, the
 Python loop and ``Controller.step``).  A sample is *implausible* when it is outside the
 channel's range or moved from the channel's last good sample faster than its rate limit
 (|Δ| > rate · (t − t_good)).  It is replaced by the last good value and counted (diagnostic
