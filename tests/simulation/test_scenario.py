@@ -78,7 +78,7 @@ def test_realistic_sensors_estimate_velocity_from_quantised_position():
     ({"controller": {"kind": "lqr"}}, "controller.kind", "one of"),
     ({"controller": {"kind": "arc", "params": {"k1": "x"}}}, "controller.params.k1", "must be a number"),
     ({"controller": {"kind": "arc", "params": {"gamma": [1, 2]}}}, "controller.params.gamma", "exactly 3"),
-    ({"controller": {"kind": "pi", "impedance": {}}}, "controller.impedance", "allowed:"),
+    ({"controller": {"kind": "pi", "impdance": {}}}, "controller.impdance", "allowed:"),
     ({"controller": {"kind": "arfic", "impedance": {"band": 1.5}}}, "controller.impedance.band", "[0, 1)"),
     ({"sensors": {"profile": "noisy"}}, "sensors.profile", "one of"),
     ({"sensors": {"profile": "realistic", "velocity_cutoff": 900.0}}, "sensors.velocity_cutoff", "Nyquist"),
@@ -108,3 +108,14 @@ def test_stroke_end_is_reported_in_scenario_metrics():
     }).run()
     assert res.event == "stroke_end" and metrics["event"] == "stroke_end"
     assert 15.0 < metrics["event_time"] < 20.0  # 0.9 m at 0.05 m/s
+
+
+def test_a_table_of_another_kind_is_ignored_with_a_note():
+    """One file under any compatible kind (issue 10): an ARFIC file runs as ARC, [controller.impedance] dropped."""
+    import warnings as _w
+
+    with _w.catch_warnings(record=True) as caught:
+        _w.simplefilter("always")
+        sc = parse_scenario({"controller": {"kind": "pi", "impedance": {}}})
+    assert sc.controller_kind == "pi" and "impedance" not in sc.controller_args
+    assert any("controller.impedance does not apply" in str(w.message) for w in caught)
