@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import signal
 import socket
 import subprocess
@@ -22,6 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from arfic.rt.bench import rig_port
 from arfic.simulation.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -52,10 +52,7 @@ def _rig(*args) -> tuple[subprocess.Popen, int]:
     p = subprocess.Popen(ARFIC + ["rig", "serve", str(FIG9), "--listen", "127.0.0.1:0", "--no-rt", *args],
                          stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=_env())
     _STARTED.append(p)
-    line = p.stderr.readline()
-    m = re.search(r"on 127\.0\.0\.1:(\d+)", line)
-    assert m, line + p.stderr.read()
-    return p, int(m.group(1))
+    return p, rig_port(p)
 
 
 def _control(port: int, out: Path, *args, **kw) -> subprocess.Popen:

@@ -30,6 +30,21 @@ def _scenario() -> Path:
     return Path(__file__).resolve().parents[1] / "experiments" / "scenarios" / "fig09_arfic.toml"
 
 
+def rig_port(rig: subprocess.Popen) -> int:
+    """The loopback port a started ``arfic rig serve --listen 127.0.0.1:0`` announces on stderr.
+
+    Lines before the announcement (a note that the loop compiles, warnings) are skipped; a rig that
+    exits first raises with everything it wrote.
+    """
+    seen = []
+    for line in rig.stderr:
+        m = re.search(r"on 127\.0\.0\.1:(\d+)", line)
+        if m:
+            return int(m.group(1))
+        seen.append(line)
+    raise RuntimeError("the rig did not start: " + "".join(seen))
+
+
 def one_run(periods: int, rt: bool, workdir: Path, timeout: float = 600.0) -> dict[str, Any]:
     """One rig + controller pair; the controller's ``timing.json`` (and the rig's summary line)."""
     py = [sys.executable, "-m", "arfic.cli"]
@@ -38,12 +53,9 @@ def one_run(periods: int, rt: bool, workdir: Path, timeout: float = 600.0) -> di
     rig = subprocess.Popen(py + ["rig", "serve", str(_scenario()), "--listen", "127.0.0.1:0", "--duration", dur,
                                  *flags], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     try:
-        line = rig.stderr.readline()
-        m = re.search(r"on 127\.0\.0\.1:(\d+)", line)
-        if not m:
-            raise RuntimeError(f"the rig did not start: {line}{rig.stderr.read()}")
+        port = rig_port(rig)
         out = workdir / f"run-{'rt' if rt else 'nort'}"
-        c = subprocess.run(py + ["control", str(_scenario()), "--rig", f"udp://127.0.0.1:{m.group(1)}", "--out",
+        c = subprocess.run(py + ["control", str(_scenario()), "--rig", f"udp://127.0.0.1:{port}", "--out",
                                  str(out), "--duration", dur, "--force", *flags],
                            capture_output=True, text=True, timeout=timeout)
         rig_err = rig.communicate(timeout=60)[1]
