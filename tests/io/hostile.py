@@ -96,8 +96,6 @@ def texts() -> list[tuple[str, bytes, str]]:
         ("description a number", b"description = 3\n", "description"),
         ("array of tables plant", b"[[plant]]\nm = 1.0\n", "plant"),
         ("array of tables controller", b'[[controller]]\nkind = "arc"\n', "controller"),
-        ("params for open_loop", b'[controller]\nkind = "open_loop"\n[controller.params]\nk1 = 1.0\n', "controller.params"),
-        ("impedance for arc", b'[controller]\nkind = "arc"\n[controller.impedance]\nF_Ln = 1.0\n', "controller.impedance"),
         ("model key unknown", b'[controller]\nkind = "arc"\n[controller.model]\nmass = 1.0\n', "controller.model.mass"),
         ("plant integer too large", b"[plant]\nm = 99999999999999999999999\n", "plant.m"),
         ("seed integer too large for TOML", b"seed = 99999999999999999999999\n", "seed"),

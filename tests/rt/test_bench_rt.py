@@ -12,7 +12,10 @@ def test_realtime_bench_tiny_no_rt():
     assert m["rtt_p99_us"] is None or m["rtt_p99_us"] > 0  # None: no command came back in time (a loaded machine)
     run = r["no_rt"]["runs"][0]
     assert run["fifo"] is False
-    assert run["identical_to_run"] is True and 0 <= run["identical_periods"] <= 500  # up to the first late command
+    if run["identical_to_run"] is None:  # no consolidated log: the watchdog stopped a starved run (exit 1)
+        assert run["exit"] == 1
+    else:  # bit-identical to arfic run up to the first late command
+        assert run["identical_to_run"] is True and 0 <= run["identical_periods"] <= 500
     assert r["no_rt"]["wait_alone"]["lateness_max_us"] >= r["no_rt"]["wait_alone"]["lateness_p50_us"] >= 0
     assert realtime_targets(r) == {}  # targets apply to the SCHED_FIFO runs only
     assert any("--no-rt" in row[0] for row in format_rows(r))
