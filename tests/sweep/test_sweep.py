@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import tomllib
 from pathlib import Path
@@ -299,7 +300,9 @@ def test_a_dead_workers_point_is_retried_once_and_reported(tmp_path, monkeypatch
     res = run_plan(plan, tmp_path / "o", jobs=2, progress=False)
     assert [r["event"] for r in res.rows] == ["completed"] * 4
     assert [r["attempts"] for r in res.rows] == [1, 2, 1, 1]
-    assert "worker died on attempt 1 (killed by SIGKILL); retried" == res.rows[1]["worker_error"]
+    # the signal named is the first dead worker's the pool reports: the killed one (SIGKILL) or its
+    # sibling, which the broken pool then terminates (SIGTERM)
+    assert re.fullmatch(r"worker died on attempt 1 \(killed by SIG(KILL|TERM)\); retried", res.rows[1]["worker_error"])
     assert read_manifest(tmp_path / "o")["worker_restarts"] == 1
     # dying every time: reported in its row, never a traceback
 
