@@ -439,13 +439,17 @@ def identify_design(scenario: Path | None, duration: float, seed: int, out: Path
 @click.option("--generations", type=int, default=15, show_default=True, help="CMA-ES generations.")
 @click.option("--popsize", type=int, default=None, help="Candidates per generation (default: CMA-ES's).")
 @click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True,
+              help="Where candidates run: the sweep engine's warm local workers, or a Dask cluster.")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              help="An existing Dask scheduler (with --executor dask; default: a LocalCluster on loopback).")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for scenario.toml (tuned), history.parquet, tune.json and convergence.png.")
 @click.option("--check-corners", "corners", is_flag=True,
               help="Also require arfic check on the 16 corner plants (m, b, F_fc0, beta_e x 0.7 or x 1.3).")
 @click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
 def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: int, popsize: int | None,
-             jobs: int | None, corners: bool, out: Path, force: bool) -> None:
+             jobs: int | None, executor: str, scheduler: str | None, corners: bool, out: Path, force: bool) -> None:
     """Tune controller gains against SCENARIOS (CMA-ES, constrained by arfic check); resumes when rerun."""
     from arfic.analysis.tune import parse_gains, tune
     from arfic.simulation.scenario import load_scenario
@@ -464,9 +468,16 @@ def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: i
         raise ConfigError("--popsize", popsize, "", "an integer >= 2")
     if jobs is not None and jobs < 1:
         raise ConfigError("--jobs", jobs, "", "an integer >= 1")
+    if scheduler is not None and executor != "dask":
+        raise ConfigError("--scheduler", scheduler, "", "used only with --executor dask")
+    if executor == "dask":
+        from arfic.sweep.engine import check_dask
+
+        check_dask(scheduler)
     sources = [dict(sc.source, name=sc.name) for sc in scs]
     summary = tune(sources, start, out, seeds=seed_list, generations=generations, popsize=popsize, jobs=jobs,
-                   force=force, args=sys.argv[2:], progress=lambda m: click.echo(m, err=True), corners=corners)
+                   force=force, args=sys.argv[2:], progress=lambda m: click.echo(m, err=True), corners=corners,
+                   executor=executor, scheduler=scheduler)
     for n, g in summary["gains"].items():
         click.echo(f"{n:18s} {g['start']:.4g} -> {g['tuned']:.4g}")
     click.echo(f"J {summary['J_start']:.4g} -> {summary['J_tuned']:.4g} (x {summary['ratio']:.3f}); results in {out}")

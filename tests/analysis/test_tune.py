@@ -74,3 +74,36 @@ def test_fuzzy_ranges_are_tunable_by_their_path():
     for bad in ("impedance.scaling.nope", "impedance.mode", "scaling.b_max", "impedance._check"):
         with pytest.raises(Exception, match="--gains"):
             parse_gains(bad, sc)
+
+
+def _dies_once(marker, sources, values, seeds, corners):
+    """_work, but the first call kills its worker (SIGKILL), as an out-of-memory kill would."""
+    import os
+    import signal
+
+    from arfic.analysis import tune as t
+
+    try:
+        with open(marker, "x"):
+            pass
+    except FileExistsError:
+        return t.evaluate(sources, values, seeds, corners=corners)
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_candidates_run_on_the_sweep_engine_whatever_the_workers(tmp_path, monkeypatch):
+    """jobs = 1 and 2 give the same search; a worker killed mid-generation costs a retry, not the run."""
+    import functools
+
+    from arfic.analysis import tune as t
+
+    gains = {"k2s1": 1.86e7, "k3s1": 5e-7}
+    kw = dict(seeds=(0,), generations=1, popsize=3, progress=lambda m: None)
+    one = tune([SHORT], gains, tmp_path / "one", jobs=1, **kw)
+    two = tune([SHORT], gains, tmp_path / "two", jobs=2, **kw)
+    assert (one["workers"], two["workers"]) == (1, 2)
+    assert two["gains"] == one["gains"] and two["J_tuned"] == one["J_tuned"] and two["J_start"] == one["J_start"]
+    monkeypatch.setattr(t, "_work", functools.partial(_dies_once, str(tmp_path / "died")))
+    again = tune([SHORT], gains, tmp_path / "killed", jobs=2, **kw)
+    assert (tmp_path / "died").exists()
+    assert again["gains"] == one["gains"] and again["J_tuned"] == one["J_tuned"]

@@ -86,3 +86,22 @@ def test_metrics_accumulated_over_chunks_match_one_pass(settle):
         else:
             assert parts[k] == v, k
     assert (whole["settle_time"] == 0.0) == (settle > 1.0)
+
+
+def test_chatter_and_force_deviation_are_their_definitions():
+    """chatter = std of the per-sample change of u, rms_force_deviation = RMS(F_L − F_Ln), in the window."""
+    res = simulate(ARFIC(impedance=ImpedanceParams(F_Ln=4000.0)), Sine(), duration=1.0,
+                   sensors=SensorParams(profile="realistic"))
+    m = compute_metrics(res, settle_time=0.3, force_reference=4000.0)
+    w = res.t >= 0.3 - 1e-12
+    u, F = res["u"][w], res["F_L"][w]
+    assert m["chatter"] == pytest.approx(np.std(np.diff(u)), rel=1e-12) and m["chatter"] > 0
+    assert m["rms_force_deviation"] == pytest.approx(np.sqrt(np.mean((F - 4000.0) ** 2)), rel=1e-12)
+    assert compute_metrics(res, settle_time=0.3)["rms_force_deviation"] is None
+    # a ramp of u changes by the same amount every sample: no chatter, to rounding
+    ramp = {k: np.asarray(v).copy() for k, v in res.signals.items()}
+    ramp["u"] = 1e-3 * np.arange(len(ramp["u"]))
+    acc = MetricsAccumulator(res.dt, settle_time=0.3)
+    for k0 in range(0, len(ramp["u"]), 93):
+        acc.add({k: v[k0:k0 + 93] for k, v in ramp.items()})
+    assert acc.result("completed", None)["chatter"] < 1e-15

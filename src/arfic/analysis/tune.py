@@ -29,7 +29,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import os
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -43,18 +42,12 @@ EARLY_END_COST = 1e4
 CHECK_FAIL_COST = 1e3
 
 
-def cost_terms(res, metrics: dict, settle: float) -> dict[str, float]:
-    """The terms of the default cost J for one run (module docstring)."""
-    if not res.completed:
+def cost_terms(metrics: dict) -> dict[str, float]:
+    """The terms of the default cost J for one run, from its metrics (module docstring)."""
+    if metrics.get("event") != "completed":
         return {"J": EARLY_END_COST, "e_rms": math.nan, "chatter": math.nan, "u_rms": math.nan, "F_rms": math.nan}
-    w = res.t >= settle
-    e = res["v"][w] - res["xs_dot"][w]
-    u = res["u"][w]
-    fr = metrics.get("force_reference")
-    F_rms = float(np.sqrt(np.mean((res["F_L"][w] - float(fr)) ** 2))) if isinstance(fr, (int, float)) else 0.0
-    e_rms = float(np.sqrt(np.mean(e ** 2)))
-    c = float(np.std(np.diff(u))) if len(u) > 1 else 0.0
-    u_rms = float(np.sqrt(np.mean(u ** 2)))
+    e_rms, c, u_rms = (float(metrics[k]) for k in ("rms_velocity_error", "chatter", "u_rms"))
+    F_rms = float(metrics.get("rms_force_deviation") or 0.0)
     W = WEIGHTS
     J = (e_rms / W["e_ref"]) ** 2 + (c / W["c_ref"]) ** 2 + W["w_u"] * (u_rms / W["u_ref"]) ** 2 \
         + W["w_F"] * (F_rms / W["F_ref"]) ** 2
@@ -111,20 +104,23 @@ def evaluate(sources: Sequence[dict], values: dict[str, float], seeds: Sequence[
         base = sc.resolve()
         for seed in seeds:
             s = dataclasses.replace(base, seed=int(seed))
-            res, m = s.run()
-            rows.append(cost_terms(res, m, s.metrics.settle_time))
+            rows.append(cost_terms(s.run()[1]))
     out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
     out["check_failures"] = 0.0
     return out
 
 
-def _work(args):
-    sources, values, seeds, corners = args
+def _work(sources, values, seeds, corners) -> dict[str, float]:
+    """:func:`evaluate` in a worker: a candidate that cannot run is a bad candidate, not a crash."""
     try:
         return evaluate(sources, values, seeds, corners=corners)
-    except Exception as e:  # a candidate that cannot run is a bad candidate, not a crash
-        return {"J": EARLY_END_COST, "e_rms": math.nan, "chatter": math.nan, "u_rms": math.nan,
-                "F_rms": math.nan, "check_failures": math.nan, "error": f"{type(e).__name__}: {e}"}
+    except Exception as e:
+        return _failed(f"{type(e).__name__}: {e}")
+
+
+def _failed(why: str) -> dict[str, Any]:
+    return {"J": EARLY_END_COST, "e_rms": math.nan, "chatter": math.nan, "u_rms": math.nan, "F_rms": math.nan,
+            "check_failures": math.nan, "error": why}
 
 
 def parse_gains(text: str, sc) -> dict[str, float]:
@@ -162,15 +158,19 @@ def parse_gains(text: str, sc) -> dict[str, float]:
 def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, seeds: Sequence[int] = (0, 1),
          generations: int = 15, popsize: int | None = None, sigma0: float = 0.4, seed: int = 1, jobs: int | None = None,
          force: bool = False, args: Sequence[str] = (), progress: Callable[[str], None] = print,
-         corners: bool = False) -> dict[str, Any]:
-    """Run (or resume) the search of the module docstring into the folder ``out``."""
-    import concurrent.futures as cf
-    import multiprocessing
+         corners: bool = False, executor: str = "local", scheduler: str | None = None) -> dict[str, Any]:
+    """Run (or resume) the search of the module docstring into the folder ``out``.
 
+    Candidates are evaluated on the sweep engine's warm workers (:class:`arfic.sweep.engine.LocalEngine`,
+    or :class:`~arfic.sweep.engine.DaskEngine` with ``executor="dask"``).
+    """
     import cma
 
     from arfic.io import LongRunFolder, PartWriter, consolidate, digest, read_parts, read_table
     from arfic.io.files import atomic_write_text, write_json
+    from arfic.analysis.check import check
+    from arfic.simulation.scenario import parse_scenario
+    from arfic.sweep.engine import DaskEngine, LocalEngine
 
     import tomli_w
 
@@ -196,23 +196,24 @@ def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, 
         es = cma.CMAEvolutionStrategy(x0, sigma0, opts)
         units = {"J": "", "e_rms": "m/s", "chatter": "V", "u_rms": "V", "F_rms": "N"}
         pw = PartWriter(hist_dir, units, rows_per_part=10_000)
-        # forkserver: workers forked from a clean server, never from this process's threads (pyarrow, numba)
-        methods = multiprocessing.get_all_start_methods()
-        ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-        n_jobs = jobs or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
         history = []
-        with cf.ProcessPoolExecutor(n_jobs, mp_context=ctx) as pool:
+        # warm workers of the sweep engine: each scenario's loops compiled once, here, before they start
+        warm = [with_gains(src, names_values) for src in sources]
+        for w in warm:  # and the check's compiled parts (its steady-state runs)
+            try:
+                check(parse_scenario(w))
+            except ConfigError:
+                pass  # the starting gains' own result says so
+        engine = DaskEngine(jobs, warm, scheduler=scheduler) if executor == "dask" else LocalEngine(jobs, warm)
+        with engine:
             for g in range(generations):
                 X = es.ask()
                 # generation -1 is the starting gains, evaluated with the first generation
                 todo = [(-1, 0, x0)] if g == 0 and (-1, 0) not in done else []
                 todo += [(g, i, np.asarray(x)) for i, x in enumerate(X) if (g, i) not in done]
-                futs = {pool.submit(_work, (list(sources), dict(zip(names, np.exp(x))), list(seeds), corners)):
-                        (gg, i, x)
-                        for gg, i, x in todo}
-                for f in cf.as_completed(futs):
-                    gg, i, x = futs[f]
-                    r = f.result()
+                results = _evaluate_all(engine, [(list(sources), dict(zip(names, np.exp(x))), list(seeds), corners)
+                                                 for _, _, x in todo])
+                for (gg, i, x), r in zip(todo, results):
                     row = {"generation": gg, "index": i, **{f"log_{n}": float(v) for n, v in zip(names, x)},
                            **{n: float(math.exp(v)) for n, v in zip(names, x)},
                            **{k: r.get(k, math.nan) for k in ("J", "e_rms", "chatter", "u_rms", "F_rms",
@@ -245,6 +246,7 @@ def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, 
             if k == 0:
                 atomic_write_text(lf.path / "scenario.toml", text)
         summary = {"gains": {n: {"start": names_values[n], "tuned": tuned[n]} for n in names},
+                   "executor": executor, "workers": engine.jobs,
                    "J_start": start["J"], "J_tuned": best["J"], "ratio": best["J"] / start["J"],
                    "terms_start": {k: start[k] for k in units}, "terms_tuned": {k: best[k] for k in units},
                    "evaluations": len(done), "seeds": list(seeds), "weights": WEIGHTS,
@@ -253,6 +255,32 @@ def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, 
         _plot(lf.path / "convergence.png", read_table(lf.path / "history.parquet"))
         lf.finish()
     return summary
+
+
+def _evaluate_all(engine, tasks: list[tuple]) -> list[dict[str, Any]]:
+    """:func:`_work` of every task on ``engine``'s workers; a task whose worker died is run once more on
+    a fresh pool, a second death is its result (``error``)."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    out: list[dict[str, Any] | None] = [None] * len(tasks)
+    for attempt in (1, 2):
+        pending = [k for k, r in enumerate(out) if r is None]
+        if not pending:
+            break
+        futs = [(k, engine.call(_work, *tasks[k])) for k in pending]
+        broken = False
+        for k, f in futs:
+            try:
+                out[k] = f.result()
+            except BrokenProcessPool:
+                broken = True
+                if attempt == 2:
+                    out[k] = _failed("the worker evaluating this candidate died twice")
+            except Exception as e:  # a Dask worker lost twice (KilledWorker)
+                out[k] = _failed(f"{type(e).__name__}: {e}")
+        if broken and attempt == 1:
+            engine.restart()
+    return out  # type: ignore[return-value]
 
 
 def _plot(path: Path, hist) -> None:

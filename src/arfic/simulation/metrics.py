@@ -35,9 +35,10 @@ def compute_metrics(res: SimulationResult, *, settle_time: float = 1.0, force_re
         ``rms_velocity_error``, ``max_velocity_error`` (true velocity minus the
         command the controller tracks, ẋ_s; m/s), the same against ẋ_d
         (``*_vs_xd``), ``force_min``, ``force_max`` (N), ``peak_force_deviation``
-        (max |F_L − F_Ln|, N), ``force_out_of_band_s`` (time with
-        |F_L − F_Ln| > band·F_Ln, s), ``u_min``, ``u_max``, ``u_rms`` (V), the
-        final parameter estimates, and the run's ``event``.  Values that do not
+        (max |F_L − F_Ln|, N), ``rms_force_deviation`` (RMS of F_L − F_Ln, N),
+        ``force_out_of_band_s`` (time with |F_L − F_Ln| > band·F_Ln, s), ``u_min``,
+        ``u_max``, ``u_rms`` (V), ``chatter`` (standard deviation of the per-sample change of
+        u, V), the final parameter estimates, and the run's ``event``.  Values that do not
         apply (no force reference) are ``None``.
     """
     acc = MetricsAccumulator(res.dt, settle_time=settle_time, force_reference=force_reference, band=band,
@@ -72,7 +73,18 @@ class MetricsAccumulator:
 
     @staticmethod
     def _empty() -> dict:
-        return {"n": 0}
+        # du: (count, mean, sum of squared deviations) of the changes of u, merged chunk by chunk
+        return {"n": 0, "u_last": None, "du": (0, 0.0, 0.0)}
+
+    @staticmethod
+    def _merge(a: tuple, b: tuple) -> tuple:
+        """Chan et al.'s pairwise update of (count, mean, M2)."""
+        (na, ma, Sa), (nb, mb, Sb) = a, b
+        if nb == 0:
+            return a
+        n = na + nb
+        d = mb - ma
+        return n, ma + d * nb / n, Sa + Sb + d * d * na * nb / n
 
     def _reduce(self, acc: dict, v, xs, xd, FL, u) -> None:
         if len(v) == 0:
@@ -86,11 +98,17 @@ class MetricsAccumulator:
         if has_ref:
             dev = np.abs(FL - self.force_reference)
             part["dmax"] = np.max(dev)
+            part["d2"] = np.sum(dev**2)
             part["dband"] = np.count_nonzero(dev > self.band * abs(self.force_reference))
+        du = np.diff(u) if acc["u_last"] is None else np.diff(u, prepend=acc["u_last"])
+        if len(du):
+            mean = np.mean(du)
+            acc["du"] = self._merge(acc["du"], (len(du), mean, np.sum((du - mean) ** 2)))
+        acc["u_last"] = u[-1]
         if acc["n"] == 0:
             acc.update(part)
         else:
-            for k in ("e2", "ed2", "u2", "usat", "dband"):
+            for k in ("e2", "ed2", "u2", "usat", "d2", "dband"):
                 if k in part:
                     acc[k] = acc[k] + part[k]
             for k in ("emax", "edmax", "fmax", "umax", "dmax"):
@@ -135,11 +153,13 @@ class MetricsAccumulator:
             "force_max": float(acc["fmax"]),
             "force_reference": self.force_reference,
             "peak_force_deviation": None,
+            "rms_force_deviation": None,
             "force_out_of_band_s": None,
             "u_min": float(acc["umin"]),
             "u_max": float(acc["umax"]),
             "u_rms": float(np.sqrt(acc["u2"] / n)),
             "u_saturated_s": float(acc["usat"] * dt),
+            "chatter": float(np.sqrt(acc["du"][2] / acc["du"][0])) if acc["du"][0] else 0.0,
             "theta1_final": _finite_or_none(self.last["theta1"]),
             "theta2_final": _finite_or_none(self.last["theta2"]),
             "theta3_final": _finite_or_none(self.last["theta3"]),
@@ -150,5 +170,6 @@ class MetricsAccumulator:
         }
         if "dmax" in acc:
             out["peak_force_deviation"] = float(acc["dmax"])
+            out["rms_force_deviation"] = float(np.sqrt(acc["d2"] / n))
             out["force_out_of_band_s"] = float(acc["dband"] * dt)
         return out

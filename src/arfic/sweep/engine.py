@@ -261,7 +261,12 @@ class LocalEngine:
         self._ex = ProcessPoolExecutor(
             max_workers=self.jobs, mp_context=self.ctx, initializer=_init_worker,
             initargs=(os.getpid(), self.warm, self.name, self._slots, counter, barrier, errors, info))
-        pings = [self._ex.submit(_ping) for _ in range(self.jobs)]  # launches the workers
+        pings = []
+        try:
+            for _ in range(self.jobs):
+                pings.append(self._ex.submit(_ping))  # launches the workers
+        except BrokenProcessPool:
+            pass  # a worker's warm-up failed already: the barrier is broken and its message waits
         try:
             barrier.wait(timeout=self.warm_timeout)
         except threading.BrokenBarrierError:
@@ -309,6 +314,22 @@ class LocalEngine:
         if self._ex is None:
             raise RuntimeError("the engine is closed")
         return self._ex.submit(_worker_run, index, dict(data), self.name, timeseries)
+
+    def call(self, fn, *args) -> Future:
+        """Run ``fn(*args)`` (picklable, importable) in a warm worker; a Future of its value.
+
+        A worker that dies makes the Future raise ``BrokenProcessPool``; :meth:`restart`
+        then gives a fresh warm pool (:meth:`map` does both by itself).
+        """
+        if self._ex is None:
+            raise RuntimeError("the engine is closed")
+        return self._ex.submit(fn, *args)
+
+    def restart(self) -> None:
+        """Stop every worker and start a fresh, warm pool (pending work is dropped)."""
+        self._kill()
+        self.restarts += 1
+        self._start()
 
     def _dead_points(self, inflight: Mapping[Any, int]) -> list[int]:
         """The points that were running on a worker that died by itself (not stopped by the pool)."""
@@ -472,6 +493,10 @@ class DaskEngine:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    def call(self, fn, *args):
+        """Run ``fn(*args)`` on a worker; a ``distributed`` Future (``.result()`` as in :meth:`LocalEngine.call`)."""
+        return self.client.submit(fn, *args, pure=False)
 
     def map(self, items: Iterable[tuple[int, dict, str | None]]) -> Iterator[tuple[int, dict[str, Any]]]:
         """As :meth:`LocalEngine.map`, in tasks of a few points each; a task whose worker died twice
