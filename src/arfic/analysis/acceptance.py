@@ -13,10 +13,12 @@ Each returns its figures and a ``targets`` dict ``{name: {"target", "value", "me
   values; and one log no design wrote (a random staircase of valve voltages against the
   throttle load).  Targets: β_e, m, k_qx within 3 %; b, F_fc0, C_t within 10 %; each fit
   under 60 s.
-* :func:`tuning`: ``arfic tune`` of k1, k2s1, k3s1 and the fuzzy ranges of m_c and b_c on the Fig 9 scenario with realistic
-  sensors (training seeds 0, 1), then the default cost J of the tuned and of the starting
-  gains (the law in use, Table 5 gains) on seeds 10–14, and the tuned gains on the 16 corner
-  plants (m, b, F_fc0, β_e each × 0.7 or × 1.3).  Targets: J(tuned) ≤ 0.7 J(start) on the
+* :func:`tuning`: ``arfic tune`` (40 generations of 10) of k1, k2s1, k3s1, the robust law's
+  motion and force observer bandwidths and the fuzzy ranges of m_c and b_c on the Fig 9 scenario
+  with realistic sensors (training seeds 0, 1), then the default cost J of the tuned and of the
+  starting gains (Table 5's, with the same law) on seeds 10–14, and the tuned gains on the 16
+  corner plants (m, b, F_fc0, β_e each × 0.7 or × 1.3); once with the robust law, once with the
+  paper's literal law (no observers: the gains and the fuzzy ranges).  Targets: J(tuned) ≤ 0.7 J(start) on the
   unseen seeds; on every corner the run completes, the valve saturates for at most 1 s and
   ``arfic check`` passes.
 """
@@ -163,12 +165,15 @@ def identification(n_seeds: int = 5, duration: float = 10.0, progress: Callable[
 FIG9 = FIG5.with_name("fig09_arfic.toml")
 
 
-TUNED = "k1,k2s1,k3s1,impedance.scaling.m_min,impedance.scaling.m_max,impedance.scaling.b_min,impedance.scaling.b_max"
+TUNED = ("k1,k2s1,k3s1,observer_motion,observer_force,"
+         "impedance.scaling.m_min,impedance.scaling.m_max,impedance.scaling.b_min,impedance.scaling.b_max")
+#: The paper's literal law has no observers to tune.
+TUNED_PAPER = "k1,k2s1,k3s1,impedance.scaling.m_min,impedance.scaling.m_max,impedance.scaling.b_min,impedance.scaling.b_max"
 
 
-def tuning(generations: int = 20, popsize: int = 8, duration: float | None = None, gains: str = TUNED,
-           jobs: int | None = None, progress: Callable[[str], None] = print) -> dict:
-    """The tuning acceptance run of the module docstring."""
+def tuning(generations: int = 40, popsize: int = 10, duration: float | None = None, gains: str = TUNED,
+           law: str = "robust", jobs: int | None = None, progress: Callable[[str], None] = print) -> dict:
+    """The tuning acceptance run of the module docstring, with the control law ``law``."""
     import itertools
     import tempfile
 
@@ -177,7 +182,8 @@ def tuning(generations: int = 20, popsize: int = 8, duration: float | None = Non
     from arfic.simulation.scenario import load_scenario, parse_scenario
 
     sc = load_scenario(FIG9)
-    src = dict(sc.source, name="fig09_realistic", sensors={"profile": "realistic"})
+    src = with_gains(dict(sc.source, name="fig09_realistic", sensors={"profile": "realistic"}), {})
+    src["controller"].setdefault("params", {})["law"] = law
     if duration is not None:
         src.update(duration=duration)
     start = parse_gains(gains, parse_scenario(src))
@@ -221,7 +227,8 @@ def run_all(size: str = "full", progress: Callable[[str], None] = print) -> dict
         out = {"check_grid": check_grid(progress=progress),
                "check_grid_realistic": check_grid(sensors="realistic", progress=progress),
                "identification": identification(progress=progress),
-               "tuning": tuning(progress=progress)}
+               "tuning": tuning(progress=progress),
+               "tuning_paper_law": tuning(gains=TUNED_PAPER, law="paper", progress=progress)}
     out["targets"] = {f"{k}.{name}": t for k, v in out.items() for name, t in v["targets"].items()}
     return out
 
