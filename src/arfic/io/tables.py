@@ -47,13 +47,27 @@ _NUMERIC = {np.dtype(np.float64): "float64", np.dtype(np.float32): "float32", np
 
 
 def _column(pa, values):
-    """One Arrow array; numeric numpy data without a copy and without pyarrow importing pandas."""
-    if isinstance(values, (list, tuple)):
-        return pa.array(values)
+    """One Arrow array; numbers, booleans and text from numpy without a copy (numbers) and without
+    pyarrow importing pandas (``pa.array`` does, 0.5 s of a short command)."""
     a = np.asarray(values)
+    if a.ndim != 1:
+        return pa.array(values)
+    if a.dtype == np.bool_:
+        return pa.Array.from_buffers(pa.bool_(), len(a), [None, pa.py_buffer(np.packbits(a, bitorder="little"))])
+    if a.dtype.kind in "UO":
+        items = a.tolist()
+        if not all(isinstance(v, str) for v in items):
+            return pa.array(values)
+        data = [v.encode() for v in items]
+        offsets = np.zeros(len(data) + 1, np.int64)
+        np.cumsum(np.fromiter(map(len, data), np.int64, len(data)), out=offsets[1:])
+        if offsets[-1] >= 2 ** 31:
+            return pa.array(items, type=pa.large_string())
+        return pa.Array.from_buffers(pa.string(), len(data), [None, pa.py_buffer(offsets.astype(np.int32)),
+                                                              pa.py_buffer(b"".join(data))])
     kind = _NUMERIC.get(a.dtype)
-    if kind is None or a.ndim != 1:
-        return pa.array(a)
+    if kind is None:
+        return pa.array(values)
     a = np.ascontiguousarray(a)
     return pa.Array.from_buffers(getattr(pa, kind)(), len(a), [None, pa.py_buffer(a)])
 
@@ -122,15 +136,38 @@ def _provenance_of(schema) -> dict[str, Any]:
     return json.loads(raw) if raw else {}
 
 
+_FROM_ARROW = {"double": np.float64, "float": np.float32, "int64": np.int64, "int32": np.int32}
+
+
 def _to_numpy(col) -> np.ndarray:
-    return col.to_numpy(zero_copy_only=False) if hasattr(col, "to_numpy") else np.asarray(col)
+    """A column as numpy; numbers without a copy.  pyarrow's ``to_numpy`` imports pandas (0.5 s of a
+    short command), so a column without nulls is read from its Arrow buffers, the inverse of
+    :func:`_column`."""
+    import pyarrow as pa
+
+    a = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
+    if a.null_count == 0:
+        dt = _FROM_ARROW.get(str(a.type))
+        if dt is not None:
+            return np.frombuffer(a.buffers()[1], dtype=dt, count=len(a), offset=a.offset * np.dtype(dt).itemsize)
+        if pa.types.is_boolean(a.type):
+            return np.array(a.to_pylist(), dtype=bool)
+        if pa.types.is_string(a.type) or pa.types.is_large_string(a.type):
+            return np.array(a.to_pylist(), dtype=object)
+    return a.to_numpy(zero_copy_only=False)
+
+
+def _read(path: str | Path, columns: Iterable[str] | None = None):
+    """One Parquet file as an Arrow table (``pq.read_table`` would import pandas, 0.5 s)."""
+    import pyarrow.parquet as pq
+
+    with pq.ParquetFile(path) as f:
+        return f.read(columns=list(columns) if columns is not None else None)
 
 
 def read_table(path: str | Path, columns: Iterable[str] | None = None) -> Table:
     """Read a Parquet file written by arfic (or anyone): columns, units, provenance."""
-    import pyarrow.parquet as pq
-
-    t = pq.read_table(path, columns=list(columns) if columns is not None else None)
+    t = _read(path, columns)
     return Table({n: _to_numpy(t.column(n)) for n in t.column_names}, _units_of(t.schema),
                  _provenance_of(t.schema))
 
@@ -332,7 +369,7 @@ def consolidate(directory: str | Path, path: str | Path, *, remove_parts: bool =
     writer = None
     try:
         for p in parts:
-            t = pq.read_table(p)
+            t = _read(p)
             if writer is None:
                 schema = t.schema
                 if provenance is not None:
