@@ -17,8 +17,8 @@ Each returns its figures and a ``targets`` dict ``{name: {"target", "value", "me
   motion and force observer bandwidths and the fuzzy ranges of m_c and b_c on the Fig 9 scenario
   with realistic sensors (training seeds 0, 1), then the default cost J of the tuned and of the
   starting gains (Table 5's, with the same law) on seeds 10–14, and the tuned gains on the 16
-  corner plants (m, b, F_fc0, β_e each × 0.7 or × 1.3); once with the robust law, once with the
-  paper's literal law (no observers: the gains and the fuzzy ranges).  Targets: J(tuned) ≤ 0.7 J(start) on the
+  corner plants (m, b, F_fc0, β_e each × 0.7 or × 1.3); once with the robust law, once (15
+  generations) with the paper's literal law (no observers: the gains and the fuzzy ranges).  Targets: J(tuned) ≤ 0.7 J(start) on the
   unseen seeds; on every corner the run completes, the valve saturates for at most 1 s and
   ``arfic check`` passes.
 """
@@ -228,7 +228,7 @@ def run_all(size: str = "full", progress: Callable[[str], None] = print) -> dict
                "check_grid_realistic": check_grid(sensors="realistic", progress=progress),
                "identification": identification(progress=progress),
                "tuning": tuning(progress=progress),
-               "tuning_paper_law": tuning(gains=TUNED_PAPER, law="paper", progress=progress)}
+               "tuning_paper_law": tuning(generations=15, gains=TUNED_PAPER, law="paper", progress=progress)}
     out["targets"] = {f"{k}.{name}": t for k, v in out.items() for name, t in v["targets"].items()}
     return out
 
