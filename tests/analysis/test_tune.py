@@ -57,6 +57,9 @@ def test_cli_tune_bad_input(tmp_path):
     sc.write_text('[controller]\nkind = "pi"\n')
     r = CliRunner().invoke(main, ["tune", str(sc), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and "ARC-based" in r.output
+    sc.write_text('[controller]\nkind = "arc"\n')
+    r = CliRunner().invoke(main, ["tune", str(sc), "--scheduler", "tcp://127.0.0.1:1", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "--scheduler" in r.output and "--executor dask" in r.output
 
 
 def test_fuzzy_ranges_are_tunable_by_their_path():
@@ -107,3 +110,13 @@ def test_candidates_run_on_the_sweep_engine_whatever_the_workers(tmp_path, monke
     again = tune([SHORT], gains, tmp_path / "killed", jobs=2, **kw)
     assert (tmp_path / "died").exists()
     assert again["gains"] == one["gains"] and again["J_tuned"] == one["J_tuned"]
+
+
+def test_candidates_run_on_a_dask_cluster_too(tmp_path):
+    pytest.importorskip("distributed")
+    gains = {"k2s1": 1.86e7, "k3s1": 5e-7}
+    kw = dict(seeds=(0,), generations=1, popsize=3, progress=lambda m: None)
+    local = tune([SHORT], gains, tmp_path / "local", jobs=1, **kw)
+    dask = tune([SHORT], gains, tmp_path / "dask", jobs=2, executor="dask", **kw)
+    assert dask["executor"] == "dask" and dask["workers"] == 2
+    assert dask["gains"] == local["gains"] and dask["J_tuned"] == local["J_tuned"]
