@@ -165,10 +165,9 @@ def identification(n_seeds: int = 5, duration: float = 10.0, progress: Callable[
 FIG9 = FIG5.with_name("fig09_arfic.toml")
 
 
-TUNED = ("k1,k2s1,k3s1,observer_motion,observer_force,"
-         "impedance.scaling.m_min,impedance.scaling.m_max,impedance.scaling.b_min,impedance.scaling.b_max")
 #: The paper's literal law has no observers to tune.
 TUNED_PAPER = "k1,k2s1,k3s1,impedance.scaling.m_min,impedance.scaling.m_max,impedance.scaling.b_min,impedance.scaling.b_max"
+TUNED = TUNED_PAPER + ",observer_motion,observer_force"
 
 
 def tuning(generations: int = 40, popsize: int = 10, duration: float | None = None, gains: str = TUNED,
