@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import signal
 import tomllib
 from pathlib import Path
@@ -299,15 +298,8 @@ def test_a_dead_workers_point_is_retried_once_and_reported(tmp_path, monkeypatch
     monkeypatch.setattr(engine_mod, "run_point", _killing_run_point(str(tmp_path / "marker"), 0.9))
     res = run_plan(plan, tmp_path / "o", jobs=2, progress=False)
     assert [r["event"] for r in res.rows] == ["completed"] * 4
-    attempts = [r["attempts"] for r in res.rows]
-    # the killed point is retried once; when the broken pool does not report the killed worker's exit
-    # first, the point its sibling was running (stopped by the pool, SIGTERM) is retried too, with a
-    # note (a known imprecision of the report, seen in about 1 of 10 runs), never a lost row
-    others = attempts[:1] + attempts[2:]
-    assert attempts[1] == 2 and set(others) <= {1, 2} and others.count(2) <= 1
-    # the signal named is the first dead worker's the pool reports: the killed one (SIGKILL) or its
-    # sibling, which the broken pool then terminates (SIGTERM)
-    assert re.fullmatch(r"worker died on attempt 1 \(killed by SIG(KILL|TERM)\); retried", res.rows[1]["worker_error"])
+    assert [r["attempts"] for r in res.rows] == [1, 2, 1, 1]  # the sibling stopped by the pool is not blamed
+    assert res.rows[1]["worker_error"] == "worker died on attempt 1 (killed by SIGKILL); retried"
     assert read_manifest(tmp_path / "o")["worker_restarts"] == 1
     # dying every time: reported in its row, never a traceback
 
@@ -318,8 +310,8 @@ def test_a_dead_workers_point_is_retried_once_and_reported(tmp_path, monkeypatch
 
     monkeypatch.setattr(engine_mod, "run_point", always)
     res = run_plan(plan, tmp_path / "p", jobs=2, progress=False)
-    assert res.rows[1]["event"] == "worker_died" and re.search(r"died twice \(killed by SIG(KILL|TERM)\)",
-                                                                   res.rows[1]["error"])  # as above: KILL or TERM
+    assert res.rows[1]["event"] == "worker_died" and "died twice (killed by SIGKILL)" in res.rows[1]["error"]
+    assert [r["attempts"] for r in res.rows] == [1, 2, 1, 1]
     assert [r["event"] for i, r in enumerate(res.rows) if i != 1] == ["completed"] * 3
 
 

@@ -331,8 +331,14 @@ class LocalEngine:
         self.restarts += 1
         self._start()
 
-    def _dead_points(self, inflight: Mapping[Any, int]) -> list[int]:
-        """The points that were running on a worker that died by itself (not stopped by the pool)."""
+    def _dead_points(self, inflight: Mapping[Any, int]) -> list[tuple[int, int]]:
+        """``(point, exit code)`` of each point running on a worker that died by itself (not stopped by the pool)."""
+        # The broken pool's manager thread terminates the other workers and reaps them all meanwhile; an exit
+        # code read before it is done can be None (Popen.poll gives None to the thread that loses the waitpid
+        # race), which would hide the culprit: wait for it, then read the final codes and slots.
+        manager = getattr(self._ex, "_executor_manager_thread", None)
+        if manager is not None:
+            manager.join(timeout=10.0)
         running = {int(self._slots[2 * s]): int(self._slots[2 * s + 1]) for s in range(self.jobs)}
         dead, culprit = [], False
         self._procs.update(getattr(self._ex, "_processes", {}) or {})
