@@ -6,6 +6,8 @@ import json
 import math
 import os
 import signal
+import threading
+import time
 import tomllib
 from pathlib import Path
 
@@ -313,6 +315,32 @@ def test_a_dead_workers_point_is_retried_once_and_reported(tmp_path, monkeypatch
     assert res.rows[1]["event"] == "worker_died" and "died twice (killed by SIGKILL)" in res.rows[1]["error"]
     assert [r["attempts"] for r in res.rows] == [1, 2, 1, 1]
     assert [r["event"] for i, r in enumerate(res.rows) if i != 1] == ["completed"] * 3
+
+
+@pytest.mark.skipif(engine_mod.default_start_method() != "fork", reason="patches the forked workers")
+def test_the_killed_worker_is_blamed_while_the_broken_pool_reaps_it(tmp_path, monkeypatch):
+    # the broken pool's manager thread reaps the workers while map reads their exit codes: widen that race
+    # (the manager takes 1 s to store the killed worker's status once it has reaped it, map looks 0.5 s
+    # after the break: before the fix, map's own waitpid failed then and the killed worker went unseen)
+    real_status, real_dead = os.waitstatus_to_exitcode, LocalEngine._dead_points
+
+    def slow_status(status):
+        killed = os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL
+        if killed and threading.current_thread() is not threading.main_thread():
+            time.sleep(1.0)
+        return real_status(status)
+
+    def late_dead_points(self, inflight):
+        time.sleep(0.5)
+        return real_dead(self, inflight)
+
+    monkeypatch.setattr(os, "waitstatus_to_exitcode", slow_status)
+    monkeypatch.setattr(LocalEngine, "_dead_points", late_dead_points)
+    monkeypatch.setattr(engine_mod, "run_point", _killing_run_point(str(tmp_path / "marker"), 0.9))
+    plan = expand(tiny_base(), parse_vary(["plant_scale.m=0.8,0.9,1.1,1.2"]))
+    res = run_plan(plan, tmp_path / "o", jobs=2, progress=False)
+    assert [r["attempts"] for r in res.rows] == [1, 2, 1, 1]
+    assert res.rows[1]["worker_error"] == "worker died on attempt 1 (killed by SIGKILL); retried"
 
 
 def test_a_failing_worker_warm_up_is_loud(monkeypatch):
