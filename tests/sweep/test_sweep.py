@@ -9,6 +9,7 @@ import signal
 import threading
 import time
 import tomllib
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import numpy as np
@@ -341,6 +342,33 @@ def test_the_killed_worker_is_blamed_while_the_broken_pool_reaps_it(tmp_path, mo
     res = run_plan(plan, tmp_path / "o", jobs=2, progress=False)
     assert [r["attempts"] for r in res.rows] == [1, 2, 1, 1]
     assert res.rows[1]["worker_error"] == "worker died on attempt 1 (killed by SIGKILL); retried"
+
+
+@pytest.mark.skipif(engine_mod.default_start_method() != "fork", reason="patches the forked workers")
+def test_a_worker_dying_while_points_are_submitted(tmp_path, monkeypatch):
+    # the first point kills its worker; the third is submitted to the first pool only once it is broken
+    real_submit, pools, raised = LocalEngine.submit, [], []
+
+    def late_submit(self, data, index=-1, timeseries=None):
+        pools.append(self._ex)
+        if index == 2 and self._ex is pools[0]:  # (submitting the second point may find it broken already)
+            deadline = time.monotonic() + 10.0
+            while not self._ex._broken and time.monotonic() < deadline:
+                time.sleep(0.01)
+        try:
+            return real_submit(self, data, index, timeseries)
+        except BrokenProcessPool:
+            raised.append(index)
+            raise
+
+    monkeypatch.setattr(LocalEngine, "submit", late_submit)
+    monkeypatch.setattr(engine_mod, "run_point", _killing_run_point(str(tmp_path / "marker"), 0.8))
+    plan = expand(tiny_base(), parse_vary(["plant_scale.m=0.8,0.9,1.1,1.2"]))
+    res = run_plan(plan, tmp_path / "o", jobs=2, progress=False)
+    assert [r["event"] for r in res.rows] == ["completed"] * 4
+    assert raised and [r["attempts"] for r in res.rows] == [2, 1, 1, 1]
+    assert res.rows[0]["worker_error"] == "worker died on attempt 1 (killed by SIGKILL); retried"
+    assert read_manifest(tmp_path / "o")["worker_restarts"] == 1
 
 
 def test_a_failing_worker_warm_up_is_loud(monkeypatch):

@@ -369,13 +369,19 @@ class LocalEngine:
         limit = 2 * self.jobs
         try:
             while queue or inflight:
+                broken = False
                 while queue and len(inflight) < limit:
-                    idx, data, ts = queue.pop()
+                    idx, data, ts = queue[-1]
+                    try:
+                        fut = self.submit(data, idx, ts)
+                    except BrokenProcessPool:  # a worker died while points were being submitted
+                        broken = True
+                        break
+                    queue.pop()
                     by_index[idx] = (idx, data, ts)
                     attempts[idx] = attempts.get(idx, 0) + 1
-                    inflight[self.submit(data, idx, ts)] = idx
+                    inflight[fut] = idx
                 done, _ = wait(inflight, timeout=1.0, return_when=FIRST_COMPLETED)
-                broken = False
                 for f in done:
                     idx = inflight.pop(f)
                     try:
