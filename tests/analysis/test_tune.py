@@ -120,3 +120,27 @@ def test_candidates_run_on_a_dask_cluster_too(tmp_path):
     dask = tune([SHORT], gains, tmp_path / "dask", jobs=2, executor="dask", **kw)
     assert dask["executor"] == "dask" and dask["workers"] == 2
     assert dask["gains"] == local["gains"] and dask["J_tuned"] == local["J_tuned"]
+
+
+def _kills_its_worker(sources, values, seeds, corners):
+    import os
+    import signal
+
+    from arfic.analysis import tune as t
+
+    if values["k2s1"] > 2e7:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return t.evaluate(sources, values, seeds, corners=corners)
+
+
+def test_only_the_candidate_that_kills_its_worker_is_blamed(monkeypatch):
+    from arfic.analysis import tune as t
+    from arfic.sweep.engine import LocalEngine
+
+    monkeypatch.setattr(t, "_work", _kills_its_worker)
+    tasks = [([SHORT], {"k2s1": k2}, [0], False) for k2 in (1.8e7, 2.5e7, 1.7e7, 1.9e7)]
+    with LocalEngine(jobs=2, warm=[SHORT]) as eng:
+        got = t._evaluate_all(eng, tasks)
+    assert [("error" in r) for r in got] == [False, True, False, False]
+    assert "also when it ran alone" in got[1]["error"] and got[1]["J"] == t.EARLY_END_COST
+    assert got[0]["J"] == t.evaluate([SHORT], {"k2s1": 1.8e7}, [0])["J"]

@@ -258,28 +258,37 @@ def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, 
 
 
 def _evaluate_all(engine, tasks: list[tuple]) -> list[dict[str, Any]]:
-    """:func:`_work` of every task on ``engine``'s workers; a task whose worker died is run once more on
-    a fresh pool, a second death is its result (``error``)."""
+    """:func:`_work` of every task on ``engine``'s workers.
+
+    A worker that dies takes the pool's other running candidates with it: those without a result
+    run again one at a time on a fresh pool, so that only a candidate that kills its worker alone
+    gets the failure as its result.
+    """
     from concurrent.futures.process import BrokenProcessPool
 
     out: list[dict[str, Any] | None] = [None] * len(tasks)
-    for attempt in (1, 2):
-        pending = [k for k, r in enumerate(out) if r is None]
-        if not pending:
+    futs, broken = [], False
+    for k, task in enumerate(tasks):
+        try:
+            futs.append((k, engine.call(_work, *task)))
+        except BrokenProcessPool:  # a worker died while the generation was being submitted
+            broken = True
             break
-        futs = [(k, engine.call(_work, *tasks[k])) for k in pending]
-        broken = False
-        for k, f in futs:
+    for k, f in futs:
+        try:
+            out[k] = f.result()
+        except BrokenProcessPool:
+            broken = True
+        except Exception as e:  # a Dask worker lost on every attempt (KilledWorker)
+            out[k] = _failed(f"{type(e).__name__}: {e}")
+    if broken:
+        engine.restart()
+        for k in [k for k, r in enumerate(out) if r is None]:
             try:
-                out[k] = f.result()
+                out[k] = engine.call(_work, *tasks[k]).result()
             except BrokenProcessPool:
-                broken = True
-                if attempt == 2:
-                    out[k] = _failed("the worker evaluating this candidate died twice")
-            except Exception as e:  # a Dask worker lost twice (KilledWorker)
-                out[k] = _failed(f"{type(e).__name__}: {e}")
-        if broken and attempt == 1:
-            engine.restart()
+                out[k] = _failed("the worker evaluating this candidate died, also when it ran alone")
+                engine.restart()
     return out  # type: ignore[return-value]
 
 
