@@ -164,16 +164,20 @@ def _normal(k, i):
 
 
 @njit(cache=True)
-def apply_faults(t, channel, v, sp, sstate):
-    """``v`` of ``channel`` after the faults packed in ``sp`` (after :data:`SENSOR_P`) that are active at ``t``."""
+def apply_faults(t, m, sp, sstate):
+    """The samples ``m = (x_p, v, P1, P2, F_L)`` after the faults packed in ``sp`` (after :data:`SENSOR_P`)
+    that are active at ``t``, each fault on its channel in turn (one compiled copy: a channel
+    argument, a constant at each call site, would compile one copy per channel)."""
     base = len(SENSOR_P)
     n = int(sp[base])
     T = sp[SENSOR_P.T]
+    m0, m1, m2, m3, m4 = m
     for i in range(n):
         r = base + 1 + FAULT_ROW * i
-        if int(sp[r + 2]) != channel or not (sp[r] <= t < sp[r + 1]):
+        if not (sp[r] <= t < sp[r + 1]):
             continue
-        kind, value = int(sp[r + 3]), sp[r + 4]
+        channel, kind, value = int(sp[r + 2]), int(sp[r + 3]), sp[r + 4]
+        v = m0 if channel == 0 else (m1 if channel == 1 else (m2 if channel == 2 else (m3 if channel == 3 else m4)))
         if kind == 0:
             v = value
         elif kind == 1:
@@ -187,7 +191,17 @@ def apply_faults(t, channel, v, sp, sstate):
             v = np.nan
         else:
             v = v + value * _normal(int(round(t / T)), i)
-    return v
+        if channel == 0:
+            m0 = v
+        elif channel == 1:
+            m1 = v
+        elif channel == 2:
+            m2 = v
+        elif channel == 3:
+            m3 = v
+        else:
+            m4 = v
+    return m0, m1, m2, m3, m4
 
 
 @njit(cache=True, inline="always")
@@ -225,10 +239,6 @@ def sense(t: float, x: np.ndarray, F_L: float, A3: float, has_pressure: bool,
     else:
         xm, vm, P1m, P2m, FLm = xp, v, P1, P2, F_L
     if faulty:
-        xm = apply_faults(t, 0, xm, sp, sstate)
-        vm = apply_faults(t, 1, vm, sp, sstate)
-        P1m = apply_faults(t, 2, P1m, sp, sstate)
-        P2m = apply_faults(t, 3, P2m, sp, sstate)
-        FLm = apply_faults(t, 4, FLm, sp, sstate)
+        xm, vm, P1m, P2m, FLm = apply_faults(t, (xm, vm, P1m, P2m, FLm), sp, sstate)
     meas[MEAS.t], meas[MEAS.x_p], meas[MEAS.v], meas[MEAS.P1], meas[MEAS.P2], meas[MEAS.F_L] = t, xm, vm, P1m, P2m, FLm
     sstate[SENSOR_S.x_prev], sstate[SENSOR_S.s1], sstate[SENSOR_S.s2], sstate[SENSOR_S.seeded] = x_prev, s1, s2, seeded
