@@ -38,6 +38,8 @@ from numba import njit
 from numba.core import caching as _caching
 from numba.core.caching import _CacheLocator
 
+import arfic.slot_rewrite  # noqa: F401  (registers the slot-number rewrite before any kernel compiles)
+
 ROOT = Path(__file__).resolve().parent  # the arfic package
 
 __all__ = ["Locator", "cache_root", "njit", "source_closure", "source_stamp", "variant"]

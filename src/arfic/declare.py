@@ -211,6 +211,7 @@ def slots(typename: str, module: str, *parts: Any) -> Any:
         raise ValueError(f"{typename}: slot names declared twice: {dup}")
     tname = f"_{typename}_t"
     t = collections.namedtuple(tname, names, module=module)
+    t.__arfic_slots__ = True  # its fields are constants in compiled code (arfic.slot_rewrite)
     setattr(sys.modules[module], tname, t)
     return t(*range(len(names)))
 
