@@ -40,7 +40,7 @@ S_FZ_WORK = len(ARFIC_S)
 _FZ_IN, _FZ_OUT = ARFIC_S.fz_in_0, ARFIC_S.fz_out_0
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=False)  # out of line (rarely run); numba would take the inlined caller's flag
 def _fuzzy_gains(params, state, fuzzy, xd):
     """The fuzzy system at (V_c(ẋ_d), F_c(F_Ln)) (Eq 10): (m_c [kg], b_c [N·s/m]); I/O and scratch in ``state``."""
     state[_FZ_IN] = normalise(xd, params[ARFIC_P.v_min], params[ARFIC_P.v_max])
@@ -69,7 +69,7 @@ def _impedance_gains(params, state, fuzzy, xd):
     return m_c, b_c
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _arfic_step(params, state, fuzzy, meas, ref, diag):
     """Impedance layer (Eq 9, [D13]–[D15]) feeding the ARC law."""
     obs, fl_dot, f_meas, f_meas_dot = observe(params, state, meas)

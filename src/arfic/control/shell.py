@@ -121,7 +121,7 @@ def controller_step(params, state, fuzzy, meas, ref, diag):
         for i in range(N_DIAG):
             diag[i] = np.nan
         u = params[CTRL_P.u_safe]
-    else:  # one call site: numba inlines the kernel once
+    else:  # one call site: a small kernel (inline="always") is inlined here, a big one called (LLVM inlines it)
         saved = state.copy() if n_rep > 0 else state[:0]  # held: the output, every controller state kept
         u = KERNEL(params, state, fuzzy, m, r, diag)
         for i in range(len(CTRL_S), len(saved)):
