@@ -250,7 +250,6 @@ class Locator(_CacheLocator):
     def __init__(self, py_func: Callable, py_file: str) -> None:
         self._py_file = py_file
         self._lineno = py_func.__code__.co_firstlineno
-        self._variant = getattr(py_func, "__arfic_variant__", "")
         self._deps = (py_file,) + tuple(getattr(py_func, "__arfic_deps__", ()))
         self._cache_path = str(cache_root() / self.get_suitable_cache_subpath(py_file))
 
@@ -265,7 +264,7 @@ class Locator(_CacheLocator):
         return stamp
 
     def get_disambiguator(self) -> str:
-        return f"{self._lineno}{'-' + self._variant if self._variant else ''}"
+        return str(self._lineno)  # a variant's tag is in its qualname (:func:`variant`)
 
     @classmethod
     def from_function(cls, py_func: Callable, py_file: str) -> "Locator | None":
@@ -305,10 +304,12 @@ def variant(template: Any, tag: str, replace: Mapping[str, Any], **options: Any)
     glb = dict(fn.__globals__)
     glb.update(replace)
     clone = types.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__, fn.__closure__)
-    clone.__qualname__ = fn.__qualname__
+    # numba's symbol for compiled code is the qualname, a per-process counter and the types: with the
+    # template's qualname, a variant cached by another process could bear the very symbol of another
+    # variant compiled here, and loading it linked that one (a cold Fig 9 run's ARFIC loop ran ARC's step)
+    clone.__qualname__ = f"{fn.__qualname__}[{tag}]"
     clone.__doc__ = fn.__doc__
     clone.__module__ = fn.__module__
-    clone.__arfic_variant__ = tag
     clone.__arfic_deps__ = tuple(sorted(set().union(*map(_sources_of, replace.values()))))
     opts = {k: v for k, v in template.targetoptions.items() if k in ("inline", "error_model", "fastmath", "boundscheck", "nogil")}
     opts.update(options)
