@@ -175,3 +175,65 @@ def test_a_source_changed_after_the_process_started_is_cached_for_that_process_o
     second = json.loads(q.stdout.strip().splitlines()[-1])
     # helper.py was rewritten after this process started too: nothing it compiled could be served
     assert second == {"scaled": 3.0, "hits": 0}
+
+
+VARIANTS = textwrap.dedent('''
+    import json, math, sys
+    sys.path.insert(0, sys.argv[1])
+    import arfic.cache
+    from arfic.cache import njit, variant
+    from kernels import k_a, k_b
+
+    @njit(cache=True)
+    def step(x):  # big enough that LLVM keeps it a call in the loop, which links it by symbol
+        y = x
+    {body}
+        return KERNEL(x) + y
+
+    @njit(cache=True)
+    def loop(x):
+        return STEP(x)
+
+    KERNEL = STEP = None
+    out = {{}}
+    for tag in sys.argv[2:]:  # each process compiles or loads only the variants it is given
+        kernel = {{"a": k_a, "b": k_b}}[tag]
+        v = variant(loop, tag, {{"STEP": variant(step, tag, {{"KERNEL": kernel}})}})
+        out[tag] = v(0.5)
+    print(json.dumps(out))
+''').format(body="\n".join(f"    y = math.sin(y) * 1.{i:02d} + 0.{i:02d}" for i in range(60)))
+KERNELS = textwrap.dedent("""
+    import arfic
+    from arfic.cache import njit
+
+    @njit(cache=True)
+    def k_a(x):
+        return x + 1.0
+
+    @njit(cache=True)
+    def k_b(x):
+        return x + 2.0
+""")
+
+
+def test_variants_compiled_in_different_processes_keep_their_own_code(tmp_path):
+    # each of the first two processes compiles one variant as its first compile, so numba numbers both
+    # alike; a process loading both from the cache must link each to its own step (numba's symbol for a
+    # function is its qualname, that number and its types)
+    src, cache = tmp_path / "src", tmp_path / "cache"
+    src.mkdir()
+    (src / "main.py").write_text(VARIANTS)
+    (src / "kernels.py").write_text(KERNELS)
+    time.sleep(0.1)  # older than a process start (see _run)
+    env = {**os.environ, "XDG_CACHE_HOME": str(cache)}
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def run(*tags):
+        p = subprocess.run([sys.executable, str(src / "main.py"), str(src), *tags], capture_output=True,
+                           text=True, env=env, timeout=300)
+        assert p.returncode == 0, p.stderr
+        return json.loads(p.stdout.strip().splitlines()[-1])
+
+    alone = {**run("a"), **run("b")}
+    assert alone["a"] != alone["b"]
+    assert run("a", "b") == alone, "a variant loaded from the cache ran another variant's code"
