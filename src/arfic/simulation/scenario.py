@@ -416,8 +416,20 @@ def compiled_aside(sc: Scenario, force: bool = False):
             data["calibration"]["start_at_nominal_force"] = False
             data["metrics"] = {**data["metrics"], "force_reference": "none", "settle_time": 0.0}
             import multiprocessing  # only on a cold cache: not part of every start-up
+            import sys
+            import threading
 
-            proc = multiprocessing.get_context("spawn").Process(target=_compile_loop_of, args=(data,), daemon=True)
+            from arfic.report.reproduce import _numba_threads_started
+
+            # fork: the helper starts with all of arfic imported, about 0.6 s sooner than a spawned one;
+            # not with other threads running or numba's threading layer started (neither survives a fork)
+            fork = ("fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+                    and not _numba_threads_started())
+            if fork:
+                sys.stdout.flush()  # else the child would write this process's buffered output again
+                sys.stderr.flush()
+            ctx = multiprocessing.get_context("fork" if fork else "spawn")
+            proc = ctx.Process(target=_compile_loop_of, args=(data,), daemon=True)
             proc.start()
     except Exception:  # noqa: BLE001 - only a head start: the run compiles its loop itself if this fails
         proc = None
