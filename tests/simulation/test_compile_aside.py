@@ -22,7 +22,7 @@ def _scenario(kind: str):
 def test_helper_compiles_the_runs_own_loop_and_exits_cleanly():
     with compiled_aside(_scenario("arfic"), force=True) as proc:
         assert proc is not None and proc.daemon
-    assert proc.exitcode == 0  # joined on exit, and its 3-period run of the ARFIC loop succeeded
+    assert proc.exitcode == 0  # joined on exit, and it compiled the ARFIC loop (a call of no period)
 
 
 @pytest.mark.filterwarnings("ignore:aside")

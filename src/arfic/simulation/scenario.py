@@ -83,7 +83,7 @@ from arfic.simulation.parsing import (
 )
 from arfic.simulation.result import SimulationResult
 from arfic.simulation.simulate import (
-    COLUMNS, MAX_PERIODS, compiled_loop, is_cached, quiet_compiles, simulate, simulate_chunks,
+    COLUMNS, MAX_PERIODS, compile_loop, compiled_loop, is_cached, quiet_compiles, simulate, simulate_chunks,
 )
 
 TOP_KEYS = {"name", "description", "duration", "control_rate", "substeps", "seed", "plant",
@@ -388,10 +388,10 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 def _compile_loop_of(data: dict) -> None:
-    """(In a helper process) compile or load the loop of the scenario ``data``, F_Ln given: 3 periods."""
+    """(In a helper process) compile or load the loop of the scenario ``data``, F_Ln given."""
     quiet_compiles()
     sc = parse_scenario(data, name="compile")
-    sc.run()
+    compile_loop(sc.make_controller(), sc.actuator(), sc.sensors, sc.dt, sc.substeps)
 
 
 @contextlib.contextmanager
@@ -412,9 +412,6 @@ def compiled_aside(sc: Scenario, force: bool = False):
             imp = data["controller"].get("impedance")
             if isinstance(imp, dict):
                 imp["F_Ln"] = float(sc.plant.P_s * sc.plant.A3 * 0.1)  # any force: only the types matter
-            data["duration"] = 3.0 / data["control_rate"]
-            data["calibration"]["start_at_nominal_force"] = False
-            data["metrics"] = {**data["metrics"], "force_reference": "none", "settle_time": 0.0}
             import multiprocessing  # only on a cold cache: not part of every start-up
             import sys
             import threading

@@ -176,6 +176,20 @@ class _Inputs:
         return R, E, noise, rec
 
 
+def compile_loop(controller: CompiledController, actuator: Actuator, sensors: SensorParams, dt: float,
+                 substeps: int) -> None:
+    """Compile (or load) the loop :func:`simulate` runs ``controller`` in, without running a period.
+
+    One call of no period with the argument types of :func:`simulate_chunks`, so that it compiles
+    nothing else (the open-loop inputs are not sampled).
+    """
+    inp = _Inputs(Sine(), actuator, sensors, 1, dt, 0)
+    loop = compiled_loop(type(controller).kernel, inp.load_cls)
+    loop(actuator.initial_state(), inp.p, inp.load, inp.R, inp.E, inp.sp, inp.draw(1), controller.params,
+         controller.state, controller.fuzzy, 0, 0, int(substeps), dt, inp.rec, np.zeros(N_MEAS),
+         np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE))
+
+
 def _check_run(duration: float, dt: float, substeps: int) -> int:
     if not (math.isfinite(dt) and dt > 0):
         raise ConfigError("dt", dt, "s", "a finite control period > 0")
