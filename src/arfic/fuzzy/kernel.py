@@ -138,7 +138,7 @@ def _centroid(packed, off, work, s0, impl, max_t):
         return packed[off + V_FALLBACK], False
     work[bp] = lo
     work[bp + 1] = hi
-    nb = 2
+    nb = np.intp(2)  # not the literal 2: numba would compile _insert_sorted for Literal[int](2) too
     for j in range(na):
         for k in range(4):
             v = work[tz + 5 * j + k]
