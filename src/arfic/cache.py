@@ -42,7 +42,7 @@ import arfic.slot_rewrite  # noqa: F401  (registers the slot-number rewrite befo
 
 ROOT = Path(__file__).resolve().parent  # the arfic package
 
-__all__ = ["Locator", "cache_root", "njit", "source_closure", "source_stamp", "variant"]
+__all__ = ["Locator", "cache_root", "njit", "numba_threads_started", "source_closure", "source_stamp", "variant"]
 
 
 def cache_root() -> Path:
@@ -314,3 +314,14 @@ def variant(template: Any, tag: str, replace: Mapping[str, Any], **options: Any)
     opts = {k: v for k, v in template.targetoptions.items() if k in ("inline", "error_model", "fastmath", "boundscheck", "nogil")}
     opts.update(options)
     return njit(cache=True, **opts)(clone)
+
+
+def numba_threads_started() -> bool:
+    """Whether numba's parallel threading layer runs in this process: a child forked then must not
+    use it, nor compile in it (the layers are not fork-safe)."""
+    try:
+        from numba.np.ufunc import parallel
+
+        return bool(getattr(parallel, "_is_initialized", True))
+    except Exception:  # unknown numba layout: be safe
+        return True

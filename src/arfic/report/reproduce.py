@@ -37,17 +37,6 @@ def _jobs(jobs: int | None) -> int:
     return max(1, int(n))
 
 
-def _numba_threads_started() -> bool:
-    """Whether numba's parallel threading layer runs in this process: a forked child must not use it
-    then (the layers are not fork-safe), so the fuzzy surfaces (a parallel kernel) stay here."""
-    try:
-        from numba.np.ufunc import parallel
-
-        return bool(getattr(parallel, "_is_initialized", True))
-    except Exception:  # unknown numba layout: be safe
-        return True
-
-
 WORKER_TIMEOUT = 120.0  # s, per figure; then it is drawn in this process instead
 
 # Specs a forked worker draws: set before the fork, so the child inherits them (closures over the
@@ -141,6 +130,7 @@ def reproduce(out: Path, quick: bool = False, progress: bool = True, scenario_di
     """
     from tqdm.auto import tqdm
 
+    from arfic.cache import numba_threads_started
     from arfic.experiments.claims import evaluate_claims
     from arfic.experiments.paper import PERTURBED_SCALE, load_experiments, run_all
     from arfic.experiments.tables import MD_COLUMNS, metrics_rows, rows_to_csv, rows_to_markdown
@@ -153,9 +143,10 @@ def reproduce(out: Path, quick: bool = False, progress: bool = True, scenario_di
     out.mkdir(parents=True, exist_ok=True)
     experiments = load_experiments(scenario_dir)
     jobs = _jobs(jobs)
-    # The fuzzy figures need no simulation: a forked worker draws them while the simulator compiles.
+    # The fuzzy figures need no simulation: a forked worker draws them while the simulator compiles
+    # (not once numba's threading layer runs: the fuzzy surfaces, a parallel kernel, then stay here).
     fuzzy_specs = figures.fuzzy_specs()
-    fuzzy_futures = _start(fuzzy_specs, out, formats) if jobs > 1 and not _numba_threads_started() else None
+    fuzzy_futures = _start(fuzzy_specs, out, formats) if jobs > 1 and not numba_threads_started() else None
     t1 = time.perf_counter()
     runs = run_all(experiments, quick=quick, progress=progress)
     t2 = time.perf_counter()

@@ -416,12 +416,12 @@ def compiled_aside(sc: Scenario, force: bool = False):
             import sys
             import threading
 
-            from arfic.report.reproduce import _numba_threads_started
+            from arfic.cache import numba_threads_started
 
             # fork: the helper starts with all of arfic imported, about 0.6 s sooner than a spawned one;
             # not with other threads running or numba's threading layer started (neither survives a fork)
             fork = ("fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
-                    and not _numba_threads_started())
+                    and not numba_threads_started())
             if fork:
                 sys.stdout.flush()  # else the child would write this process's buffered output again
                 sys.stderr.flush()
