@@ -91,3 +91,14 @@ def test_a_subset_of_parameters(experiment):
     # the other parameters are wrong (nominal), so only a rough agreement is expected
     assert abs(res.values[0] / sc_true.true_plant.beta_e - 1) < 0.3
     assert abs(res.values[1] / sc_true.true_plant.k_qx - 1) < 0.1
+
+
+def test_the_fit_moves_from_a_start_that_is_the_nominal_model(experiment):
+    """From the nominal values themselves (θ = 0 on the log scale, no equation-error start) the
+    fit must still move: a relative finite-difference step once shrank to nothing there."""
+    d, log, sc_true = experiment
+    got = idf.fit(idf.read_log(log), load_scenario(d / "design" / "scenario.toml"), equation_start=False)
+    P = sc_true.true_plant
+    tol = {"beta_e": 0.03, "m": 0.03, "k_qx": 0.03, "b": 0.10, "F_fc0": 0.10, "C_t": 0.10, "k_qxL": 0.03}
+    for name, v in zip(got.names, got.values):
+        assert abs(v / getattr(P, name) - 1) < tol[name], (name, v, getattr(P, name))

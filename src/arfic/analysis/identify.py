@@ -393,7 +393,9 @@ def fit(log: Log, sc, names: tuple[str, ...] = DEFAULT_FIT, *, equation_start: b
     nfev = 0
     for frac in (0.25, 0.5, 1.0):
         pb.n_use = max(10, int(frac * log.n))
-        sol = least_squares(pb.residuals, start, bounds=(lo, hi), method="trf", x_scale=1.0, diff_step=1e-7,
+        # scipy's default step, √eps·max(1, |θ|): a relative diff_step shrinks to nothing at θ ≈ 0 (the
+        # nominal values), where the Jacobian then came out zero and the fit stopped at its start
+        sol = least_squares(pb.residuals, start, bounds=(lo, hi), method="trf", x_scale=1.0,
                             xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
         start, nfev = sol.x, nfev + sol.nfev
     values = pb.values(sol.x)
