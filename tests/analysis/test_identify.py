@@ -100,5 +100,6 @@ def test_the_fit_moves_from_a_start_that_is_the_nominal_model(experiment):
     got = idf.fit(idf.read_log(log), load_scenario(d / "design" / "scenario.toml"), equation_start=False)
     P = sc_true.true_plant
     tol = {"beta_e": 0.03, "m": 0.03, "k_qx": 0.03, "b": 0.10, "F_fc0": 0.10, "C_t": 0.10, "k_qxL": 0.03}
-    for name, v in zip(got.names, got.values):
+    for name, v, (lo, hi) in zip(got.names, got.values, got.ci95):
         assert abs(v / getattr(P, name) - 1) < tol[name], (name, v, getattr(P, name))
+        assert 0 <= lo <= v <= hi, (name, lo, v, hi)  # inside the bounds: C_t >= 0

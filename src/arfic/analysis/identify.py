@@ -404,7 +404,9 @@ def fit(log: Log, sc, names: tuple[str, ...] = DEFAULT_FIT, *, equation_start: b
     s2 = 2.0 * sol.cost / dof
     cov = s2 * np.linalg.pinv(J.T @ J)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    ci = np.column_stack([pb.values(sol.x - 1.96 * se), pb.values(sol.x + 1.96 * se)])
+    # within the parameters' bounds (C_t ≥ 0): a linear interval would otherwise cross them
+    ci = np.column_stack([np.maximum(pb.values(sol.x - 1.96 * se), pb.values(lo)),
+                          np.minimum(pb.values(sol.x + 1.96 * se), pb.values(hi))])
     X = pb.simulate(values, sol.x[len(names):] * pb.extra_scale).copy()
     v = pb.valid
     rms = {"x_p_m": float(np.sqrt(np.nanmean((X[v, 0] - log.x_p[v]) ** 2))),
