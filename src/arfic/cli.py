@@ -170,7 +170,10 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
     status = "completed" if res.completed else f"ended early: {res.message}"
     rms = metrics["rms_velocity_error"]
     rms_txt = f"{rms:.3g} m/s" if rms is not None else "n/a (non-finite)"
-    click.echo(f"{sc.name}: {status}; rms velocity error {rms_txt}")
+    if sc.controller_kind == "open_loop":  # a valve schedule tracks no velocity command
+        click.echo(f"{sc.name}: {status}; open loop, |u| <= {max(abs(metrics['u_min']), abs(metrics['u_max'])):.3g} V")
+    else:
+        click.echo(f"{sc.name}: {status}; rms velocity error {rms_txt}")
     if timings:
         click.echo("timings: " + ", ".join(f"{k[:-2]} {v:.3f} s" for k, v in clock.items() if v is not None))
     warnings = []

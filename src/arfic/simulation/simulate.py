@@ -367,7 +367,7 @@ def _say_if_compiling(dispatcher) -> None:
     index = _index_path(dispatcher)
     _COMPILE_NOTED = True
     sys.stderr.write("arfic: compiling the simulation loop for this version of arfic and numba "
-                     f"(once: 0.5-2 min; cached in {os.path.dirname(index)})\n")
+                     f"(once per kind of controller and load: 5-30 s; cached in {os.path.dirname(index)})\n")
     sys.stderr.flush()
 
 
