@@ -46,13 +46,14 @@ HELPER = textwrap.dedent("""
 """)
 
 
-def _run(tmp: Path, cache: Path) -> dict:
+def _run(tmp: Path, cache: Path, *args: str) -> dict:
+    """``tmp/main.py tmp *args`` in a fresh process with the numba cache in ``cache``: its last JSON line."""
     # a source written within ~50 ms of a process's start counts as changed after it (cached for that
     # process only, see arfic.cache._START): leave the edits of this test older than that
     time.sleep(0.1)
     env = {**os.environ, "XDG_CACHE_HOME": str(cache)}
     env.pop("NUMBA_CACHE_DIR", None)
-    p = subprocess.run([sys.executable, str(tmp / "main.py"), str(tmp)], capture_output=True, text=True,
+    p = subprocess.run([sys.executable, str(tmp / "main.py"), str(tmp), *args], capture_output=True, text=True,
                        env=env, timeout=300)
     assert p.returncode == 0, p.stderr
     return json.loads(p.stdout.strip().splitlines()[-1])
@@ -129,18 +130,9 @@ def test_a_process_that_outlives_an_edit_never_keys_its_old_code_on_the_new_sour
     src.mkdir()
     (src / "main.py").write_text(LONG_LIVED)
     (src / "helper.py").write_text(HELPER.format(value="2.0"))
-    env = {**os.environ, "XDG_CACHE_HOME": str(cache)}
-    env.pop("NUMBA_CACHE_DIR", None)
-
-    def run(*args):
-        p = subprocess.run([sys.executable, str(src / "main.py"), str(src), *args], capture_output=True,
-                           text=True, env=env, timeout=300)
-        assert p.returncode == 0, p.stderr
-        return json.loads(p.stdout.strip().splitlines()[-1])
-
-    during = run("edit", HELPER.format(value="3.0"))
+    during = _run(src, cache, "edit", HELPER.format(value="3.0"))
     assert during["scaled"] == 2.0  # it runs the code it imported
-    after = run("keep")  # a fresh process sees 3.0 on disk
+    after = _run(src, cache, "keep")  # a fresh process sees 3.0 on disk
     assert after["scaled"] == 3.0, "the old code was served under the edited source's stamp"
 
 
@@ -164,15 +156,8 @@ def test_a_source_changed_after_the_process_started_is_cached_for_that_process_o
     src, cache = tmp_path / "src", tmp_path / "cache"
     src.mkdir()
     (src / "main.py").write_text(CHANGED_AFTER_START)
-    env = {**os.environ, "XDG_CACHE_HOME": str(cache)}
-    env.pop("NUMBA_CACHE_DIR", None)
-    p = subprocess.run([sys.executable, str(src / "main.py"), str(src), HELPER.format(value="3.0")],
-                       capture_output=True, text=True, env=env, timeout=300)
-    assert p.returncode == 0, p.stderr
-    assert json.loads(p.stdout.strip().splitlines()[-1])["scaled"] == 3.0
-    q = subprocess.run([sys.executable, str(src / "main.py"), str(src), HELPER.format(value="3.0")],
-                       capture_output=True, text=True, env=env, timeout=300)
-    second = json.loads(q.stdout.strip().splitlines()[-1])
+    assert _run(src, cache, HELPER.format(value="3.0"))["scaled"] == 3.0
+    second = _run(src, cache, HELPER.format(value="3.0"))
     # helper.py was rewritten after this process started too: nothing it compiled could be served
     assert second == {"scaled": 3.0, "hits": 0}
 
@@ -224,16 +209,6 @@ def test_variants_compiled_in_different_processes_keep_their_own_code(tmp_path):
     src.mkdir()
     (src / "main.py").write_text(VARIANTS)
     (src / "kernels.py").write_text(KERNELS)
-    time.sleep(0.1)  # older than a process start (see _run)
-    env = {**os.environ, "XDG_CACHE_HOME": str(cache)}
-    env.pop("NUMBA_CACHE_DIR", None)
-
-    def run(*tags):
-        p = subprocess.run([sys.executable, str(src / "main.py"), str(src), *tags], capture_output=True,
-                           text=True, env=env, timeout=300)
-        assert p.returncode == 0, p.stderr
-        return json.loads(p.stdout.strip().splitlines()[-1])
-
-    alone = {**run("a"), **run("b")}
+    alone = {**_run(src, cache, "a"), **_run(src, cache, "b")}
     assert alone["a"] != alone["b"]
-    assert run("a", "b") == alone, "a variant loaded from the cache ran another variant's code"
+    assert _run(src, cache, "a", "b") == alone, "a variant loaded from the cache ran another variant's code"
