@@ -471,12 +471,9 @@ def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: i
         raise ConfigError("--popsize", popsize, "", "an integer >= 2")
     if jobs is not None and jobs < 1:
         raise ConfigError("--jobs", jobs, "", "an integer >= 1")
-    if scheduler is not None and executor != "dask":
-        raise ConfigError("--scheduler", scheduler, "", "used only with --executor dask")
-    if executor == "dask":
-        from arfic.sweep.engine import check_dask
+    from arfic.sweep.engine import check_executor
 
-        check_dask(scheduler)
+    check_executor(executor, scheduler)
     sources = [dict(sc.source, name=sc.name) for sc in scs]
     summary = tune(sources, start, out, seeds=seed_list, generations=generations, popsize=popsize, jobs=jobs,
                    force=force, args=sys.argv[2:], progress=lambda m: click.echo(m, err=True), corners=corners,

@@ -18,13 +18,14 @@ Each returns its figures and a ``targets`` dict ``{name: {"target", "value", "me
   with realistic sensors (training seeds 0, 1), then the default cost J of the tuned and of the
   starting gains (Table 5's, with the same law) on seeds 10–14, and the tuned gains on the 16
   corner plants (m, b, F_fc0, β_e each × 0.7 or × 1.3); once with the robust law, once (15
-  generations) with the paper's literal law (no observers: the gains and the fuzzy ranges).  Targets: J(tuned) ≤ 0.7 J(start) on the
-  unseen seeds; on every corner the run completes, the valve saturates for at most 1 s and
+  generations) with the paper's literal law (no observers: the gains and the fuzzy ranges).
+  Targets: J(tuned) ≤ 0.7 J(start) on the unseen seeds; on every corner the run completes, the valve saturates for at most 1 s and
   ``arfic check`` passes.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from pathlib import Path
@@ -181,7 +182,7 @@ def tuning(generations: int = 40, popsize: int = 10, duration: float | None = No
     from arfic.simulation.scenario import load_scenario, parse_scenario
 
     sc = load_scenario(FIG9)
-    src = with_gains(dict(sc.source, name="fig09_realistic", sensors={"profile": "realistic"}), {})
+    src = copy.deepcopy(dict(sc.source, name="fig09_realistic", sensors={"profile": "realistic"}))
     src["controller"].setdefault("params", {})["law"] = law
     if duration is not None:
         src.update(duration=duration)

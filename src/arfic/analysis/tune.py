@@ -40,12 +40,13 @@ from arfic.errors import ConfigError
 WEIGHTS = {"e_ref": 1e-4, "c_ref": 0.01, "u_ref": 1.0, "w_u": 0.1, "F_ref": 1e3, "w_F": 0.1}
 EARLY_END_COST = 1e4
 CHECK_FAIL_COST = 1e3
+_NO_TERMS = {"e_rms": math.nan, "chatter": math.nan, "u_rms": math.nan, "F_rms": math.nan}  # a run that gave none
 
 
 def cost_terms(metrics: dict) -> dict[str, float]:
     """The terms of the default cost J for one run, from its metrics (module docstring)."""
     if metrics.get("event") != "completed":
-        return {"J": EARLY_END_COST, "e_rms": math.nan, "chatter": math.nan, "u_rms": math.nan, "F_rms": math.nan}
+        return {"J": EARLY_END_COST, **_NO_TERMS}
     e_rms, c, u_rms = (float(metrics[k]) for k in ("rms_velocity_error", "chatter", "u_rms"))
     F_rms = float(metrics.get("rms_force_deviation") or 0.0)
     W = WEIGHTS
@@ -97,8 +98,7 @@ def evaluate(sources: Sequence[dict], values: dict[str, float], seeds: Sequence[
             except ConfigError:
                 fails += 1
         if fails:
-            return {"J": CHECK_FAIL_COST * (1 + fails), "e_rms": math.nan, "chatter": math.nan,
-                    "u_rms": math.nan, "F_rms": math.nan, "check_failures": float(fails)}
+            return {"J": CHECK_FAIL_COST * (1 + fails), **_NO_TERMS, "check_failures": float(fails)}
     rows = []
     for sc in scs:
         base = sc.resolve()
@@ -119,8 +119,7 @@ def _work(sources, values, seeds, corners) -> dict[str, float]:
 
 
 def _failed(why: str) -> dict[str, Any]:
-    return {"J": EARLY_END_COST, "e_rms": math.nan, "chatter": math.nan, "u_rms": math.nan, "F_rms": math.nan,
-            "check_failures": math.nan, "error": why}
+    return {"J": EARLY_END_COST, **_NO_TERMS, "check_failures": math.nan, "error": why}
 
 
 def parse_gains(text: str, sc) -> dict[str, float]:

@@ -453,6 +453,17 @@ def check_dask(scheduler: str | None) -> None:
             raise ConfigError("--scheduler", scheduler, "", f"a reachable Dask scheduler ({e})") from None
 
 
+def check_executor(executor: str, scheduler: str | None) -> None:
+    """Refuse ``--executor``/``--scheduler`` before any work: a scheduler without Dask, an address that is
+    not one, or (:func:`check_dask`) Dask missing or the scheduler unreachable."""
+    if scheduler is not None and executor != "dask":
+        raise ConfigError("--scheduler", scheduler, "", "given with --executor dask")
+    if scheduler is not None and not scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise ConfigError("--scheduler", scheduler, "", "a Dask scheduler address such as tcp://HOST:8786")
+    if executor == "dask":
+        check_dask(scheduler)
+
+
 class DaskEngine:
     """Points on a Dask cluster: a loopback :class:`distributed.LocalCluster` or ``scheduler``.
 

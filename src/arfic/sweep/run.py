@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from arfic.errors import ConfigError
-from arfic.sweep.engine import DaskEngine, LocalEngine, compiled_here, run_point, warm_up
+from arfic.sweep.engine import DaskEngine, LocalEngine, check_executor, compiled_here, run_point, warm_up
 from arfic.sweep.spec import Plan, Requirement, structure
 from arfic.sweep.store import PARTS, Columns, finished_rows, write_results
 from arfic.sweep.summary import write_summary
@@ -186,15 +186,8 @@ def sweep_command(scenario: Path, *, vary: Sequence[str], sample: Sequence[str],
         raise ConfigError("--min-yield", min_yield, "", "a fraction in [0, 1]")
     if jobs is not None and jobs < 1:
         raise ConfigError("--jobs", jobs, "", "an integer >= 1")
-    if scheduler is not None and executor != "dask":
-        raise ConfigError("--scheduler", scheduler, "", "given with --executor dask")
-    if scheduler is not None and not scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-        raise ConfigError("--scheduler", scheduler, "", "a Dask scheduler address such as tcp://HOST:8786")
     reqs = parse_require(require, sorted(METRIC_UNITS))
-    if executor == "dask":
-        from arfic.sweep.engine import check_dask
-
-        check_dask(scheduler)
+    check_executor(executor, scheduler)
     plan = expand(load_base(scenario), parse_vary(vary), parse_sample(sample), n=n, seed=seed,
                   name=Path(scenario).stem)
     for note in plan.notices:
