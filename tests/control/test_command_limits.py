@@ -50,3 +50,17 @@ def test_limit_command_clamps_and_holds_the_state():
     assert w_next == pytest.approx(0.01 - 0.05)        # rate limit first (−0.101), then |ẋ_d − w| ≤ v_max
     xs, xs1, xs2, w_next = limit_command(0.02, -3.0, 1.0, 0.0, 0.003, 0.02, 0.0, np.inf, 2.0, T)
     assert (xs, xs1, xs2) == (0.02, -2.0, 0.0) and w_next == pytest.approx(2.0 * T)
+
+
+def test_command_held_on_its_limit_when_the_reference_is_above_it():
+    # ẋ_d = 0.5 m/s > v_max: w is clamped to ẋ_d − v_max = 0.45 and ẋ_s = 0.5 − 0.45 rounds to
+    # 0.04999999999999999, one ulp inside the limit; the layer pushes outward (ẍ_s = 1131 m/s²
+    # before the fix leaked into the ARC law, which drove the piston backward to the cap end).
+    T = 1e-3
+    xs, xs1, xs2, w_next = limit_command(0.5 - 0.45, 1131.6, -2.8e6, 0.45, 0.44, 0.5, 0.0, 0.05, np.inf, T)
+    assert (xs, xs1, xs2) == (0.05, 0.0, 0.0) and w_next == pytest.approx(0.45, abs=1e-15)
+    act = Actuator(load=PrescribedForce(Schedule.constant(17950.0)))     # the force inside the band
+    res = simulate(ARFIC(impedance=ImpedanceParams(F_Ln=17950.0)), Constant(0.5), actuator=act, duration=1.0)
+    assert res.completed
+    assert np.all(res["xs_dot"] == 0.05) and np.all(res["xs_ddot"] == 0.0) and np.all(res["xs_dddot"] == 0.0)
+    assert res["v"][-1] == pytest.approx(0.05, abs=1e-4)

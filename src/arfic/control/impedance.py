@@ -49,6 +49,7 @@ from arfic.errors import ConfigError
 from arfic.fuzzy.paper import ImpedanceScaling
 
 IMP_FIXED, IMP_FUZZY = 0.0, 1.0
+_EPS = 2.220446049250313e-16  # float64 machine epsilon
 
 
 @declared()
@@ -136,7 +137,7 @@ def limit_command(xs, xs1, xs2, w, w_next, xd, xd1, v_lim, a_lim, T):
     """Command limits: (ẋ_s, ẍ_s, x⃛_s, w_{k+1}) with |ẍ_s| ≤ a_lim and |ẋ_s| ≤ v_lim.
 
     A limited derivative is held constant (its own derivative set to 0), also when the
-    command sits exactly on its limit and would move outward, and the impedance state is
+    command sits on its limit (to rounding) and would move outward, and the impedance state is
     clamped the same way (|Δw − T ẍ_d| ≤ T a_lim and
     |ẋ_d − w| ≤ v_lim), so it does not wind up against a limit.
     """
@@ -145,10 +146,12 @@ def limit_command(xs, xs1, xs2, w, w_next, xd, xd1, v_lim, a_lim, T):
     elif xs1 < -a_lim:
         xs1, xs2 = -a_lim, 0.0
     w_next = min(max(w_next, w + T * (xd1 - a_lim)), w + T * (xd1 + a_lim))
-    # at the limit (the clamped impedance state puts ẋ_s exactly on it) and pushing outward: held too
-    if xs > v_lim or (xs == v_lim and xs1 > 0.0):
+    # at the limit (the clamped impedance state puts ẋ_s = ẋ_d − w on it, up to the rounding of that
+    # difference: 0.5 − 0.45 < 0.05) and pushing outward: held too
+    on = v_lim - 4.0 * _EPS * (abs(xd) + abs(w))
+    if xs > v_lim or (xs >= on and xs1 > 0.0):
         xs, xs1, xs2 = v_lim, 0.0, 0.0
-    elif xs < -v_lim or (xs == -v_lim and xs1 < 0.0):
+    elif xs < -v_lim or (xs <= -on and xs1 < 0.0):
         xs, xs1, xs2 = -v_lim, 0.0, 0.0
     w_next = min(max(w_next, xd - v_lim), xd + v_lim)
     return xs, xs1, xs2, w_next
