@@ -9,6 +9,7 @@ import pytest
 
 from arfic.control import ARC, ARCParams
 from arfic.control.arc import ARC_S, motion_observer_values
+from arfic.plant.dynamics import Actuator
 from arfic.plant.params import PlantParams
 from arfic.plant.sensors import Fault, SensorParams
 from arfic.simulation import Sine, simulate
@@ -33,6 +34,20 @@ def test_motion_observer_gains_place_the_four_poles(f_m):
     assert np.allclose(eig, math.exp(-2 * math.pi * f_m * T), atol=2e-3)
     assert motion_observer_values(model, ARCParams(law="paper"), T)["obs_M_on"] == 0.0
 
+
+
+@pytest.mark.parametrize("b", [0.0, 1e-9])
+def test_motion_observer_of_an_undamped_model(b):
+    """b = 0 (allowed: no viscous friction) gave a ZeroDivisionError, b = 1e-9 N·s/m lost ∫e^(−cs)ds to
+    cancellation: both are the undamped limit kv = T, gains within 1e-9 of those of b = 1e-6 N·s/m."""
+    T = 1e-3
+    gains = [motion_observer_values(PlantParams(b=bb), ARCParams(), T) for bb in (b, 1e-6)]
+    for i in range(4):
+        assert gains[0][f"obs_M_l{i}"] == pytest.approx(gains[1][f"obs_M_l{i}"], rel=1e-9)
+    plant = PlantParams(b=b, F_fc0=0.0)
+    res = simulate(ARC(model=plant), Sine(), actuator=Actuator(plant=plant), duration=2.0)
+    assert res.completed and np.all(np.isfinite(res["u"]))
+    assert np.sqrt(np.mean((res["v"] - res["xs_dot"])[1000:] ** 2)) < 1e-4   # m/s, tracking as with damping
 
 def test_the_law_estimates_the_load_from_the_motion_and_never_reads_the_load_sensor():
     sens = SensorParams(profile="realistic")

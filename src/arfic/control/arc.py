@@ -248,9 +248,7 @@ def motion_observer_values(model: PlantParams, g: ARCParams, dt: float) -> dict[
     if not on:
         return out
     T, th1 = dt, 1.0 / model.m
-    c = th1 * model.b
-    E = math.exp(-c * T)
-    kv = (1.0 - E) / c                         # ∫ e^(−c s) ds over one period
+    E, kv = damped_decay.py_func(th1 * model.b, T)
     # e = [x, v, F, Fd]; v⁺ = E v − kv θ1 (F + T/2 Fd); x⁺ = x + T (v + v⁺)/2; F⁺ = F + T Fd
     A = np.array([[1.0, 0.5 * T * (1.0 + E), -0.5 * T * kv * th1, -0.25 * T * T * kv * th1],
                   [0.0, E, -kv * th1, -0.5 * T * kv * th1],
@@ -287,6 +285,18 @@ def common_values(dt: float, u_max: float, u_safe: float, model: PlantParams | N
 
 
 # ----------------------------------------------------------------------------- compiled maths
+@njit(cache=True, inline="always")
+def damped_decay(c, T):
+    """(e^(−cT), ∫₀ᵀ e^(−cs) ds [s]) for a damping rate c = θ1·b ≥ 0 [1/s] over T [s].
+
+    Below cT = 1e-5 the integral is its series T (1 − cT/2) (relative error < 2e-11; (1 − e^(−cT))/c
+    loses digits to cancellation there and divides by zero at c = 0).
+    """
+    x = c * T
+    E = math.exp(-x)
+    return E, ((1.0 - E) / c if x > 1e-5 else T * (1.0 - 0.5 * x))
+
+
 @njit(cache=True, inline="always")
 def alpha2_terms(p, x2, F_L, xs, xs_d1, integ, th1, th2):
     """Virtual pressure command α2 (Eq 18 with [D2]) and all its partial derivatives.
@@ -422,11 +432,10 @@ def observe(params, state, meas):
             mx, mv, mFd = xm, meas[MEAS.v], 0.0
             mF = fh - b * mv - friction(p[ARC_P.F_fc0], p[ARC_P.eta], mv)[0] + G + th2 / th1
         else:                  # prediction over the last period (Eq 1; damping exact, pressures trapezoidal)
-            c = th1 * b
-            E = math.exp(-c * T)
+            E, kv = damped_decay(th1 * b, T)
             a0 = th1 * (0.5 * (fh_prev + fh) - friction(p[ARC_P.F_fc0], p[ARC_P.eta], mv)[0] + G
                         - mF - 0.5 * T * mFd) + th2
-            v_next = E * mv + (1.0 - E) / c * a0
+            v_next = E * mv + kv * a0
             mx = mx + 0.5 * T * (mv + v_next)
             mv = v_next
             mF = mF + T * mFd
