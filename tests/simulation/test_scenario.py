@@ -122,3 +122,14 @@ def test_a_table_of_another_kind_is_ignored_with_a_note():
         sc = parse_scenario({"controller": {"kind": "pi", "impedance": {}}})
     assert sc.controller_kind == "pi" and "impedance" not in sc.controller_args
     assert any("controller.impedance does not apply" in str(w.message) for w in caught)
+
+
+def test_injected_faults_stay_out_of_the_calibration_run():
+    # [[faults]] times are the experiment's: a velocity dropout at 5 s latched the 8 s calibration
+    # ARC run at its own 5 s, so F_Ln came out 2.7e-10 N instead of 17955 N.
+    base = tomllib.loads((ROOT / "src" / "arfic" / "experiments" / "scenarios" / "fig09_arfic.toml").read_text())
+    clean = parse_scenario(base).calibrate_nominal_force()
+    faulty = parse_scenario({**base, "faults": [{"channel": "v", "kind": "dropout", "time": 5.0, "duration": 0.1}]})
+    assert faulty.sensors.faults                        # still in the experiment
+    assert faulty.calibrate_nominal_force() == pytest.approx(clean, rel=1e-12)
+    assert clean == pytest.approx(17955.0, rel=1e-3)    # N, the steady force at 0.02 m/s and -1 V

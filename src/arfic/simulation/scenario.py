@@ -41,7 +41,7 @@ A scenario file (every key optional; units in brackets)::
     start_at_nominal_force = false   # start the load chamber at F_Ln/A3 (steady state)
 
     [sensors]                  # SensorParams: profile = "ideal" | "realistic", …
-    [[faults]]                 # a fault injected into a measured channel (any number, at most 16):
+    [[faults]]                 # a fault injected into a measured channel (at most 16; not in the calibration run):
     channel = "v"              # x_p | v | P1 | P2 | F_L
     kind = "spike"             # spike (value replaces) | stuck | offset (value added) | dropout (NaN) | noise (σ = value)
     time = 5.0                 # [s]; duration = 0.0 [s] (0 = one control period); value [SI unit of the channel]
@@ -168,7 +168,10 @@ class Scenario:
                         load=self.load if load is None else load, disturbance=self.disturbance)
 
     def calibrate_nominal_force(self) -> float:
-        """F_Ln [N]: mean measured F_L at the reference velocity with the first load command."""
+        """F_Ln [N]: mean measured F_L at the reference velocity with the first load command.
+
+        The sensors are the scenario's without its ``[[faults]]`` (their times are the experiment's).
+        """
         load = self.load
         if isinstance(load, ThrottlingCylinder):
             load = ThrottlingCylinder(Schedule.constant(load.u_L.values[0], name="load.u_L"))
@@ -180,7 +183,7 @@ class Scenario:
         try:
             res = simulate(ctrl, self.reference, actuator=self.actuator(load=load),
                            duration=self.calibration.duration, dt=self.dt, substeps=self.substeps,
-                           sensors=self.sensors, seed=self.seed)
+                           sensors=dataclasses.replace(self.sensors, faults=()), seed=self.seed)
         except ConfigError as e:
             raise ConfigError(f"calibration.{e.field}", e.value, e.unit, e.allowed) from None
         if not res.completed:
