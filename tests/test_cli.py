@@ -187,6 +187,18 @@ def test_empty_disturbance_table_means_none(tmp_path):
     assert r.exit_code == 0, r.output
 
 
+
+def test_a_fault_latched_by_implausible_samples_is_not_called_non_finite(tmp_path):
+    # a velocity of 5 m/s for 10 ms is out of the plausible range (about ±1.07 m/s): n_bad = 3 latch;
+    # the warning said "non-finite input or output"
+    sc = tmp_path / "s.toml"
+    sc.write_text('duration = 2.0\n[load]\nkind = "none"\n[controller]\nkind = "arc"\n'
+                  '[[faults]]\nchannel = "v"\nkind = "spike"\ntime = 1.0\nduration = 0.01\nvalue = 5.0\n')
+    r = CliRunner().invoke(main, ["run", str(sc), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 1, r.output
+    assert ("arfic: warning: the controller latched a fault (an implausible or non-finite measurement, or a "
+            "non-finite reference or output): its output went to u_safe") in r.output
+
 def test_sweep_with_a_failing_point_exits_1_and_says_so(tmp_path):
     sc = tmp_path / "s.toml"
     sc.write_text('duration = 20.0\n[reference]\nkind = "constant"\nvalue = 0.02\n'

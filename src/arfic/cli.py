@@ -178,7 +178,8 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
         click.echo("timings: " + ", ".join(f"{k[:-2]} {v:.3f} s" for k, v in clock.items() if v is not None))
     warnings = []
     if metrics["fault"]:
-        warnings.append("the controller latched a fault (non-finite input or output): its output went to u_safe")
+        warnings.append("the controller latched a fault (an implausible or non-finite measurement, or a non-finite "
+                        "reference or output): its output went to u_safe")
     sat = metrics.get("u_saturated_s") or 0.0
     if sat > 0.1 * metrics["simulated_time"]:
         warnings.append(f"the valve was saturated for {sat:.3g} s of {metrics['simulated_time']:.3g} s")
