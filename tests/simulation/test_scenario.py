@@ -87,6 +87,14 @@ def test_realistic_sensors_estimate_velocity_from_quantised_position():
     ({"sensors": {"profile": "realistic", "velocity_cutoff": 900.0}}, "sensors.velocity_cutoff", "Nyquist"),
     ({"substeps": 0}, "substeps", "integer in [1, 1000]"),
     ({"metrics": {"force_reference": "maybe"}}, "metrics.force_reference", "'auto'"),
+    # found by hand: a non-finite force said only "must be a string", u_safe lacked its table, 17
+    # faults printed every Fault under sensors.faults, a sine above the Nyquist frequency aliased
+    ({"metrics": {"force_reference": math.nan}}, "metrics.force_reference", "= nan N: must be a string or a finite"),
+    ({"metrics": {"force_reference": True}}, "metrics.force_reference", "must be a string or a number"),
+    ({"controller": {"kind": "arc", "u_max": 5.0, "u_safe": -6.0}}, "controller.u_safe", "within ±u_max = ±5.0 V"),
+    ({"faults": [{}] * 17}, "faults", "faults = 17: must be at most 16 [[faults]] tables"),
+    ({"reference": {"kind": "sine", "frequency": 500.0}}, "reference.frequency",
+     "500.0 Hz: must be below the Nyquist frequency 500 Hz of the control rate"),
 ])
 def test_invalid_scenarios_name_field_value_and_allowed(data, field, fragment):
     with pytest.raises(ConfigError) as ei:

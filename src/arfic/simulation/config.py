@@ -42,7 +42,9 @@ def _convert(value: Any, hint: Any, path: str, unit: str) -> Any:
                 return _convert(value, a, path, unit)
             except ConfigError as e:
                 errors.append(e)
-        raise errors[0]
+        if len(errors) == 1:
+            raise errors[0]
+        raise ConfigError(path, value, unit, " or ".join(dict.fromkeys(e.allowed for e in errors)))
     if dataclasses.is_dataclass(hint) and isinstance(hint, type):
         if isinstance(value, hint):
             return value

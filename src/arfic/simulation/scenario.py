@@ -73,7 +73,7 @@ from arfic.plant.dynamics import Actuator
 from arfic.plant.loads import PrescribedForce, ThrottlingCylinder
 from arfic.plant.params import UNITS as PLANT_UNITS
 from arfic.plant.params import PlantParams
-from arfic.plant.sensors import Fault, SensorParams
+from arfic.plant.sensors import MAX_FAULTS, Fault, SensorParams
 from arfic.registry import CONTROLLERS
 from arfic.schedule import Schedule
 from arfic.simulation.config import build, to_plain
@@ -81,6 +81,7 @@ from arfic.simulation.metrics import MetricsAccumulator, compute_metrics
 from arfic.simulation.parsing import (
     _check_keys, _has_impedance, _kind, _load, _number, _reference, _schedule, _table, controller_keys,
 )
+from arfic.simulation.references import Sine
 from arfic.simulation.result import SimulationResult
 from arfic.simulation.simulate import (
     COLUMNS, MAX_PERIODS, compile_loop, compiled_loop, is_cached, quiet_compiles, simulate, simulate_chunks,
@@ -316,6 +317,9 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
                           "", f"a factor that keeps the plant valid ({e})") from None
 
     reference = _reference(data.get("reference", {}))
+    if isinstance(reference, Sine) and not reference.frequency < 0.5 * rate:  # sampled, it would alias
+        raise ConfigError("reference.frequency", reference.frequency, "Hz",
+                          f"below the Nyquist frequency {0.5 * rate:g} Hz of the control rate")
     load = _load(data.get("load", {}))
     dist_tbl = data.get("disturbance")
     if dist_tbl is None or dist_tbl == {}:
@@ -363,11 +367,13 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     faults = data.get("faults", [])
     if not isinstance(faults, list) or not all(isinstance(f, Mapping) for f in faults):
         raise ConfigError("faults", faults, "", "a list of [[faults]] tables (channel, kind, time, duration, value)")
+    if len(faults) > MAX_FAULTS:
+        raise ConfigError("faults", len(faults), "", f"at most {MAX_FAULTS} [[faults]] tables")
     fault_objs = tuple(build(Fault, f, f"faults[{i}]") for i, f in enumerate(faults))
     sensors = build(SensorParams, data.get("sensors"), "sensors", faults=fault_objs)
     sensors.pack(dt)  # validates the velocity filter against the control rate
     cal = build(Calibration, data.get("calibration"), "calibration")
-    metrics = build(MetricsSpec, data.get("metrics"), "metrics")
+    metrics = build(MetricsSpec, data.get("metrics"), "metrics", {"settle_time": "s", "force_reference": "N"})
     if metrics.settle_time >= duration:
         raise ConfigError("metrics.settle_time", metrics.settle_time, "s", f"shorter than duration = {duration} s")
     for key in ("name", "description"):
@@ -378,8 +384,12 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
                   plant_scale=scale, reference=reference, load=load, disturbance=disturbance,
                   controller_kind=kind, controller_args=args, F_Ln_calibrate=F_cal, calibration=cal,
                   sensors=sensors, metrics=metrics, source=dict(data))
-    sc_ctrl = make_controller(kind, dt=dt, **{k: v for k, v in args.items()})  # validates the combination
-    del sc_ctrl
+    try:
+        make_controller(kind, dt=dt, **args)  # validates the combination
+    except ConfigError as e:
+        if e.field.startswith("controller."):
+            raise
+        raise ConfigError(f"controller.{e.field}", e.value, e.unit, e.allowed) from None  # a keyword: u_safe
     return sc
 
 
