@@ -241,3 +241,15 @@ def test_signal_during_run_leaves_the_previous_folder_untouched(tmp_path, sig, c
     assert len(lines) == 1 and lines[0].startswith("arfic: error:") and word in lines[0], err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "s.toml"]
+
+
+@pytest.mark.parametrize("args", [["fuzzy", "plot"], ["run", str(FIG9)], ["control", str(FIG9), "--rig",
+                                                                          "udp://127.0.0.1:9"]])
+def test_an_empty_out_is_refused_not_taken_as_the_current_folder(tmp_path, monkeypatch, args):
+    # `--out "$OUT" --force` with OUT unset replaced the current folder as a whole (its files deleted)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "keep").write_text("x")
+    r = CliRunner().invoke(main, [*args, "--out", "", "--force"])
+    assert r.exit_code == 2, r.output
+    assert "Invalid value for '--out': an empty path" in r.output
+    assert [p.name for p in tmp_path.iterdir()] == ["keep"]

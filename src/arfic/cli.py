@@ -31,6 +31,7 @@ import click  # noqa: E402
 import tomli_w  # noqa: E402
 
 from arfic.errors import ConfigError  # noqa: E402
+from arfic.options import OutFolder  # noqa: E402
 
 
 def _fail(msg: str) -> None:
@@ -113,7 +114,7 @@ def _wrote(out: Path, files: list[str]) -> None:
 
 @main.command()
 @click.argument("scenario", type=click.Path(path_type=Path))
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+@click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for timeseries.parquet, metrics.json, scenario.toml and manifest.json.")
 @click.option("--record", "record", default=None, metavar="NAMES",
               help="Signals to record, comma-separated (default: all; t always). E.g. v,u,F_L,xs_dot.")
@@ -191,7 +192,7 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
 
 
 @main.command()
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), default=Path("results"),
+@click.option("--out", "out", type=OutFolder(), default=Path("results"),
               show_default=True, help="Folder for the figures, metrics and report.html.")
 @click.option("--quick", is_flag=True, help="Shorter runs: a smoke test of the whole pipeline, not the paper's numbers.")
 @click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
@@ -256,7 +257,7 @@ def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> N
               help="An existing Dask scheduler (with --executor dask; default: a LocalCluster on loopback).")
 @click.option("--keep-timeseries", is_flag=True, help="Also store each point's time series under timeseries/.")
 @click.option("--force", is_flag=True, help="Replace an --out folder that holds something else.")
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+@click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for results.parquet (one row per point), summary.html and manifest.json.")
 def sweep(scenario: Path, out: Path, **options) -> None:
     """Run SCENARIO over a grid and/or Monte Carlo samples; resumes when rerun over its own --out."""
@@ -272,7 +273,7 @@ def fuzzy() -> None:
 
 
 @fuzzy.command("plot")
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+@click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for the figures (PNG and SVG) and manifest.json.")
 @click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
 def fuzzy_plot(out: Path, force: bool) -> None:
@@ -327,7 +328,7 @@ main.add_command(control)
 # ----------------------------------------------------------------------------- issue 14: analysis
 @main.command("check")
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), default=None,
+@click.option("--out", "out", type=OutFolder(), default=None,
               help="Also write check.json (and manifest.json) to this folder.")
 @click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
 @click.option("--v3", "v3", is_flag=True, help="Also log the Lyapunov function V3 (Eq 29) along a run (with --out).")
@@ -378,7 +379,7 @@ def identify() -> None:
               help="The model's structure, load and starting values (its [plant] table).")
 @click.option("--params", "params", default=None, metavar="NAME,NAME,...",
               help="Parameters to fit (default: m,b,F_fc0,beta_e,k_qx,C_t and k_qxL for the load cylinder).")
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+@click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for fit.json, scenario.toml (the fitted plant) and fit.png.")
 @click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
 def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force: bool) -> None:
@@ -413,7 +414,7 @@ def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force
 @click.argument("scenario", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--duration", type=float, default=10.0, show_default=True, help="Experiment length, s.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the multisine's phases.")
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+@click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for scenario.toml (the experiment: an open-loop valve schedule).")
 @click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
 def identify_design(scenario: Path | None, duration: float, seed: int, out: Path, force: bool) -> None:
@@ -447,7 +448,7 @@ def identify_design(scenario: Path | None, duration: float, seed: int, out: Path
               help="Where candidates run: the sweep engine's warm local workers, or a Dask cluster.")
 @click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
               help="An existing Dask scheduler (with --executor dask; default: a LocalCluster on loopback).")
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+@click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for scenario.toml (tuned), history.parquet, tune.json and convergence.png.")
 @click.option("--check-corners", "corners", is_flag=True,
               help="Also require arfic check on the 16 corner plants (m, b, F_fc0, beta_e x 0.7 or x 1.3).")

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from arfic.options import OutFolder
+
 
 def _refuse(msg: str) -> None:
     click.echo(f"arfic: error: {msg}", err=True)
@@ -45,7 +47,7 @@ def rig_serve(scenario: Path, listen: str, duration: float | None, no_rt: bool, 
 @click.command()
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--rig", "rig_url", required=True, metavar="udp://HOST:PORT", help="The rig to control.")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+@click.option("--out", type=OutFolder(), required=True,
               help="Folder for log.parquet, timing.json, metrics.json and manifest.json.")
 @click.option("--duration", type=float, default=None, help="Run time, s (default: the scenario's).")
 @click.option("--connect-timeout", type=float, default=5.0, show_default=True,
