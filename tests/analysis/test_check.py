@@ -135,3 +135,17 @@ def test_v3_log_matches_the_simulators_run(fig5):
     assert np.median(V3[-500:]) < 1e-3 * np.max(V3[:100])
     r = CliRunner().invoke(main, ["check", str(FIG5), "--v3"])
     assert r.exit_code == 2 and "--out" in r.output
+
+
+def test_the_report_gives_the_unit_of_the_load_input():
+    # "load -1" (a load-valve voltage) and "load 15000" (a force) were printed alike, without a unit
+    import tomllib
+
+    data = tomllib.loads(FIG9.read_text())
+    r = check(parse_scenario(data))
+    assert "sampled loop at v_ref = 0.02 m/s, load u_L = -1 V:" in "\n".join(r.lines())
+    assert r.to_dict()["load_input_unit"] == "V"
+    data["load"] = {"kind": "force", "force": 15000.0}
+    r = check(parse_scenario(data))
+    assert "sampled loop at v_ref = 0.02 m/s, load force 15000 N:" in "\n".join(r.lines())
+    assert r.to_dict()["load_input_unit"] == "N"

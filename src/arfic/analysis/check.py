@@ -75,6 +75,11 @@ def operating_points(sc) -> list[tuple[float, float]]:
     return pts
 
 
+def _load_text(unit: str, w: float) -> str:
+    """An operating point's load input with its meaning and unit: ``u_L = -1 V``, ``force 15000 N``."""
+    return {"V": f"u_L = {w:g} V", "N": f"force {w:g} N"}.get(unit, f"{w:g}")
+
+
 def _position(sc) -> float:
     """Where the plant is held: the start position, or just before a spring's contact."""
     if isinstance(sc.load, SpringDamper) and sc.load.contact_position <= 0.0:
@@ -193,6 +198,7 @@ class CheckReport:
     failures: list[str] = field(default_factory=list)
     noise: list[NoiseResponse] = field(default_factory=list)  #: realistic sensors, at θ̂(0)
     drift: list[DriftPath] = field(default_factory=list)      #: realistic sensors, adaptive: a condition
+    load_unit: str = ""  #: unit of the operating points' load input: "V" (load valve u_L), "N" (force) or ""
 
     @property
     def passed(self) -> bool:
@@ -213,7 +219,7 @@ class CheckReport:
             "sampled_loop": [{"v_ref": s.v_ref, "load_input": s.load_input, "u": s.u,
                               "spectral_radius": s.spectral_radius, "margin": s.margin,
                               "saturated": s.saturated, "stable": s.stable} for s in self.stability],
-            "failures": self.failures, "passed": self.passed,
+            "load_input_unit": self.load_unit, "failures": self.failures, "passed": self.passed,
             "sensor_noise": [{"v_ref": r.v_ref, "load_input": r.load_input, "v_std_m_s": r.v_std, "u_std_V": r.u_std,
                               "chatter_V": r.chatter, "theta_drift_per_s": list(r.theta_rate),
                               "time_to_projection_bound_s": r.time_to_bound} for r in self.noise],
@@ -233,12 +239,13 @@ class CheckReport:
                            f"{c.unit})  {'ok' if c.holds else 'FAILS'}")
         for s in self.stability:
             state = "ok" if s.stable else ("FAILS (valve saturated)" if s.saturated else "FAILS")
-            out.append(f"  sampled loop at v_ref = {s.v_ref:g} m/s, load {s.load_input:g}: u = {s.u:.3g} V, "
+            out.append(f"  sampled loop at v_ref = {s.v_ref:g} m/s, load {_load_text(self.load_unit, s.load_input)}: u = {s.u:.3g} V, "
                        f"spectral radius {s.spectral_radius:.4f} (margin {s.margin:+.4f})  {state}")
         for r in self.noise:
             drift = (f"; the noise drifts theta-hat to a projection bound in {r.time_to_bound:.3g} s at its start rate"
                      if any(r.theta_rate) else "")
-            out.append(f"  sensor noise at v_ref = {r.v_ref:g} m/s, load {r.load_input:g}: velocity std {r.v_std:.3g} m/s, "
+            out.append(f"  sensor noise at v_ref = {r.v_ref:g} m/s, load {_load_text(self.load_unit, r.load_input)}: "
+                       f"velocity std {r.v_std:.3g} m/s, "
                        f"valve std {r.u_std:.3g} V, chatter {r.chatter:.3g} V{drift}")
         for d in self.drift:
             what = {"bound": f"theta-hat reaches a projection bound after {d.seconds:.3g} s, the loop stable all the way",
@@ -246,7 +253,7 @@ class CheckReport:
                     "unstable": f"the loop turns unstable after {d.seconds:.3g} s",
                     "no steady point": f"the loop loses its steady point after {d.seconds:.3g} s",
                     "no drift": "no drift"}[d.end]
-            out.append(f"  noise-driven drift at v_ref = {d.v_ref:g} m/s, load {d.load_input:g}: {what}  "
+            out.append(f"  noise-driven drift at v_ref = {d.v_ref:g} m/s, load {_load_text(self.load_unit, d.load_input)}: {what}  "
                        f"{'ok' if d.holds else 'FAILS'}")
         out.extend(f"  {f}  FAILS" for f in self.failures)
         out.append(f"  check: {'pass' if self.passed else 'FAIL'}")
@@ -262,13 +269,14 @@ def check(sc, controller=None) -> CheckReport:
         raise ConfigError("controller.kind", sc.controller_kind, "", "a feedback controller (arc, drc, arfic, "
                           "fixed_impedance, pi) for a closed-loop check")
     xp = _position(sc)
+    unit = {ThrottlingCylinder: "V", PrescribedForce: "N"}.get(type(sc.load), "")
     pms, zs, stab, failures, noise, drift = [], [], [], [], [], []
     for v, w in operating_points(sc):
         pm = PeriodMap(sc, v, w, x_p=xp, controller=ctrl)
         try:
             st, z = discrete_stability(pm)
         except ConfigError as e:
-            failures.append(f"no steady point at v_ref = {v:g} m/s, load {w:g} ({e.allowed})")
+            failures.append(f"no steady point at v_ref = {v:g} m/s, load {_load_text(unit, w)} ({e.allowed})")
             continue
         stab.append(st)
         if pm.realistic and st.stable:
@@ -281,7 +289,7 @@ def check(sc, controller=None) -> CheckReport:
     if str(ctrl.kind) != "pi" and pms:
         th0 = ctrl.initial_state[[ARC_S.theta1, ARC_S.theta2, ARC_S.theta3]]
         eq18, eq26 = gain_conditions(pms, zs, ctrl.arc_params, th0)
-    return CheckReport(sc.name, sc.controller_kind, sc.dt, eq18, eq26, stab, failures, noise, drift)
+    return CheckReport(sc.name, sc.controller_kind, sc.dt, eq18, eq26, stab, failures, noise, drift, unit)
 
 
 def lyapunov_log(sc) -> dict[str, np.ndarray]:
