@@ -253,3 +253,13 @@ def test_an_empty_out_is_refused_not_taken_as_the_current_folder(tmp_path, monke
     assert r.exit_code == 2, r.output
     assert "Invalid value for '--out': an empty path" in r.output
     assert [p.name for p in tmp_path.iterdir()] == ["keep"]
+
+
+def test_a_key_of_another_kind_is_a_one_line_note(tmp_path):
+    # the note came as a Python warning: "/…/arfic/cli.py:140: UserWarning: …" and the source line
+    sc = tmp_path / "s.toml"
+    sc.write_text('duration = 2.0\n[load]\nkind = "none"\n[controller]\nkind = "arc"\n[controller.impedance]\n')
+    r = CliRunner().invoke(main, ["run", str(sc), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    assert "arfic: note: s: controller.impedance does not apply to controller.kind = 'arc': ignored\n" in r.output
+    assert "UserWarning" not in r.output and "parse_scenario(" not in r.output

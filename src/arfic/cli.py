@@ -6,6 +6,7 @@ import gc
 import os
 import signal
 import sys
+import warnings
 from pathlib import Path
 
 # Importing numba, pyarrow, ... and setting up numba's CPU target create about a million
@@ -30,7 +31,7 @@ def _imported() -> None:
 import click  # noqa: E402
 import tomli_w  # noqa: E402
 
-from arfic.errors import ConfigError  # noqa: E402
+from arfic.errors import ConfigError, ConfigNote  # noqa: E402
 from arfic.options import OutFolder  # noqa: E402
 
 
@@ -42,6 +43,16 @@ def _fail(msg: str) -> None:
 def _terminate(signum, frame) -> None:
     # SIGTERM as an exception, so half-written temporary files are removed on the way out.
     raise SystemExit(128 + signum)
+
+
+def _note_or(show):
+    """A ``warnings.showwarning`` that prints a :class:`ConfigNote` as one ``arfic: note:`` line, others with ``show``."""
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, ConfigNote):
+            click.echo(f"arfic: note: {message}", err=True)
+        else:
+            show(message, category, filename, lineno, file, line)
+    return showwarning
 
 
 class _Group(click.Group):
@@ -72,7 +83,9 @@ class _Group(click.Group):
         from arfic.io.folders import FolderError, describe_error
 
         try:
-            return super().invoke(ctx)
+            with warnings.catch_warnings():
+                warnings.showwarning = _note_or(warnings.showwarning)
+                return super().invoke(ctx)
         except (ConfigError, FolderError) as e:
             click.echo(f"arfic: error: {e}", err=True)
             sys.exit(2)

@@ -39,5 +39,9 @@ def _numeric(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
+class ConfigNote(UserWarning):
+    """A scenario setting that is ignored, with the reason (the command line prints it as one note line)."""
+
+
 class StrokeEndError(RuntimeError):
     """The piston reached an end of its stroke (used by the Python API)."""

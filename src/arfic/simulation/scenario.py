@@ -68,7 +68,7 @@ from typing import Any, Mapping
 from arfic.control import ARCParams, ImpedanceParams, make_controller
 from arfic.control.arc import ARC
 from arfic.control.base import CompiledController
-from arfic.errors import ConfigError
+from arfic.errors import ConfigError, ConfigNote
 from arfic.plant.dynamics import Actuator
 from arfic.plant.loads import PrescribedForce, ThrottlingCylinder
 from arfic.plant.params import UNITS as PLANT_UNITS
@@ -342,7 +342,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     _check_keys("controller", ctrl, any_kind)
     for key in sorted(set(ctrl) - set(keys)):
         warnings.warn(f"{name}: controller.{key} does not apply to controller.kind = '{kind}': ignored",
-                      stacklevel=2)
+                      ConfigNote, stacklevel=2)
         del ctrl[key]
     args: dict[str, Any] = {}
     F_cal = False
