@@ -131,12 +131,12 @@ def _check_number(path: str, v: Any, unit: str, p: Param) -> float:
         return bool(v)
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise ConfigError(path, v, unit, p.allowed or CHECKS.get(p.check or "finite")[1])
-    v = float(v)
+    x = float(v)
     if p.check is not None:
         ok, phrase = CHECKS[p.check]
-        if not (math.isfinite(v) and ok(v)):
-            raise ConfigError(path, v, unit, p.allowed or phrase)
-    return v
+        if not (math.isfinite(x) and ok(x)):
+            raise ConfigError(path, v, unit, p.allowed or phrase)  # the value as given: 0, not 0.0
+    return x
 
 
 def validate(obj: Any) -> None:

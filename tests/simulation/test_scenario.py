@@ -95,6 +95,8 @@ def test_realistic_sensors_estimate_velocity_from_quantised_position():
     ({"faults": [{}] * 17}, "faults", "faults = 17: must be at most 16 [[faults]] tables"),
     ({"reference": {"kind": "sine", "frequency": 500.0}}, "reference.frequency",
      "500.0 Hz: must be below the Nyquist frequency 500 Hz of the control rate"),
+    ({"controller": {"kind": "arc", "plausibility": {"n_bad": 0}}}, "controller.plausibility.n_bad",
+     "n_bad = 0: must be an integer >= 1"),   # was "= 0.0: must be a finite number > 0"
 ])
 def test_invalid_scenarios_name_field_value_and_allowed(data, field, fragment):
     with pytest.raises(ConfigError) as ei:

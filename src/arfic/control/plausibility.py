@@ -36,7 +36,7 @@ CHANNELS = ("x_p", "v", "P1", "P2", "F_L")
 class Plausibility:
     """Range and rate limit of each measured channel, and when implausible samples latch the fault."""
 
-    n_bad: int = param(3, "", "positive", packed=False, doc=(
+    n_bad: int = param(3, "", "positive", allowed="an integer >= 1", packed=False, doc=(
         "Implausible samples in a row that latch the fault (1 = the first one); 3 stops a rig with a dead "
         "sensor within 3 ms at 1 kHz"))
     nonfinite: str = param("latch", "", choices=("latch", "replace"), doc=(
