@@ -274,9 +274,14 @@ def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> N
               help="Folder for results.parquet (one row per point), summary.html and manifest.json.")
 def sweep(scenario: Path, out: Path, **options) -> None:
     """Run SCENARIO over a grid and/or Monte Carlo samples; resumes when rerun over its own --out."""
+    from arfic.sweep.engine import WarmUpError
     from arfic.sweep.run import sweep_command
 
-    status = sweep_command(scenario, out=out, args=sys.argv[2:], echo=click.echo, **options)
+    try:
+        status = sweep_command(scenario, out=out, args=sys.argv[2:], echo=click.echo, **options)
+    except WarmUpError as e:  # no point can run, or a worker cannot: one line, not a traceback
+        click.echo(f"arfic: error: {e}", err=True)
+        sys.exit(1)
     sys.exit(status)
 
 

@@ -9,7 +9,9 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from arfic.errors import ConfigError
-from arfic.sweep.engine import DaskEngine, LocalEngine, check_executor, compiled_here, run_point, warm_up
+from arfic.sweep.engine import (
+    DaskEngine, LocalEngine, WarmUpError, check_executor, compiled_here, run_point, warm_up,
+)
 from arfic.sweep.spec import Plan, Requirement, structure
 from arfic.sweep.store import PARTS, Columns, finished_rows, write_results
 from arfic.sweep.summary import write_summary
@@ -57,6 +59,34 @@ def check_resume(plan: Plan, cols: Columns, stored: Mapping[int, Mapping[str, An
     return i
 
 
+def _warm_points(plan: Plan, pending: Sequence[int]) -> tuple[float, list[dict], list[dict[str, Any]]]:
+    """One point of each structure among ``pending`` run shortened here (:func:`warm_up`):
+    ``(wall time [s], those points, their metrics rows)``.
+
+    A point that cannot run (its warm-up raises a ConfigError, e.g. a calibration
+    that hits a stroke end) becomes a ``config_error`` row later; the next point of
+    its structure warms up instead.  When no point can run, the first error is raised.
+    """
+    t0 = time.perf_counter()
+    warm, rows, seen, first_error = [], [], set(), None
+    for i in pending or [0]:
+        s = structure(plan.scenarios[i])
+        if s in seen:
+            continue
+        try:
+            rows += warm_up([plan.scenarios[i]], plan.name)[1]
+        except WarmUpError as e:
+            if not isinstance(e.__cause__, ConfigError):
+                raise
+            first_error = first_error or e
+            continue
+        seen.add(s)
+        warm.append(plan.scenarios[i])
+    if not warm:
+        raise first_error
+    return time.perf_counter() - t0, warm, rows
+
+
 def run_plan(plan: Plan, out: str | Path, *, requirements: Sequence[Requirement] = (), jobs: int | None = None,
              executor: str = "local", scheduler: str | None = None, keep_timeseries: bool = False,
              force: bool = False, progress: bool = True, args: Sequence[str] = (),
@@ -94,13 +124,7 @@ def run_plan(plan: Plan, out: str | Path, *, requirements: Sequence[Requirement]
         lf.extra["points"] = len(plan)
         stored = finished_rows(out) if lf.resumed else {}
         pending = [i for i in range(len(plan)) if i not in stored]
-        warm, seen = [], set()
-        for i in pending or [0]:
-            s = structure(plan.scenarios[i])
-            if s not in seen:
-                seen.add(s)
-                warm.append(plan.scenarios[i])
-        timings["warm_up_s"], warm_rows = warm_up(warm, plan.name)  # each loop compiled or loaded once, here
+        timings["warm_up_s"], warm, warm_rows = _warm_points(plan, pending)  # each loop compiled once, here
         lf.extra["compiled"] = {"here": compiled_here()}
         inputs = {c: [p[c] for p in plan.inputs] for c in plan.inputs[0]}
         cols = Columns(inputs, warm_rows[0])
