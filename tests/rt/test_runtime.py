@@ -231,3 +231,43 @@ def test_malformed_and_nonfinite_measurements(tmp_path):
     log = _log(out)
     row = np.flatnonzero(log["seq"] == 120)[0]
     assert log["flags"][row] & lg.F_NONFINITE and log["flags"][row] & lg.F_FAULT
+
+
+class _FromTheFuture:
+    """A link that slips in, after measurement ``at``, a valid measurement numbered ``seq`` (CRC correct)."""
+
+    def __init__(self, inner, at: int, seq: int):
+        self.inner, self.at, self.seq = inner, at, seq
+        self.queue = []
+
+    def send(self, data):
+        self.inner.send(data)
+
+    def recv_into(self, buf, deadline):
+        if self.queue:
+            d = self.queue.pop(0)
+            buf[:len(d)] = d
+            return len(d)
+        n = self.inner.recv_into(buf, deadline)
+        if n == pr.SIZES[pr.MEAS] and struct.unpack_from("<I", buf, 8)[0] == self.at:
+            m = pr.decode(buf, n)[1]
+            self.queue.append(pr.encode(pr.MEAS, self.seq, *m[1:]))
+        return n
+
+    def close(self):
+        self.inner.close()
+
+
+@pytest.mark.parametrize("seq", [10**9, 1300])
+def test_a_measurement_numbered_beyond_the_rigs_clock_is_dropped(tmp_path, seq):
+    """One bogus sequence number (1e9, or 1.2 s ahead) neither ends the session early nor starves it."""
+    scen = _scenario(tmp_path)
+    tr, rig, sc = _transport(scen, 300, link_wrap=lambda l: _FromTheFuture(l, at=100, seq=seq))
+    out = tmp_path / "out"
+    code = run_control(_opts(scen, out, 0.3, watchdog=100000), transport=tr, say=lambda s: None)
+    t = _json(out / "timing.json")
+    assert code == 0 and t["end"] == "duration" and t["future_measurements"] == 1
+    assert t["lost"] == 0 and t["dropped"] == 0
+    log = _log(out)
+    seqs = log["seq"][log["seq"] >= 0]
+    assert np.array_equal(seqs, np.arange(300))  # every real measurement used, the bogus one never

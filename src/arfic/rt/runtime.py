@@ -19,7 +19,8 @@ Order of work (everything that can be refused is refused first, exit 2):
      ``= woken − D_j``; then receive until ``D_{j+1}``;
    * sequence checks: packets with a sequence number not above the last one
      used (stale, duplicate, out of order) are dropped, of several queued the
-     newest is used; skipped numbers count as lost;
+     newest is used; skipped numbers count as lost; a number more than
+     :data:`FUTURE_S` ahead of the loop's clock is dropped and counted;
    * the controller's compiled step, the command sent, the period's row
      written to the shared-memory log ring;
    * watchdog: ``watchdog`` periods in a row without a timely measurement →
@@ -54,6 +55,9 @@ from arfic.rt.transport import (
 )
 
 MISS_S = 100e-6
+#: A measurement whose period starts more than this after its arrival (by the loop's clock) cannot be
+#: the rig's: a sequence number corrupted under a valid CRC, dropped and counted (``future_measurements``).
+FUTURE_S = 1.0
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
@@ -181,6 +185,7 @@ class LoopResult:
     used: int = 0
     lost: int = 0
     dropped: int = 0
+    future: int = 0
     late_measurements: int = 0
     empty_periods: int = 0
     nonfinite: int = 0
@@ -251,8 +256,11 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
                 m = recv(0.0)
                 if m is not None:
                     t_arr = clock()
+                    horizon = (t_arr + FUTURE_S - anchor) / T
                     while m is not None:  # drain: keep the newest above the last used
-                        if m.seq <= last_seq or (best is not None and m.seq <= best.seq):
+                        if m.seq > horizon:
+                            res.future += 1
+                        elif m.seq <= last_seq or (best is not None and m.seq <= best.seq):
                             dropped += 1
                         else:
                             if best is not None:
@@ -418,6 +426,7 @@ def timing_summary(cols: dict[str, np.ndarray], res: LoopResult, granted: dict, 
         "overruns": int(np.count_nonzero(late > dt)),
         "lost": int(res.lost),
         "dropped": int(res.dropped),
+        "future_measurements": int(res.future),
         "late_commands": int(res.rig_late_commands),
         "late_measurements": int(res.late_measurements),
         "empty_periods": int(res.empty_periods),
