@@ -394,6 +394,26 @@ def test_a_failing_worker_warm_up_is_loud(monkeypatch):
         LocalEngine(jobs=2, warm=[tiny_base()], warm_here=False, start_method="fork")
 
 
+def test_a_closed_engine_leaves_no_pool_thread_to_race_the_exit(monkeypatch):
+    # concurrent.futures' exit hook wakes the pool's manager thread through a pipe that the thread
+    # closes as it ends: still running after close(), it made 1 SIGTERM exit in 20-30 end with
+    # "OSError: [Errno 9] Bad file descriptor" after the one-line message. Here its end is slowed
+    # down by 0.3 s, so the test does not depend on who wins the race.
+    from concurrent.futures import process
+
+    real = process._ExecutorManagerThread.join_executor_internals
+
+    def slow(self):
+        time.sleep(0.3)
+        real(self)
+
+    monkeypatch.setattr(process._ExecutorManagerThread, "join_executor_internals", slow)
+    eng = LocalEngine(jobs=2, warm=[tiny_base()], warm_here=False)
+    thread = eng._ex._executor_manager_thread
+    eng.close()
+    assert not thread.is_alive()
+
+
 def test_python_api_warm_engine(tmp_path):
     with LocalEngine(jobs=2, warm=[tiny_base()]) as eng:
         rows = [f.result() for f in [eng.submit(tiny_base(), i) for i in range(3)]]

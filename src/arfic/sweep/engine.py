@@ -289,6 +289,7 @@ class LocalEngine:
         if ex is None:
             return
         procs = list((getattr(ex, "_processes", None) or {}).values())
+        manager = getattr(ex, "_executor_manager_thread", None)  # shutdown() forgets it
         ex.shutdown(wait=False, cancel_futures=True)
         for p in procs:
             try:
@@ -297,6 +298,10 @@ class LocalEngine:
                 pass
         for p in procs:
             p.join(timeout=5.0)
+        # the pool's manager thread closes the pipe that concurrent.futures' exit hook writes to:
+        # ended before the interpreter exits, it cannot race that hook (EBADF after SIGTERM)
+        if manager is not None:
+            manager.join(timeout=5.0)
 
     def close(self) -> None:
         """Stop the workers (running points are abandoned)."""
