@@ -426,6 +426,13 @@ def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force
                    f"start {p['start']:.6g})")
     click.echo(f"{result.samples_used} samples used, {result.samples_skipped} skipped; fit {result.seconds:.1f} s; "
                f"results in {out}")
+    if not result.explains_log:
+        over = ", ".join(f"{k.rsplit('_', 1)[0]} {r:.3g}" for k, r in result.rms_over_noise.items())
+        bounds = (f"; stopped at x0.2 or x5 of the start: {', '.join(result.at_bounds)}" if result.at_bounds else "")
+        click.echo(f"arfic: warning: the fitted model does not explain the log: rms error / sensor noise {over} "
+                   f"(about 1 when it does){bounds}; check that the scenario's load, disturbance and fixed plant "
+                   "numbers are the log's", err=True)
+        sys.exit(1)
 
 
 @identify.command("design")

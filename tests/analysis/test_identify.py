@@ -5,6 +5,7 @@ import tomllib
 
 import numpy as np
 import pytest
+import tomli_w
 from click.testing import CliRunner
 
 from arfic.analysis import identify as idf
@@ -55,6 +56,8 @@ def test_fit_recovers_the_true_plant(experiment, tmp_path):
         assert abs(entry["value"] / true - 1) < tol[name], (name, entry["value"], true)
         assert entry["ci95"][0] <= entry["value"] <= entry["ci95"][1]
     assert fitj["samples_skipped"] == 20 and fitj["samples_used"] == 3980
+    assert fitj["explains_log"] and fitj["at_bounds"] == []
+    assert all(0.8 < r < 1.2 for r in fitj["rms_error_over_noise"].values())  # residuals at the sensors' noise
     fitted = load_scenario(out / "scenario.toml")  # the fitted plant as a scenario
     assert fitted.plant.m == pytest.approx(fitj["parameters"]["m"]["value"])
     assert fitted.plant.C_t == pytest.approx(fitj["parameters"]["C_t"]["value"])
@@ -80,6 +83,21 @@ def test_bad_logs_refused_in_one_line(experiment, tmp_path):
     r = CliRunner().invoke(main, ["identify", "fit", str(log), "--scenario", scen, "--params", "m,G",
                                   "--out", str(tmp_path / "o3")])
     assert r.exit_code == 2 and "--params" in r.output
+
+
+def test_a_model_that_does_not_explain_the_log_is_said_so(experiment, tmp_path):
+    """The cylinder's log fitted with a prescribed 5 kN load: exit 1 and a warning, not a plausible plant."""
+    d, log, _ = experiment
+    data = tomllib.loads((d / "design" / "scenario.toml").read_text())
+    data["load"] = {"kind": "force", "force": 5000.0}
+    scen = tmp_path / "force.toml"
+    scen.write_text(tomli_w.dumps(data))
+    out = tmp_path / "fit"
+    r = CliRunner().invoke(main, ["identify", "fit", str(log), "--scenario", str(scen),
+                                  "--params", "m,beta_e", "--out", str(out)])
+    assert r.exit_code == 1 and r.stderr.count("arfic: warning: the fitted model does not explain the log") == 1
+    fitj = json.loads((out / "fit.json").read_text())
+    assert not fitj["explains_log"] and fitj["rms_error_over_noise"]["x_p_m"] > 100
 
 
 def test_a_subset_of_parameters(experiment):

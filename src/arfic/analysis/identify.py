@@ -52,6 +52,9 @@ FITTABLE = {"m": ("kg", 100.0), "b": ("N*s/m", 1e5), "F_fc0": ("N", 1e3), "beta_
             "k_qx": ("m^3/(s*V*sqrt(Pa))", 1e-8), "C_t": ("m^5/(N*s)", 1e-13),
             "k_qxL": ("m^3/(s*V*sqrt(Pa))", 1e-8)}
 DEFAULT_FIT = ("m", "b", "F_fc0", "beta_e", "k_qx", "C_t", "k_qxL")
+#: A model that explains the log leaves residuals at the sensors' noise (rms ≈ 1 σ); above this many σ
+#: it does not (e.g. a prescribed-force load fitted to a cylinder's log: 2000 σ in position).
+NOISE_RATIO_MAX = 3.0
 A_SLOW = 8.0  # V: the slow sine's starting amplitude (reduced until the stroke is kept)
 _CHANNELS = {"x_p": ("meas_x_p", "x_p"), "P1": ("meas_P1", "P1"), "P2": ("meas_P2", "P2"),
              "F_L": ("meas_F_L", "F_L"), "u": ("u",), "u_L": ("u_L",), "t": ("t",)}
@@ -341,6 +344,8 @@ class FitResult:
     start: np.ndarray
     equation_error: dict[str, float]
     rms: dict[str, float]
+    rms_over_noise: dict[str, float]
+    at_bounds: tuple[str, ...]
     cost: float
     nfev: int
     seconds: float
@@ -349,6 +354,11 @@ class FitResult:
     message: str
     simulated: np.ndarray
 
+    @property
+    def explains_log(self) -> bool:
+        """Residuals within :data:`NOISE_RATIO_MAX` sensor σ and no parameter stopped at ×0.2 or ×5 of its start."""
+        return not self.at_bounds and all(r <= NOISE_RATIO_MAX for r in self.rms_over_noise.values())
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "parameters": {nm: {"value": float(v), "ci95": [float(lo), float(hi)], "unit": FITTABLE[nm][0],
@@ -356,7 +366,8 @@ class FitResult:
                            for nm, v, (lo, hi), s in zip(self.names, self.values, self.ci95, self.start)},
             "equation_error_start": {k: float(v) for k, v in self.equation_error.items()},
             "criterion": "simulation error (least squares, residuals divided by each sensor's noise)",
-            "rms_error": self.rms, "cost": self.cost, "function_evaluations": self.nfev,
+            "rms_error": self.rms, "rms_error_over_noise": self.rms_over_noise, "at_bounds": list(self.at_bounds),
+            "explains_log": self.explains_log, "cost": self.cost, "function_evaluations": self.nfev,
             "fit_seconds": self.seconds, "samples_used": self.samples_used,
             "samples_skipped": self.samples_skipped, "message": self.message,
         }
@@ -414,7 +425,12 @@ def fit(log: Log, sc, names: tuple[str, ...] = DEFAULT_FIT, *, equation_start: b
            "P2_Pa": float(np.sqrt(np.nanmean((X[v, 3] - log.P2[v]) ** 2)))}
     if pb.use_F:
         rms["F_L_N"] = float(np.sqrt(np.nanmean((pb.plant0.A3 * X[v, 4] - log.F_L[v]) ** 2)))
-    return FitResult(names, values, ci, pb.start, ee, rms, float(sol.cost), int(nfev),
+    sigma = {"x_p_m": pb.sx, "P1_Pa": pb.sp, "P2_Pa": pb.sp, "F_L_N": pb.sF}
+    over = {k: r / sigma[k] for k, r in rms.items()}
+    th = sol.x[:len(names)]
+    stuck = pb.log_scale & ((th <= lo[:len(names)] + 1e-6) | (th >= hi[:len(names)] - 1e-6))  # C_t = 0 is physical
+    at_bounds = tuple(nm for nm, b in zip(names, stuck) if b)
+    return FitResult(names, values, ci, pb.start, ee, rms, over, at_bounds, float(sol.cost), int(nfev),
                      time.perf_counter() - t0, int(v.sum()), int((~v).sum()), str(sol.message), X)
 
 
