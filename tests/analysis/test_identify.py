@@ -80,9 +80,10 @@ def test_bad_logs_refused_in_one_line(experiment, tmp_path):
     r = CliRunner().invoke(main, ["identify", "fit", str(tmp_path / "time.csv"), "--scenario", scen,
                                   "--out", str(tmp_path / "o2")])
     assert r.exit_code == 2 and "increases" in r.output and not (tmp_path / "o2").exists()
-    r = CliRunner().invoke(main, ["identify", "fit", str(log), "--scenario", scen, "--params", "m,G",
-                                  "--out", str(tmp_path / "o3")])
-    assert r.exit_code == 2 and "--params" in r.output
+    for params in ("m,G", "m,m", ","):  # unknown, repeated (a second, idle m), none (a fit of nothing)
+        r = CliRunner().invoke(main, ["identify", "fit", str(log), "--scenario", scen, "--params", params,
+                                      "--out", str(tmp_path / "o3")])
+        assert r.exit_code == 2 and r.output.count("arfic: error: --params") == 1, (params, r.output)
 
 
 def test_a_model_that_does_not_explain_the_log_is_said_so(experiment, tmp_path):

@@ -184,9 +184,14 @@ class Problem:
         for nm in names:
             if nm not in FITTABLE:
                 raise ConfigError("--params", nm, "", f"a subset of {', '.join(FITTABLE)}")
+        if len(set(names)) != len(names):
+            raise ConfigError("--params", ",".join(names), "", "each name once")
         self.cylinder = isinstance(sc.load, ThrottlingCylinder)
         if "k_qxL" in names and not self.cylinder:
             names = tuple(n for n in names if n != "k_qxL")
+        if not names:
+            raise ConfigError("--params", "", "", f"at least one of {', '.join(FITTABLE)} "
+                              "(k_qxL only with the load cylinder)")
         self.log, self.sc, self.names = log, sc, names
         self.plant0 = sc.plant
         self.act0 = sc.actuator(plant=sc.plant)
