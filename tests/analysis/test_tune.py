@@ -10,6 +10,7 @@ pytest.importorskip("cma")
 
 from arfic.analysis.tune import CHECK_FAIL_COST, evaluate, tune  # noqa: E402
 from arfic.cli import main  # noqa: E402
+from arfic.errors import ConfigError  # noqa: E402
 from arfic.io import read_table  # noqa: E402
 
 SHORT = {"name": "short_arc", "duration": 1.5, "reference": {"kind": "constant", "value": 0.03},
@@ -77,6 +78,10 @@ def test_fuzzy_ranges_are_tunable_by_their_path():
     for bad in ("impedance.scaling.nope", "impedance.mode", "scaling.b_max", "impedance._check"):
         with pytest.raises(Exception, match="--gains"):
             parse_gains(bad, sc)
+    # F_Ln is measured in advance ([D12]), and J's force term is the deviation from it: tuning it moves
+    # the target (and a calibrated F_Ln would start from the 17950 N placeholder, not the calibration)
+    with pytest.raises(ConfigError, match="--gains = 'impedance.F_Ln'.*measured"):
+        parse_gains("k1,impedance.F_Ln", sc)
 
 
 def _dies_once(marker, sources, values, seeds, corners):

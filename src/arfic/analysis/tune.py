@@ -127,7 +127,7 @@ def parse_gains(text: str, sc) -> dict[str, float]:
 
     A plain name is a field of ``[controller.params]``; ``impedance.NAME`` and
     ``impedance.scaling.NAME`` (the fuzzy ranges, e.g. ``impedance.scaling.b_max``) are the
-    impedance layer's, for the controllers that have one.
+    impedance layer's, for the controllers that have one (not ``impedance.F_Ln``: measured, not tuned).
     """
     params = sc.controller_args.get("params")
     if params is None or not hasattr(params, "k2s1"):
@@ -138,6 +138,9 @@ def parse_gains(text: str, sc) -> dict[str, float]:
         raise ConfigError("--gains", text, "", "a comma-separated list of controller.params names")
     out = {}
     for n in names:
+        if n == "impedance.F_Ln":
+            raise ConfigError("--gains", n, "", "a gain: the nominal load force is measured in advance ([D12]), "
+                              "and J's force term is the deviation from it")
         if "." in n:
             head, *rest = n.split(".")
             obj = sc.controller_args.get(head) if head == "impedance" else None
