@@ -485,7 +485,13 @@ def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: i
     from arfic.simulation.scenario import load_scenario
 
     scs = [load_scenario(p) for p in scenarios]
-    start = parse_gains(gains, scs[0])
+    starts = []
+    for p, sc in zip(scenarios, scs):  # every scenario has the gains (else its candidates fail in the workers)
+        try:
+            starts.append(parse_gains(gains, sc))
+        except ConfigError as e:
+            raise ConfigError(f"{p}: {e.field}", e.value, e.unit, e.allowed) from None
+    start = starts[0]  # the search is relative to the first scenario's gains
     try:
         seed_list = [int(s) for s in seeds.split(",") if s.strip()]
     except ValueError:
@@ -498,13 +504,17 @@ def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: i
         raise ConfigError("--popsize", popsize, "", "an integer >= 2")
     if jobs is not None and jobs < 1:
         raise ConfigError("--jobs", jobs, "", "an integer >= 1")
-    from arfic.sweep.engine import check_executor
+    from arfic.sweep.engine import WarmUpError, check_executor
 
     check_executor(executor, scheduler)
     sources = [dict(sc.source, name=sc.name) for sc in scs]
-    summary = tune(sources, start, out, seeds=seed_list, generations=generations, popsize=popsize, jobs=jobs,
-                   force=force, args=sys.argv[2:], progress=lambda m: click.echo(m, err=True), corners=corners,
-                   executor=executor, scheduler=scheduler)
+    try:
+        summary = tune(sources, start, out, seeds=seed_list, generations=generations, popsize=popsize, jobs=jobs,
+                       force=force, args=sys.argv[2:], progress=lambda m: click.echo(m, err=True), corners=corners,
+                       executor=executor, scheduler=scheduler)
+    except WarmUpError as e:  # a scenario that cannot run at its starting gains: one line, not a traceback
+        click.echo(f"arfic: error: {e}", err=True)
+        sys.exit(1)
     for n, g in summary["gains"].items():
         click.echo(f"{n:18s} {g['start']:.4g} -> {g['tuned']:.4g}")
     click.echo(f"J {summary['J_start']:.4g} -> {summary['J_tuned']:.4g} (x {summary['ratio']:.3f}); results in {out}")
