@@ -168,6 +168,9 @@ def test_a_schedule_is_not_silently_replaced():
     assert default["plant_scale"] == {"m": 1.2} and default["plant"]["m"] == 0.5 * PlantParams().m  # defaults
     with pytest.raises(ConfigError, match="existing list entry"):
         expand(tiny_base(), parse_vary(["load.u_L.values[7]=1"]))
+    # an entry of a list the scenario leaves at its default: the default list, that entry changed
+    gamma = expand(tiny_base(), parse_vary(["controller.params.gamma[0]*=2"])).scenarios[0]["controller"]["params"]
+    assert gamma["gamma"] == [2e-18, 5e-12, 1e4]
 
 
 def test_every_point_is_validated_before_any_work():

@@ -315,7 +315,8 @@ def apply(data: dict, key: str, op: str, value: Any, defaults: Mapping[str, Any]
     """Set ``key`` in ``data`` (in place) by ``op``; returns a notice for ``:=`` over a table, else None.
 
     ``defaults`` (the resolved scenario) gives the value a scale factor
-    multiplies when ``data`` does not set the key.
+    multiplies when ``data`` does not set the key, and the list an indexed
+    key sets an entry of when ``data`` has no such list.
     """
     path = _path(key)
     old = _get(data, path)
@@ -343,10 +344,14 @@ def apply(data: dict, key: str, op: str, value: Any, defaults: Mapping[str, Any]
         nxt = node[p] if (isinstance(p, int) and isinstance(node, list) and p < len(node)) else (
             node.get(p, _MISSING) if isinstance(node, dict) else _MISSING)
         if nxt is _MISSING or nxt is None:
-            if isinstance(p, int) or isinstance(path[i + 1], int):
+            default = _get(defaults, path[:i + 1]) if defaults is not None else _MISSING
+            if not isinstance(p, int) and isinstance(path[i + 1], int) and isinstance(default, list):
+                nxt = node[p] = copy.deepcopy(default)  # a list left at its default: that list, one entry set
+            elif isinstance(p, int) or isinstance(path[i + 1], int):
                 raise ConfigError(f"{option} {key}", value, "", f"an existing list entry ({_fmt(path[:i + 2])} "
                                                                 "is not in the scenario)")
-            nxt = node[p] = {}
+            else:
+                nxt = node[p] = {}
         elif not isinstance(nxt, (dict, list)):
             raise ConfigError(f"{option} {key}", value, "",
                               f"a key inside a table, but {_fmt(path[:i + 1])} is {nxt!r}, not a table")
