@@ -116,6 +116,11 @@ def test_transaction_replaces_own_folder_and_refuses_others(tmp_path):
         ResultFolder(out, command="reproduce")
     with pytest.raises(FolderError, match="--force"):
         ResultFolder(out, command="run", identity={"scenario": "b"})
+    swept = tmp_path / "s"
+    with LongRunFolder(swept, command="sweep", args=["a.toml", "--n", "3"], identity={"sweep": "sha256:1"}):
+        pass
+    with pytest.raises(FolderError, match=r"written by `arfic sweep a.toml --n 3`, with other inputs than this one"):
+        LongRunFolder(swept, command="sweep", args=["a.toml", "--n", "4"], identity={"sweep": "sha256:2"})
     foreign = tmp_path / "home"
     foreign.mkdir()
     (foreign / "thesis.tex").write_text("precious")

@@ -28,6 +28,7 @@ import hashlib
 import json
 import os
 import re
+import shlex
 import shutil
 import signal
 import sys
@@ -181,8 +182,10 @@ def _check_owner(out: Path, command: str, identity: Mapping[str, Any], force: bo
     if m is None:
         what = "a folder that arfic did not write (no manifest.json)"
     else:
-        what = f"a folder written by `arfic {m.get('command')}`" + (
-            f" for {m.get('identity')}" if m.get("command") == command else "")
+        args = m.get("args")
+        line = " ".join([f"arfic {m.get('command')}", *(shlex.quote(str(a)) for a in args or ())])
+        what = f"a folder written by `{line}`" + (
+            ", with other inputs than this one" if m.get("command") == command else "")
     raise FolderError(f"--out {out}: {what}; choose another folder or pass --force to replace it")
 
 
