@@ -255,6 +255,23 @@ def test_an_empty_out_is_refused_not_taken_as_the_current_folder(tmp_path, monke
     assert [p.name for p in tmp_path.iterdir()] == ["keep"]
 
 
+@pytest.mark.parametrize("args", [["fuzzy", "plot"], ["run", str(FIG9)]])
+@pytest.mark.parametrize("out", [".", "..", "HOME", "/", "sub/../.."])
+def test_an_out_that_holds_the_current_folder_is_refused(tmp_path, monkeypatch, args, out):
+    # `--out . --force` replaced the current folder as a whole (`..`, the home folder and `/` would too)
+    cwd = tmp_path / "home" / "work"
+    cwd.mkdir(parents=True)
+    (cwd / "keep").write_text("x")
+    monkeypatch.chdir(cwd)
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    r = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "home") if out == "HOME" else out, "--force"])
+    assert r.exit_code == 2, r.output
+    line = r.output.strip().splitlines()[-1]
+    assert line.startswith("arfic: error: Invalid value for '--out':") and "would replace" in line, r.output
+    assert [p.name for p in cwd.iterdir()] == ["keep"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["home"]
+
+
 def test_a_key_of_another_kind_is_a_one_line_note(tmp_path):
     # the note came as a Python warning: "/…/arfic/cli.py:140: UserWarning: …" and the source line
     sc = tmp_path / "s.toml"

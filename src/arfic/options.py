@@ -8,9 +8,11 @@ import click
 
 
 class OutFolder(click.Path):
-    """A folder path for ``--out``; an empty one is refused instead of being read as the current folder.
+    """A folder path for ``--out``; one that ``--force`` must not replace is refused.
 
-    (``--out "$OUT" --force`` with ``OUT`` unset would otherwise replace the current folder as a whole.)
+    Refused: an empty path (click reads it as the current folder: ``--out "$OUT" --force`` with
+    ``OUT`` unset), the current folder or one of its ancestors (``.``, ``..``, ``/``) and the home
+    folder, each of which ``--force`` would replace as a whole.
     """
 
     def __init__(self) -> None:
@@ -19,4 +21,12 @@ class OutFolder(click.Path):
     def convert(self, value, param, ctx):
         if isinstance(value, str) and not value.strip():
             self.fail("an empty path (it would be the current folder); give a folder name", param, ctx)
-        return super().convert(value, param, ctx)
+        path = super().convert(value, param, ctx)
+        where = path.resolve()
+        cwd = Path.cwd().resolve()
+        if where == cwd or where in cwd.parents or where == Path.home().resolve():
+            what = ("the home folder" if where == Path.home().resolve() else
+                    "the current folder" if where == cwd else "an ancestor of the current folder")
+            self.fail(f"{str(value)!r} is {what} ({where}), which --force would replace as a whole; "
+                      "give a folder of its own, e.g. results/run1", param, ctx)
+        return path
