@@ -43,3 +43,6 @@ class PreloadedSpring:
 
     def to_dict(self) -> dict:
         return {"kind": "preloaded_spring", "preload": self.preload, "stiffness": self.stiffness, "rest": self.rest}
+
+    def linear_terms(self, plant) -> tuple[float, float]:
+        return self.stiffness, 0.0  # N/m, N*s/m: for the check of the RK4 step

@@ -9,7 +9,7 @@ import pytest
 
 from arfic.control import OpenLoop
 from arfic.errors import ConfigError
-from arfic.plant.dynamics import Actuator, rhs, valve_flows
+from arfic.plant.dynamics import Actuator, fastest_mode, rhs, valve_flows
 from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
 from arfic.plant.params import PlantParams
 from arfic.plant.reference import radau_zoh
@@ -214,3 +214,37 @@ def test_compiled_arc_closed_loop_matches_radau():
     ref = radau_zoh(act, u_of, n)
     assert np.max(np.abs(res.v - ref[:, 1])) < 1e-6  # measured 1.6e-7 m/s at 2 sub-steps ([D21] plant)
     assert np.max(np.abs(res.v - res.xd_dot)[1000:]) < 1e-6  # and it tracks
+
+
+def _jacobian_eigenvalues(act: Actuator, u: float = 0.0) -> np.ndarray:
+    """Eigenvalues [1/s] of the central-difference Jacobian of rhs at the start state (steps 1e-6 m, m/s; 1 Pa)."""
+    x0 = act.initial_state()
+    step = np.array([1e-6, 1e-6, 1.0, 1.0, 1.0])
+    J = np.empty((5, 5))
+    for j in range(5):
+        e = np.zeros(5)
+        e[j] = step[j]
+        J[:, j] = (rhs(0.0, x0 + e, u, act) - rhs(0.0, x0 - e, u, act)) / (2 * step[j])
+    return np.linalg.eigvals(J)
+
+
+@pytest.mark.parametrize("plant, load, lo, hi", [
+    # exact linearisations: constant β_e, no orifice open
+    (PlantParams(bulk_model="constant"), ThrottlingCylinder(Schedule.constant(0.0)), 0.999, 1.001),
+    (PlantParams(bulk_model="constant"), SpringDamper(1e10, 1e3, -0.01), 0.999, 1.001),  # in contact at the start
+    (PlantParams(b=1e7), PrescribedForce(), 0.999, 1.001),  # overdamped: a real mode
+    # approximate: the load chamber at P_L = 0 holds free air (mixture modulus 0.124·β_e): measured 1.039
+    (PlantParams(), ThrottlingCylinder(), 1.0, 1.1),
+    (PlantParams(x_start=0.9), ThrottlingCylinder(), 1.0, 1.1),  # measured 1.059
+    # the load valve's laminar conductance at P_L = P_t (an orifice slope, left out): measured 0.953
+    (PlantParams(bulk_model="constant"), ThrottlingCylinder(), 0.9, 1.0),
+    # leakage taken as its own decay, apart from the mass: measured 1.36
+    (PlantParams(C_t=1e-9), PrescribedForce(), 1.0, 1.5),
+])
+def test_fastest_mode_against_the_jacobian_at_the_start(plant, load, lo, hi):
+    """fastest_mode (plain Python, for the RK4 step check) against the largest |eigenvalue| of the plant's
+    Jacobian at the start state, valve closed: equal where the linearisation is exact, else within a factor."""
+    act = Actuator(plant=plant, load=load)
+    lam = _jacobian_eigenvalues(act)
+    ratio = abs(fastest_mode(plant, load).rate) / np.max(np.abs(lam))
+    assert lo <= ratio <= hi, (ratio, lam)

@@ -143,3 +143,40 @@ def test_injected_faults_stay_out_of_the_calibration_run():
     assert faulty.sensors.faults                        # still in the experiment
     assert faulty.calibrate_nominal_force() == pytest.approx(clean, rel=1e-12)
     assert clean == pytest.approx(17955.0, rel=1e-3)    # N, the steady force at 0.02 m/s and -1 V
+
+
+def _toml(path: str) -> dict:
+    return tomllib.loads((ROOT / path).read_text())
+
+
+@pytest.mark.parametrize("path, change, message", [
+    # ended as a "cap-end stop" at x_p = -872 m
+    ("scenarios/open_loop_valve_steps.toml", {"control_rate": 1.0}, "substeps = 4: must be at least 155 at "
+     "control_rate = 1 Hz: RK4's step h = 0.25 s gives h·|λ| = 106 for the oscillation of the mass on the oil "
+     "columns (K = 3.165e+07 N/m, m = 175 kg), |λ| = 425.2 rad/s: above RK4's stability limit 2.747"),
+    # "completed" with F_L up to 1 MN and v of ±1.6 m/s; the file sets neither rate nor substeps
+    ("scenarios/arc_contact_spring.toml", {"load": {"kind": "spring_damper", "stiffness": 1e10}},
+     "substeps = 2: must be at least 3 at control_rate = 1000 Hz: RK4's step h = 0.0005 s gives h·|λ| = 3.79"),
+    # the file sets the rate only: the rate is named
+    ("src/arfic/experiments/scenarios/fig09_arfic.toml", {"control_rate": 50.0, "substeps": None},
+     "control_rate = 50.0 Hz: must be at least 81.8 Hz at substeps = 2 (or substeps >= 4): RK4's step h = 0.01 s"),
+])
+def test_a_step_rk4_cannot_take_is_refused_before_the_run(path, change, message):
+    with pytest.raises(ConfigError) as ei:
+        parse_scenario({k: v for k, v in {**_toml(path), **change}.items() if v is not None})
+    assert message in str(ei.value)
+
+
+@pytest.mark.parametrize("path", SCENARIOS + sorted((ROOT / "scenarios" / "paper").glob("*.toml")),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_shipped_scenarios_are_far_inside_rk4s_stability_limit(path):
+    """h·|λ| of the fastest linear mode at most 1/10 of RK4's limit (measured at most 0.085, the soak
+    files' damping decay; the paper's figures 0.082 nominal, 0.058 with the perturbed plant)."""
+    from arfic.experiments.paper import PLANTS, variant
+    from arfic.simulation.simulate import step_limit
+
+    data = _toml(str(path.relative_to(ROOT)))
+    for plant in PLANTS if path.name.startswith("fig") else ["nominal"]:
+        sc = parse_scenario(variant(data, sensors="ideal", plant=plant))
+        _, mode, limit = step_limit(sc.actuator(), sc.dt)
+        assert sc.dt / sc.substeps * abs(mode.rate) < 0.1 * limit, (plant, mode)

@@ -240,14 +240,15 @@ def test_early_end_is_a_row_not_a_crash(tmp_path):
 
 
 def test_a_point_that_cannot_run_is_a_row_even_as_the_first_of_its_kind(tmp_path):
-    # point 0's calibration ends at the cap-end stop in its first period, so its warm-up fails too:
-    # the next point of the same structure warms the loops up and point 0 becomes a row
-    plan = expand(tiny_base(), parse_vary(["plant_scale.m=0.001,1.0"]))
+    # point 0 starts 10 µm from the rod end: its calibration ends at the stop in its first periods, so
+    # its warm-up fails too; the next point of the same structure warms the loops up and point 0 becomes
+    # a row (plant_scale.m = 0.001 did so until RK4's step was checked: now the sweep is refused up front)
+    plan = expand(tiny_base(), parse_vary(["plant.x_start=0.99999,0.1"]))
     res = run_plan(plan, tmp_path / "o", jobs=1, progress=False)
     assert [r["event"] for r in res.rows] == ["config_error", "completed"]
     assert "calibration" in res.rows[0]["error"] and math.isnan(res.rows[0]["rms_velocity_error"])
     # no point can run: one line and exit 1, not a traceback
-    r = CliRunner().invoke(main, ["sweep", str(FIG09), "--vary", "plant_scale.m=0.001", "--jobs", "1",
+    r = CliRunner().invoke(main, ["sweep", str(FIG09), "--vary", "plant.x_start=0.99999", "--jobs", "1",
                                   "--out", str(tmp_path / "x")])
     assert r.exit_code == 1 and r.output.count("arfic: error:") == 1 and "calibration" in r.output, r.output
     assert "Traceback" not in r.output

@@ -197,6 +197,38 @@ def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: i
     return event
 
 
+Mode = namedtuple("Mode", "rate what")
+Mode.__doc__ = "A linear mode: its eigenvalue ``rate`` λ [1/s] (complex) and what it is, in words."
+
+
+def fastest_mode(plant: PlantParams, load: LoadModel) -> Mode:
+    """The fastest linear mode of the plant at its start position, at rest with the valve closed.
+
+    Plain Python from the declared parameters (nothing is compiled), for the check of the RK4 step.
+    Linearised, Eqs 1–2 are the mass on the oil columns, m s² + C s + K = 0, with the hydraulic
+    stiffness K_h = β_e·(A1²/V1 + A2²/V2) at the start volumes V1 = V01, V2 = V02 (x_p = 0), plus
+    the load's stiffness (``linear_terms``: the load chamber's β_e·A3²/V_L0, a contact spring k), and
+    C = b + F_fc0·η (the friction's slope at rest) + the load's damping; and the leakage's decay of
+    P1 − P2, β_e·C_t·(1/V1 + 1/V2).  β_e bounds the entrained-air modulus from above ([D21]), so the
+    estimate errs fast where a chamber holds free air.  Left out: the valve orifices' slopes, which
+    depend on the state and the command (zero for a closed valve, largest in the laminar band).
+    """
+    k_L, c_L = load.linear_terms(plant) if hasattr(load, "linear_terms") else (0.0, 0.0)
+    k_h = plant.beta_e * (plant.A1 ** 2 / plant.V01 + plant.A2 ** 2 / plant.V02)
+    K, C, m = k_h + k_L, plant.b + plant.F_fc0 * plant.eta + c_L, plant.m
+    disc = C * C - 4.0 * m * K
+    if disc < 0.0:
+        on = f"the oil columns and the load (K = {k_h:.4g} + {k_L:.4g} N/m" if k_L else f"the oil columns (K = {k_h:.4g} N/m"
+        mode = Mode(complex(-C, math.sqrt(-disc)) / (2.0 * m), f"the oscillation of the mass on {on}, m = {m:.4g} kg)")
+    else:
+        mode = Mode(complex(-(C + math.sqrt(disc)) / (2.0 * m)),
+                    f"the damping decay of the mass (C = {C:.4g} N*s/m, K = {K:.4g} N/m, m = {m:.4g} kg)")
+    leak = plant.beta_e * plant.C_t * (1.0 / plant.V01 + 1.0 / plant.V02)
+    if leak > abs(mode.rate):
+        mode = Mode(complex(-leak), f"the leakage's decay of P1 - P2 (C_t = {plant.C_t:.4g} m^5/(N*s))")
+    return mode
+
+
 PlantKernels = namedtuple("PlantKernels", "exogenous load_force rk4_advance rhs_into")
 PlantKernels.__doc__ = "The compiled plant of one load kind (:func:`plant_kernels`)."
 

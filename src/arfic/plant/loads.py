@@ -10,7 +10,10 @@ definition time that it brings its compiled parts (class attributes):
 * ``params_kernel(load)``: the load's numbers as a tuple, read from its packed array;
 * ``chamber``: whether the load has a pressurised chamber P_L (the throttling cylinder), whose
   pressure rate the plant integrates and whose pressure the sensors measure;
-* ``pack()`` (``[code, …]``, the code given by the registry) and ``to_dict()``.
+* ``pack()`` (``[code, …]``, the code given by the registry) and ``to_dict()``;
+* optionally ``linear_terms(plant) -> (k [N/m], c [N·s/m])``: the largest slopes of F_L in x_p and
+  ẋ_p, which the check of the RK4 step adds to the plant's own (:func:`arfic.plant.dynamics.fastest_mode`);
+  a kind without it is taken to add neither.
 
 The compiled plant is built per load kind from these (:func:`arfic.plant.dynamics.plant_kernels`),
 so the Python API and the fast path evaluate the same code, and a kind has no default branch.
@@ -143,6 +146,10 @@ class ThrottlingCylinder:
     def pack(self) -> np.ndarray:
         return np.concatenate(([float(LOAD_CYLINDER)], self.u_L.pack()))
 
+    def linear_terms(self, plant) -> tuple[float, float]:
+        # the load chamber's oil column, β_e·A3²/V_L0 (the valve's conductance depends on the state)
+        return plant.beta_e * plant.A3 ** 2 / plant.V_L0, 0.0
+
     def to_dict(self) -> dict:
         return {"kind": "cylinder", "u_L": self.u_L.to_dict()}
 
@@ -160,6 +167,9 @@ class SpringDamper:
 
     def pack(self) -> np.ndarray:
         return np.array([float(LOAD_SPRING_DAMPER), self.stiffness, self.damping, self.contact_position])
+
+    def linear_terms(self, plant) -> tuple[float, float]:
+        return self.stiffness, self.damping  # in contact
 
     def to_dict(self) -> dict:
         return {"kind": "spring_damper", "stiffness": self.stiffness, "damping": self.damping,

@@ -85,6 +85,7 @@ from arfic.simulation.references import Sine
 from arfic.simulation.result import SimulationResult
 from arfic.simulation.simulate import (
     COLUMNS, MAX_PERIODS, compile_loop, compiled_loop, is_cached, quiet_compiles, simulate, simulate_chunks,
+    step_limit, step_refusal,
 )
 
 TOP_KEYS = {"name", "description", "duration", "control_rate", "substeps", "seed", "plant",
@@ -384,6 +385,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
                   plant_scale=scale, reference=reference, load=load, disturbance=disturbance,
                   controller_kind=kind, controller_args=args, F_Ln_calibrate=F_cal, calibration=cal,
                   sensors=sensors, metrics=metrics, source=dict(data))
+    _check_step(sc, data, rate)
     try:
         make_controller(kind, dt=dt, **args)  # validates the combination
     except ConfigError as e:
@@ -391,6 +393,20 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             raise
         raise ConfigError(f"controller.{e.field}", e.value, e.unit, e.allowed) from None  # a keyword: u_safe
     return sc
+
+
+def _check_step(sc: Scenario, data: Mapping[str, Any], rate: float) -> None:
+    """Refuse a control rate [Hz] and substeps whose RK4 step the plant's fastest linear mode makes
+    unstable (:func:`~arfic.simulation.simulate.step_limit`), naming the setting the file gives."""
+    need, mode, limit = step_limit(sc.actuator(), sc.dt)
+    if sc.substeps >= need:
+        return
+    why = step_refusal(mode, limit, sc.dt / sc.substeps)
+    if "substeps" in data or "control_rate" not in data:
+        more = f" (more than the 1000 allowed: raise control_rate to {abs(mode.rate) / (limit * 1000):.4g} Hz)" if need > 1000 else ""
+        raise ConfigError("substeps", sc.substeps, "", f"at least {need}{more} at control_rate = {rate:g} Hz: {why}")
+    raise ConfigError("control_rate", rate, "Hz", f"at least {abs(mode.rate) / (limit * sc.substeps):.4g} Hz at substeps = "
+                      f"{sc.substeps} (or substeps >= {need}): {why}")
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -27,7 +27,8 @@ from arfic.control.shell import controller_step, kernel_tag, step_for
 from arfic.declare import slots
 from arfic.errors import ConfigError
 from arfic.plant.dynamics import (
-    LOAD_CHAMBER, N_EXO, N_STATE, STATE_NAMES, Actuator, exogenous, load_force, plant_kernels, rk4_advance,
+    LOAD_CHAMBER, N_EXO, N_STATE, STATE_NAMES, Actuator, Mode, exogenous, fastest_mode, load_force, plant_kernels,
+    rk4_advance,
 )
 from arfic.plant.params import PLANT
 from arfic.plant.sensors import N_SENSOR_STATE, SensorParams, sense
@@ -190,13 +191,52 @@ def compile_loop(controller: CompiledController, actuator: Actuator, sensors: Se
          np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE))
 
 
-def _check_run(duration: float, dt: float, substeps: int) -> int:
+def rk4_limit(rate: complex) -> float:
+    """RK4's stability limit of h·|λ| along the direction of the eigenvalue ``rate`` λ (Re λ ≤ 0).
+
+    The largest r with |R(r·λ/|λ|)| ≤ 1, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24 the amplification of
+    one step: 2.785 on the real axis, 2√2 = 2.828 on the imaginary axis, 2.616 at its narrowest
+    (123° from the positive real axis: a damping ratio of 0.54).  Along each such direction the stable set is [0, limit] and
+    the limit is below 3.
+    """
+    d = rate / abs(rate)
+    lo, hi = 0.0, 3.0
+    for _ in range(40):  # bisection to 3e-12
+        r = 0.5 * (lo + hi)
+        z = r * d
+        if abs(1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24) > 1.0:
+            hi = r
+        else:
+            lo = r
+    return lo
+
+
+def step_limit(actuator: Actuator, dt: float) -> tuple[int, Mode, float]:
+    """``(substeps, mode, limit)``: the fewest RK4 substeps per control period ``dt`` [s] that keep
+    h·|λ| ≤ ``limit`` (:func:`rk4_limit`) for the plant's fastest linear mode
+    (:func:`~arfic.plant.dynamics.fastest_mode`), h = dt/substeps [s]."""
+    mode = fastest_mode(actuator.plant, actuator.load)
+    limit = rk4_limit(mode.rate)
+    return max(1, math.ceil(dt * abs(mode.rate) / limit)), mode, limit
+
+
+def step_refusal(mode: Mode, limit: float, h: float) -> str:
+    """Why RK4 steps of ``h`` [s] cannot integrate ``mode``, for a :class:`ConfigError`."""
+    return (f"RK4's step h = {h:.4g} s gives h·|λ| = {h * abs(mode.rate):.3g} for {mode.what}, "
+            f"|λ| = {abs(mode.rate):.4g} rad/s: above RK4's stability limit {limit:.3f} for this mode")
+
+
+def _check_run(duration: float, dt: float, substeps: int, actuator: Actuator) -> int:
     if not (math.isfinite(dt) and dt > 0):
         raise ConfigError("dt", dt, "s", "a finite control period > 0")
     if not (math.isfinite(duration) and duration > 0):
         raise ConfigError("duration", duration, "s", "a finite number > 0")
     if not (isinstance(substeps, (int, np.integer)) and 1 <= substeps <= 1000):
         raise ConfigError("substeps", substeps, "", "an integer in [1, 1000]")
+    need, mode, limit = step_limit(actuator, dt)
+    if substeps < need:
+        raise ConfigError("substeps", int(substeps), "", f"at least {need} at dt = {dt:.4g} s: "
+                          + step_refusal(mode, limit, dt / substeps))
     n = int(round(duration / dt))
     if n < 1:
         raise ConfigError("duration", duration, "s", f"at least one control period ({dt} s)")
@@ -236,7 +276,8 @@ def simulate(
     substeps : int
         RK4 steps per control period.  Two keep the velocity within 3e-7 m/s of
         Radau (rtol 1e-10) on smooth valve schedules and 1.3e-6 m/s after 4 V valve
-        reversals; a start far out of balance needs three or four ([D19]).
+        reversals; a start far out of balance needs three or four ([D19]).  Too few for the
+        plant's fastest linear mode (RK4 unstable: :func:`step_limit`) is a ConfigError.
     sensors : SensorParams, optional
         Sensor profile; ideal if omitted.
     seed : int
@@ -286,11 +327,11 @@ def simulate_chunks(
     bit for bit, whatever ``chunk_periods`` (``None``: one chunk).  Returns the
     result without signals (``periods`` says how many were simulated).
     """
-    n = _check_run(duration, dt, substeps)
+    actuator = Actuator() if actuator is None else actuator
+    n = _check_run(duration, dt, substeps, actuator)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError("seed", seed, "", "an integer >= 0")
     reference = Sine() if reference is None else reference
-    actuator = Actuator() if actuator is None else actuator
     sensors = SensorParams() if sensors is None else sensors
     if not isinstance(controller, Controller):
         raise TypeError("controller must have reset() and step(measurement, reference) methods")
