@@ -162,7 +162,7 @@ def test_fuzzy_export_and_eval_round_trip(tmp_path, suffix):
     (b"\xad\xff\x00binary", "UTF-8"),
     (b"duration = 1e300\n", "at most 1e+07 control periods"),
     (b"duration = 2.0\n[metrics]\nsettle_time = 100.0\n", "metrics.settle_time = 100.0 s"),
-    (b"control_rate = 10.0\n", "calibration = "),
+    (b"control_rate = 10.0\n", "control_rate = 10.0 Hz: must be at least 81.8 Hz at substeps = 2"),  # RK4 unstable
     (b"[calibration]\nduration = 0.0001\nwindow = 0.0001\n", "calibration.duration = 0.0001 s"),
 ])
 def test_more_bad_input_exits_2_with_one_line(tmp_path, content, needle):

@@ -157,9 +157,12 @@ def _toml(path: str) -> dict:
     # "completed" with F_L up to 1 MN and v of ±1.6 m/s; the file sets neither rate nor substeps
     ("scenarios/arc_contact_spring.toml", {"load": {"kind": "spring_damper", "stiffness": 1e10}},
      "substeps = 2: must be at least 3 at control_rate = 1000 Hz: RK4's step h = 0.0005 s gives h·|λ| = 3.79"),
+    # |λ| of 1e305 rad/s: no overflow in the estimate, no number of substeps
+    ("scenarios/arc_contact_spring.toml", {"plant": {"m": 1e-300}},
+     "substeps = 2: must be more than the 1000 allowed at control_rate = 1000 Hz: RK4's step h = 0.0005 s"),
     # the file sets the rate only: the rate is named
     ("src/arfic/experiments/scenarios/fig09_arfic.toml", {"control_rate": 50.0, "substeps": None},
-     "control_rate = 50.0 Hz: must be at least 81.8 Hz at substeps = 2 (or substeps >= 4): RK4's step h = 0.01 s"),
+     "control_rate = 50.0 Hz: must be at least 81.8 Hz at substeps = 2, or substeps at least 4: RK4's step h = 0.01 s"),
 ])
 def test_a_step_rk4_cannot_take_is_refused_before_the_run(path, change, message):
     with pytest.raises(ConfigError) as ei:

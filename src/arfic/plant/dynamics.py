@@ -216,12 +216,12 @@ def fastest_mode(plant: PlantParams, load: LoadModel) -> Mode:
     k_L, c_L = load.linear_terms(plant) if hasattr(load, "linear_terms") else (0.0, 0.0)
     k_h = plant.beta_e * (plant.A1 ** 2 / plant.V01 + plant.A2 ** 2 / plant.V02)
     K, C, m = k_h + k_L, plant.b + plant.F_fc0 * plant.eta + c_L, plant.m
-    disc = C * C - 4.0 * m * K
-    if disc < 0.0:
+    w, zeta = math.sqrt(K / m), C / (2.0 * math.sqrt(m) * math.sqrt(K))  # rad/s, damping ratio (no overflow)
+    if zeta < 1.0:
         on = f"the oil columns and the load (K = {k_h:.4g} + {k_L:.4g} N/m" if k_L else f"the oil columns (K = {k_h:.4g} N/m"
-        mode = Mode(complex(-C, math.sqrt(-disc)) / (2.0 * m), f"the oscillation of the mass on {on}, m = {m:.4g} kg)")
+        mode = Mode(w * complex(-zeta, math.sqrt(1.0 - zeta * zeta)), f"the oscillation of the mass on {on}, m = {m:.4g} kg)")
     else:
-        mode = Mode(complex(-(C + math.sqrt(disc)) / (2.0 * m)),
+        mode = Mode(complex(-w * zeta * (1.0 + math.sqrt(1.0 - 1.0 / (zeta * zeta)))),
                     f"the damping decay of the mass (C = {C:.4g} N*s/m, K = {K:.4g} N/m, m = {m:.4g} kg)")
     leak = plant.beta_e * plant.C_t * (1.0 / plant.V01 + 1.0 / plant.V02)
     if leak > abs(mode.rate):

@@ -401,12 +401,11 @@ def _check_step(sc: Scenario, data: Mapping[str, Any], rate: float) -> None:
     need, mode, limit = step_limit(sc.actuator(), sc.dt)
     if sc.substeps >= need:
         return
-    why = step_refusal(mode, limit, sc.dt / sc.substeps)
+    h = sc.dt / sc.substeps
     if "substeps" in data or "control_rate" not in data:
-        more = f" (more than the 1000 allowed: raise control_rate to {abs(mode.rate) / (limit * 1000):.4g} Hz)" if need > 1000 else ""
-        raise ConfigError("substeps", sc.substeps, "", f"at least {need}{more} at control_rate = {rate:g} Hz: {why}")
-    raise ConfigError("control_rate", rate, "Hz", f"at least {abs(mode.rate) / (limit * sc.substeps):.4g} Hz at substeps = "
-                      f"{sc.substeps} (or substeps >= {need}): {why}")
+        raise ConfigError("substeps", sc.substeps, "", step_refusal(need, mode, limit, h, f" at control_rate = {rate:g} Hz"))
+    raise ConfigError("control_rate", rate, "Hz", f"at least {abs(mode.rate) / (limit * sc.substeps):.4g} Hz "
+                      f"at substeps = {sc.substeps}, or substeps {step_refusal(need, mode, limit, h)}")
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -211,18 +211,22 @@ def rk4_limit(rate: complex) -> float:
     return lo
 
 
-def step_limit(actuator: Actuator, dt: float) -> tuple[int, Mode, float]:
-    """``(substeps, mode, limit)``: the fewest RK4 substeps per control period ``dt`` [s] that keep
-    h·|λ| ≤ ``limit`` (:func:`rk4_limit`) for the plant's fastest linear mode
-    (:func:`~arfic.plant.dynamics.fastest_mode`), h = dt/substeps [s]."""
+def step_limit(actuator: Actuator, dt: float) -> tuple[float, Mode, float]:
+    """``(need, mode, limit)``: RK4 substeps per control period ``dt`` [s] keep h·|λ| ≤ ``limit``
+    (:func:`rk4_limit`) for the plant's fastest linear mode (:func:`~arfic.plant.dynamics.fastest_mode`),
+    h = dt/substeps [s], when substeps ≥ ``need`` = dt·|λ|/limit (not rounded; inf if |λ| overflows)."""
     mode = fastest_mode(actuator.plant, actuator.load)
-    limit = rk4_limit(mode.rate)
-    return max(1, math.ceil(dt * abs(mode.rate) / limit)), mode, limit
+    if not abs(mode.rate) > 0.0:  # an enormous mass: nothing moves
+        return 0.0, mode, math.inf
+    limit = rk4_limit(mode.rate) if math.isfinite(abs(mode.rate)) else 2.785
+    return dt * abs(mode.rate) / limit, mode, limit
 
 
-def step_refusal(mode: Mode, limit: float, h: float) -> str:
-    """Why RK4 steps of ``h`` [s] cannot integrate ``mode``, for a :class:`ConfigError`."""
-    return (f"RK4's step h = {h:.4g} s gives h·|λ| = {h * abs(mode.rate):.3g} for {mode.what}, "
+def step_refusal(need: float, mode: Mode, limit: float, h: float, at: str = "") -> str:
+    """The fewest substeps ``need`` allows (``at`` a control rate) and why RK4 steps of ``h`` [s]
+    cannot integrate ``mode``, for a :class:`ConfigError`."""
+    fewest = f"at least {math.ceil(need)}" if need <= 1000 else "more than the 1000 allowed"
+    return (f"{fewest}{at}: RK4's step h = {h:.4g} s gives h·|λ| = {h * abs(mode.rate):.3g} for {mode.what}, "
             f"|λ| = {abs(mode.rate):.4g} rad/s: above RK4's stability limit {limit:.3f} for this mode")
 
 
@@ -235,8 +239,7 @@ def _check_run(duration: float, dt: float, substeps: int, actuator: Actuator) ->
         raise ConfigError("substeps", substeps, "", "an integer in [1, 1000]")
     need, mode, limit = step_limit(actuator, dt)
     if substeps < need:
-        raise ConfigError("substeps", int(substeps), "", f"at least {need} at dt = {dt:.4g} s: "
-                          + step_refusal(mode, limit, dt / substeps))
+        raise ConfigError("substeps", int(substeps), "", step_refusal(need, mode, limit, dt / substeps, f" at dt = {dt:.4g} s"))
     n = int(round(duration / dt))
     if n < 1:
         raise ConfigError("duration", duration, "s", f"at least one control period ({dt} s)")
