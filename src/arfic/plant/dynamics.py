@@ -246,8 +246,10 @@ def plant_kernels(load_cls: type) -> PlantKernels:
     pn = variant(plant_numbers, tag, own)
     der = variant(derivatives, tag, own)
     parts = {**own, "plant_numbers": pn, "derivatives": der}
+    # rk4_advance is compiled once per process and inlined by LLVM (forceinline), not copied by numba into
+    # every loop: the loops of all controller kinds share it, and a loop compiled second loads it from the cache
     return PlantKernels(exogenous=variant(exogenous, tag, own), load_force=variant(load_force, tag, own),
-                        rk4_advance=variant(rk4_advance, tag, parts),
+                        rk4_advance=variant(rk4_advance, tag, parts, inline="never", forceinline=True),
                         rhs_into=variant(_rhs_into, tag, parts, inline="never"))
 
 

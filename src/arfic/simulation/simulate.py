@@ -118,7 +118,8 @@ def load_parts(load_cls: type):
     """``(open_loop_inputs, sense, rk4_advance)`` compiled for load model ``load_cls``."""
     tag = f"{load_cls.__module__}.{load_cls.__qualname__}"
     pk = plant_kernels(load_cls)
-    sense_v = variant(_sense, tag, {"load_force": pk.load_force, "LOAD_CHAMBER": load_cls.chamber})
+    sense_v = variant(_sense, tag, {"load_force": pk.load_force, "LOAD_CHAMBER": load_cls.chamber},
+                      inline="never", forceinline=True)  # shared by the loops, as rk4_advance
     return (variant(_open_loop_inputs, tag, {"exogenous": pk.exogenous}), sense_v, pk.rk4_advance)
 
 
