@@ -84,8 +84,8 @@ from arfic.simulation.parsing import (
 from arfic.simulation.references import Sine
 from arfic.simulation.result import SimulationResult
 from arfic.simulation.simulate import (
-    COLUMNS, MAX_PERIODS, compile_loop, compiled_loop, is_cached, quiet_compiles, simulate, simulate_chunks,
-    step_limit, step_refusal,
+    COLUMNS, MAX_PERIODS, compile_loop, compile_parts, compiled_loop, is_cached, quiet_compiles, simulate,
+    simulate_chunks, step_limit, step_refusal,
 )
 
 TOP_KEYS = {"name", "description", "duration", "control_rate", "substeps", "seed", "plant",
@@ -459,6 +459,11 @@ def compiled_aside(sc: Scenario, force: bool = False):
     except Exception:  # noqa: BLE001 - only a head start: the run compiles its loop itself if this fails
         proc = None
     try:
+        if proc is not None:
+            # meanwhile this process compiles first what the helper's loop shares with ARC's (ARC's step
+            # holds the observers and the ARC core; the plant's RK4): the helper then loads them from
+            # the cache instead of compiling them a second time
+            compile_parts(ARC(dt=sc.dt), sc.actuator(), sc.dt, sc.substeps)
         yield proc
     finally:
         if proc is not None:

@@ -178,6 +178,19 @@ class _Inputs:
         return R, E, noise, rec
 
 
+def compile_parts(controller: CompiledController, actuator: Actuator, dt: float, substeps: int) -> None:
+    """Compile (or load) two parts of the loop :func:`simulate` runs ``controller`` in, ahead of the loop:
+    the controller's step in its shell, then the plant's RK4 step, each by a call that changes nothing.
+
+    With the argument types the loop passes, so the loop then finds both compiled.
+    """
+    step_for(type(controller).kernel)(controller.params, controller.state.copy(), controller.fuzzy,
+                                      np.zeros(N_MEAS), np.zeros((1, N_REF))[0], np.zeros(N_DIAG))
+    _, _, rk4 = load_parts(type(actuator.load))
+    p, load, _ = actuator.packed
+    rk4(actuator.initial_state(), 0.0, (0.0, 0.0), dt / substeps, 0, p, load)  # 0 RK4 steps
+
+
 def compile_loop(controller: CompiledController, actuator: Actuator, sensors: SensorParams, dt: float,
                  substeps: int) -> None:
     """Compile (or load) the loop :func:`simulate` runs ``controller`` in, without running a period.
