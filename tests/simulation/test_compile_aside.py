@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import textwrap
 import tomllib
+from pathlib import Path
 
 import pytest
 
@@ -37,3 +42,27 @@ def test_resolve_with_a_helper_gives_the_same_result():
     with compiled_aside(sc, force=True):
         F_again = sc.calibrate_nominal_force()
     assert F_again == F_cold
+
+
+def test_parts_compiled_ahead_are_the_loops_own():
+    """compile_parts gives ARC's step and RK4 the argument types of the loop: in a fresh process the
+    loop adds no second specialisation of either (a mismatch would compile both twice, in two processes)."""
+    code = textwrap.dedent("""
+        from arfic.control.arc import ARC
+        from arfic.control.shell import step_for
+        from arfic.simulation.references import Constant
+        from arfic.simulation.simulate import compile_parts, load_parts, simulate
+        from tests.simulation.test_compile_aside import _scenario
+        sc = _scenario("arfic")
+        rk4, step = load_parts(type(sc.load))[2], step_for(ARC.kernel)
+        compile_parts(ARC(dt=sc.dt), sc.actuator(), sc.dt, sc.substeps)
+        ahead = (len(rk4.signatures), len(step.signatures))
+        simulate(ARC(dt=sc.dt), Constant(0.02), actuator=sc.actuator(), duration=0.01, dt=sc.dt,
+                 substeps=sc.substeps, sensors=sc.sensors)
+        print(ahead, (len(rk4.signatures), len(step.signatures)))
+    """)
+    root = Path(__file__).resolve().parents[2]
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root,
+                       env={**os.environ, "PYTHONPATH": os.pathsep.join([str(root / "src"), str(root)])})
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split("\n")[-2] == "(1, 1) (1, 1)"
