@@ -72,6 +72,9 @@ def test_parse_vary_types_operators_and_order():
     ("plant_scale.m=1,,2", "--vary plant_scale.m"),
     ("plant_scale.m=1,nan", "--vary plant_scale.m"),
     ("load.u_L*=big", "--vary load.u_L"),
+    # beyond 64 bits, as a TOML file refuses: 2**64 as a seed ran every point, then could not be stored
+    ("seed=18446744073709551616", "--vary seed"),
+    ("plant.m=1" + "0" * 400, "--vary plant.m"),   # (an OverflowError converting it to float)
 ])
 def test_parse_vary_errors_name_the_key(bad, key):
     with pytest.raises(ConfigError) as e:

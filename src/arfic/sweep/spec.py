@@ -170,7 +170,8 @@ def parse_vary(vary: Sequence[str]) -> list[Vary]:
     ------
     ConfigError
         No operator, an empty or malformed key, a repeated key, an empty value,
-        a non-finite number or a non-numeric scale factor; the error names the key.
+        a non-finite number, an integer beyond 64 bits or a non-numeric scale factor; the error
+        names the key.
     """
     out: list[Vary] = []
     for item in vary:
@@ -184,6 +185,8 @@ def parse_vary(vary: Sequence[str]) -> list[Vary]:
         for v in vals:
             if isinstance(v, float) and not math.isfinite(v):
                 raise ConfigError(f"--vary {key}", v, "", "finite numbers")
+            if isinstance(v, int) and not isinstance(v, bool) and not -2**63 <= v < 2**63:
+                raise ConfigError(f"--vary {key}", v, "", "integers of at most 64 bits (as in a TOML file)")
             if op == "*=" and (isinstance(v, (bool, str)) or not math.isfinite(v)):
                 raise ConfigError(f"--vary {key}", v, "", "finite numbers (scale factors)")
         out.append(Vary(key, op, vals))
