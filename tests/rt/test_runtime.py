@@ -271,3 +271,53 @@ def test_a_measurement_numbered_beyond_the_rigs_clock_is_dropped(tmp_path, seq):
     log = _log(out)
     seqs = log["seq"][log["seq"] >= 0]
     assert np.array_equal(seqs, np.arange(300))  # every real measurement used, the bogus one never
+
+
+class _TimedRig:
+    """Measurement k at T0 + k·T of a constant state, the first ``lost`` of them lost on the way."""
+
+    def __init__(self, n: int, lost: int, T: float = 1e-3):
+        from collections import Counter
+
+        self.n, self.k, self.T = n, lost, T
+        self.stats, self.bye = Counter(), None
+
+    def open(self, period_s, timeout):
+        from arfic.rt.transport import RigInfo
+
+        return RigInfo(period_s=self.T, periods=self.n, scenario="", rig_version=pr.VERSION)
+
+    def start(self):
+        from arfic.rt.transport import clock
+
+        self.T0 = clock() + 0.02
+
+    def recv_measurement(self, deadline):
+        from arfic.rt.transport import clock
+
+        while True:
+            if self.k <= self.n and clock() >= self.T0 + self.k * self.T:
+                k, self.k = self.k, self.k + 1
+                return pr.Measurement(k, pr.ST_LAST if k == self.n else 0, k * self.T, 0.1, 0.02, 5e6, 4e6, 1.6e4,
+                                      0.0, k - 1, 0, 0)
+            if clock() >= deadline:
+                return None
+
+    def send_command(self, seq, t, u, flags):
+        pass
+
+    def close(self, reason=0):
+        pass
+
+
+def test_the_clock_is_anchored_on_the_first_measurements_own_number(tmp_path):
+    """Measurement 0 lost: measurement 1's arrival is its own deadline plus the guard, not measurement 0's
+    (which put every deadline one period late: the first ~50 commands missed the rig's half period)."""
+    scen = _scenario(tmp_path)
+    out = tmp_path / "out"
+    opts = _opts(scen, out, 0.1, watchdog=1000)
+    assert run_control(opts, transport=_TimedRig(100, lost=1), say=lambda s: None) == 0
+    log = _log(out)
+    first = np.flatnonzero(log["seq"] >= 0)[0]
+    assert log["seq"][first] == 1 and log["deadline"][first] == pytest.approx(1e-3, abs=1e-12)
+    assert log["arrival"][first] == pytest.approx(opts.guard_s, abs=1e-9)  # s

@@ -13,7 +13,7 @@ Order of work (everything that can be refused is refused first, exit 2):
 5. the loop, garbage collection frozen, one measurement per period:
 
    * absolute deadlines ``D_j = anchor + j·T``, the anchor set by the arrival of
-     measurement 0 (minus a guard) and nudged towards later arrivals, so the
+     the first measurement (minus a guard, and its number of periods) and nudged towards later arrivals, so the
      loop is paced by the rig and checks itself against its own clock;
    * wait: sleep until ``spin`` before ``D_j``, then spin; wake-up lateness
      ``= woken − D_j``; then receive until ``D_{j+1}``;
@@ -224,7 +224,8 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
         res.message = "the rig accepted the handshake but sent no measurement"
         return res
     t_arr = clock()
-    anchor = anchor0 = t_arr - guard_s  # the deadline of measurement 0; that of k is anchor + k·T
+    # the deadline of measurement 0 (lost, if the first to arrive is a later one); that of k is anchor + k·T
+    anchor = anchor0 = t_arr - guard_s - m0.seq * T
     sleep = time.sleep
     j = 0            # periods (log rows)
     last_seq = -1    # the last measurement used
