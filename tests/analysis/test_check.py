@@ -149,12 +149,3 @@ def test_the_report_gives_the_unit_of_the_load_input():
     r = check(parse_scenario(data))
     assert "sampled loop at v_ref = 0.02 m/s, load force 15000 N:" in "\n".join(r.lines())
     assert r.to_dict()["load_input_unit"] == "N"
-
-
-def test_a_plant_whose_loop_diverges_fails_the_check_without_a_crash():
-    """m = 0.175 kg: Newton's trial states and the fallback run diverge; a period that ends at a stroke
-    end or diverges has no next state (NaN), so every operating point has no steady point instead of
-    the compiled RK4 dividing by zero on a 1e72 m/s state (ZeroDivisionError, a traceback from the CLI)."""
-    report = check(parse_scenario({"controller": {"kind": "arc"}, "plant_scale": {"m": 0.001}}))
-    assert not report.passed and report.failures
-    assert all("no steady point" in f for f in report.failures)

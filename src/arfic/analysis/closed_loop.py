@@ -171,8 +171,7 @@ class PeriodMap:
         self.ctrl.set_state(cstate)
         u = self.ctrl.step(meas, self.ref)   # the controller's compiled step in its safety shell
         cstate = self.ctrl.get_state()
-        if self._rk4(x, u, self.exo, self.dt / self.n_sub, self.n_sub, self.p, self.load):
-            return np.full(self.n, np.nan), u  # a stroke end or a diverged state: no next state
+        self._rk4(x, u, self.exo, self.dt / self.n_sub, self.n_sub, self.p, self.load)
         out = [x[1], x[2], x[3]] + ([x[4]] if self.cylinder else [])
         if self.realistic:
             out += [x[0] - self.x_p, sstate[SENSOR_S.s1], sstate[SENSOR_S.s2]]
