@@ -63,8 +63,8 @@ def test_cli_tune_bad_input(tmp_path):
     sc.write_text('[controller]\nkind = "arc"\n')
     r = CliRunner().invoke(main, ["tune", str(sc), str(pi), "--out", str(tmp_path / "o")])  # every scenario's gains
     assert r.exit_code == 2 and r.output.count("arfic: error:") == 1 and f"{pi}: controller.kind" in r.output, r.output
-    bad = tmp_path / "light.toml"  # 0.175 kg: the calibration hits the cap-end stop in its first period
-    bad.write_text('[controller]\nkind = "arc"\n[plant_scale]\nm = 0.001\n')
+    bad = tmp_path / "at_the_end.toml"  # 10 µm from the rod end: the calibration hits the stop at once
+    bad.write_text('[controller]\nkind = "arc"\n[plant]\nx_start = 0.99999\n')
     r = CliRunner().invoke(main, ["tune", str(bad), "--jobs", "1", "--out", str(tmp_path / "o")])
     assert r.exit_code == 1 and r.output.count("arfic: error:") == 1 and "calibration" in r.output, r.output
     assert "Traceback" not in r.output
