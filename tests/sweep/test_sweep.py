@@ -106,6 +106,8 @@ def test_parse_require():
     assert not r[0].passes({"event": "stroke_end", "rms_velocity_error": 1e-6})   # a failed run fails
     assert not r[0].passes({"event": "completed", "rms_velocity_error": math.nan})
     assert r[0].passes({"event": "completed", "rms_velocity_error": 1e-6})
+    assert r[0].passes({"event": "completed", "fault": False, "rms_velocity_error": 1e-6})
+    assert not r[0].passes({"event": "completed", "fault": True, "rms_velocity_error": 1e-6})  # held at u_safe
 
 
 # ------------------------------------------------------------------ distributions and seeds

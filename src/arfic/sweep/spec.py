@@ -237,9 +237,10 @@ class Requirement:
     threshold: float
 
     def passes(self, row: Mapping[str, Any]) -> bool:
-        """True when the run completed and its metric is a finite number that satisfies the criterion."""
+        """True when the run completed without a latched fault (its output held at u_safe is no
+        controller meeting a requirement) and its metric is a finite number that satisfies the criterion."""
         v = row.get(self.metric)
-        if row.get("event") != "completed" or v is None or isinstance(v, (str, bool)):
+        if row.get("event") != "completed" or row.get("fault") or v is None or isinstance(v, (str, bool)):
             return False
         v = float(v)
         return math.isfinite(v) and _CMP[self.op](v, self.threshold)
