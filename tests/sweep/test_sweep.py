@@ -441,3 +441,9 @@ def test_compiled_loops_release_the_gil():
     from arfic.simulation.simulate import _open_loop_inputs, _run_compiled
 
     assert _run_compiled.targetoptions.get("nogil") and _open_loop_inputs.targetoptions.get("nogil")
+
+
+def test_no_more_workers_than_points(tmp_path):
+    plan = expand(tiny_base(), parse_vary(["plant_scale.m=1.0,1.1"]))
+    run_plan(plan, tmp_path / "o", jobs=8, progress=False)
+    assert read_manifest(tmp_path / "o")["jobs"] == 2

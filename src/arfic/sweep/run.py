@@ -10,7 +10,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from arfic.errors import ConfigError
 from arfic.sweep.engine import (
-    DaskEngine, LocalEngine, WarmUpError, check_executor, compiled_here, run_point, warm_up,
+    DaskEngine, LocalEngine, WarmUpError, check_executor, compiled_here, default_jobs, run_point, warm_up,
 )
 from arfic.sweep.spec import Plan, Requirement, structure
 from arfic.sweep.store import PARTS, Columns, finished_rows, write_results
@@ -136,6 +136,8 @@ def run_plan(plan: Plan, out: str | Path, *, requirements: Sequence[Requirement]
             if keep_timeseries:
                 (out / "timeseries").mkdir(exist_ok=True)
             engine: Any
+            # no more workers than points to run (--jobs 99 for 2 points started 99)
+            jobs = min(default_jobs() if jobs is None else jobs, len(pending))
             if executor == "dask":
                 engine = DaskEngine(jobs=jobs, warm=warm, name=plan.name, scheduler=scheduler)
             else:
