@@ -447,3 +447,12 @@ def test_no_more_workers_than_points(tmp_path):
     plan = expand(tiny_base(), parse_vary(["plant_scale.m=1.0,1.1"]))
     run_plan(plan, tmp_path / "o", jobs=8, progress=False)
     assert read_manifest(tmp_path / "o")["jobs"] == 2
+
+
+def test_a_plan_beyond_max_points_is_refused_before_any_expansion():
+    from arfic.sweep.spec import MAX_POINTS
+
+    with pytest.raises(ConfigError, match=f"at most {MAX_POINTS}"):  # 10^8 points took 2.4 GB and a minute
+        expand(tiny_base(), [], parse_sample(["plant_scale.m=uniform(0.8,1.2)"]), n=10 ** 8)
+    with pytest.raises(ConfigError, match="--vary x --n"):
+        expand(tiny_base(), parse_vary(["plant_scale.m=0.9,1.1"]), n=MAX_POINTS // 2 + 1)

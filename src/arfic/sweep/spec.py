@@ -59,6 +59,10 @@ DISTRIBUTIONS: dict[str, tuple[tuple[str, ...], str]] = {
 }
 
 #: Pass-criterion comparison operators.
+#: Points of one sweep: each is expanded and validated up front (about 1.6 ms and 3 kB of this process
+#: each), so 10⁵ points wait about 3 min before the first run; a bigger study is several sweeps (--seed).
+MAX_POINTS = 100_000
+
 _CMP = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "<": lambda a, b: a < b, ">": lambda a, b: a > b}
 _REQ = re.compile(r"^\s*(?P<metric>[A-Za-z_][A-Za-z0-9_]*)\s*(?P<op><=|>=|<|>)\s*(?P<num>\S+)\s*$")
 
@@ -477,6 +481,10 @@ def expand(base: Mapping[str, Any], vary: Sequence[Vary] = (), sample: Sequence[
     plan = Plan(base=base, name=name, vary=list(vary), sample=list(sample), n=n, seed=root)
     seen: set[str] = set()
     n_points = n * math.prod(len(v.values) for v in vary)
+    if n_points > MAX_POINTS:
+        raise ConfigError("--n" if not vary else "--vary x --n", n_points, "points",
+                          f"at most {MAX_POINTS} in one sweep (each point is expanded and checked before the first "
+                          "run); split a bigger study into sweeps with their own --seed or --vary values")
     drawn = draw(sample, root, range(n_points))
     i = 0
     for combo in itertools.product(*(v.values for v in vary)):
