@@ -19,7 +19,6 @@ def _scenario(kind: str):
     data = tomllib.loads((default_scenario_dir() / "fig09_arfic.toml").read_text(encoding="utf-8"))
     data["duration"] = 0.01
     data["controller"]["kind"] = kind
-    data["calibration"] = {**data.get("calibration", {}), "duration": 0.01, "window": 0.005}
     data["metrics"] = {**data.get("metrics", {}), "settle_time": 0.0}
     return parse_scenario(data, name="aside")
 

@@ -183,3 +183,22 @@ def test_shipped_scenarios_are_far_inside_rk4s_stability_limit(path):
         sc = parse_scenario(variant(data, sensors="ideal", plant=plant))
         _, mode, limit = step_limit(sc.actuator(), sc.dt)
         assert sc.dt / sc.substeps * abs(mode.rate) < 0.1 * limit, (plant, mode)
+
+
+@pytest.mark.parametrize("change, fragments", [
+    # the valve saturated throughout: F_Ln came out as the stall force, 99327 N
+    ({"reference": {"kind": "constant", "value": 0.5}},
+     ["calibration = 'F_Ln = 99327.3 N': must be a calibration run in which the valve is not saturated: "
+      "|u| was within 1 % of u_max = 10 V for 100% of the last 1 s", "give F_Ln in newtons"]),
+    # ARC into a spring: the force grows as long as the piston moves (+18 % over the window)
+    ({"load": {"kind": "spring_damper"}},
+     ["calibration = 'F_Ln = 99698.6 N': must be a steady force over the last 1 s: it moved by +1.84e+04 N "
+      "(+18% of its mean; at most 5%)", "give F_Ln in newtons"]),
+])
+def test_a_calibration_that_measures_no_nominal_force_is_refused(change, fragments):
+    data = {**_toml("src/arfic/experiments/scenarios/fig09_arfic.toml"), **change}
+    with pytest.raises(ConfigError) as ei:
+        parse_scenario(data).resolve()
+    assert ei.value.field == "calibration"
+    for f in fragments:
+        assert f in str(ei.value)

@@ -32,11 +32,10 @@ FIG09 = ROOT / "scenarios" / "paper" / "fig09_arfic.toml"
 
 
 def tiny_base(duration: float = 0.3) -> dict:
-    """Fig 9 shortened to a fraction of a second (a smoke test, not the paper's numbers)."""
+    """Fig 9 shortened to a fraction of a second (a smoke test, not the paper's numbers); its own
+    8 s calibration (a shorter one is not steady, and refused)."""
     data = tomllib.loads(FIG09.read_text(encoding="utf-8"))
     data["duration"] = duration
-    data["calibration"]["duration"] = 0.3
-    data["calibration"]["window"] = 0.1
     data["metrics"]["settle_time"] = 0.1
     return data
 

@@ -46,9 +46,9 @@ SENSOR_PROFILES = ("ideal", "realistic")
 PERTURBED_SCALE: dict[str, float] = {"m": 1.3, "b": 1.3, "F_fc0": 1.3, "beta_e": 0.7}
 PLANTS: dict[str, dict[str, float]] = {"nominal": {}, "perturbed": PERTURBED_SCALE}
 
-#: Durations of ``quick=True`` (tests): the run, the calibration and its averaging window, s.
+#: Durations of ``quick=True`` (tests): the run and the metrics' settling time, s.  The calibration
+#: stays the scenario's (8 s of Fig 9 take about 15 ms; 1 s left F_Ln 26 % short and still rising).
 QUICK_DURATION = 2.0
-QUICK_CALIBRATION = (1.0, 0.5)
 QUICK_SETTLE = 0.2
 
 #: Columns of metrics.csv / metrics.md, in order (SI units).
@@ -135,7 +135,7 @@ def load_experiments(directory: str | Path | None = None) -> list[Experiment]:
 
 # Variants ----------------------------------------------------------------------------------
 def _quick(data: dict) -> dict:
-    """Shorter durations (tests): the run, the load schedule's times and the calibration."""
+    """Shorter durations (tests): the run and the load schedule's times."""
     d = copy.deepcopy(data)
     old = float(d.get("duration", 20.0))
     d["duration"] = min(old, QUICK_DURATION)
@@ -143,8 +143,6 @@ def _quick(data: dict) -> dict:
     u_L = d.get("load", {}).get("u_L")
     if isinstance(u_L, dict) and "times" in u_L:
         u_L["times"] = [t * f for t in u_L["times"]]
-    cal = d.setdefault("calibration", {})
-    cal["duration"], cal["window"] = QUICK_CALIBRATION
     d.setdefault("metrics", {})["settle_time"] = min(d.get("metrics", {}).get("settle_time", 1.0), QUICK_SETTLE)
     return d
 

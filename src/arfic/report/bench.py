@@ -80,6 +80,8 @@ def _scenario_file(workdir: Path, duration: float) -> Path:
     data["reference"] = {"kind": "sine", "offset": 0.0, "amplitude": 0.02, "frequency": 0.1}
     data["controller"]["kind"] = "arc"
     data["controller"].pop("impedance", None)
+    # no start at a calibrated force: under this sine the calibration has none (refused, [D12])
+    data["calibration"]["start_at_nominal_force"] = False
     data["name"] = f"fig09_{duration:g}s"
     p = workdir / f"fig09_{duration:g}s.toml"
     p.write_text(tomli_w.dumps(data), encoding="utf-8")

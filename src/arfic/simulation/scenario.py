@@ -65,6 +65,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 from arfic.control import ARCParams, ImpedanceParams, make_controller
 from arfic.control.arc import ARC
 from arfic.control.base import CompiledController
@@ -87,6 +89,11 @@ from arfic.simulation.simulate import (
     COLUMNS, MAX_PERIODS, compile_loop, compile_parts, compiled_loop, is_cached, quiet_compiles, simulate,
     simulate_chunks, step_limit, step_refusal,
 )
+
+#: Largest trend of the calibrated force over its window, as a fraction of its mean: half the ±10 %
+#: regular band of the impedance rule.  Fig 9's calibration (8 s, 1 s window) drifts by 3e-6
+#: (ideal sensors) to 6e-4 (realistic, perturbed plant); every shipped scenario by at most 1.6e-3.
+CALIBRATION_DRIFT = 0.05
 
 TOP_KEYS = {"name", "description", "duration", "control_rate", "substeps", "seed", "plant",
             "plant_scale", "reference", "load", "disturbance", "controller", "calibration",
@@ -169,10 +176,13 @@ class Scenario:
         return Actuator(plant=self.true_plant if plant is None else plant,
                         load=self.load if load is None else load, disturbance=self.disturbance)
 
-    def calibrate_nominal_force(self) -> float:
+    def calibrate_nominal_force(self, check: bool = True) -> float:
         """F_Ln [N]: mean measured F_L at the reference velocity with the first load command.
 
         The sensors are the scenario's without its ``[[faults]]`` (their times are the experiment's).
+        With ``check`` (all but the sweep's 20-period warm-up), a window in which the valve was
+        saturated for more than half the samples (F_Ln would be the drive's stall force) or the
+        force not steady (:data:`CALIBRATION_DRIFT`) is a ConfigError on ``calibration``.
         """
         load = self.load
         if isinstance(load, ThrottlingCylinder):
@@ -193,21 +203,42 @@ class Scenario:
                               "a calibration of the nominal load force F_Ln that completes, but it ended early: "
                               f"{res.message}; check the plant, load and reference, or give F_Ln in newtons")
         n = max(1, int(round(self.calibration.window / self.dt)))
-        return float(res["meas_F_L"][-n:].mean())
+        F, F_Ln, w = res["meas_F_L"][-n:], float(res["meas_F_L"][-n:].mean()), self.calibration.window
+        if not check:
+            return F_Ln
+        give = ("give F_Ln in newtons (controller.impedance.F_Ln, metrics.force_reference), "
+                "or a reference velocity and load at which the force settles")
+        u_max = float(self.controller_args.get("u_max", 10.0))
+        saturated = float(np.mean(np.abs(res["u"][-n:]) >= 0.99 * u_max))
+        if saturated > 0.5:
+            raise ConfigError("calibration", f"F_Ln = {F_Ln:.6g} N", "", (
+                f"a calibration run in which the valve is not saturated: |u| was within 1 % of u_max = "
+                f"{u_max:g} V for {saturated:.0%} of the last {w:g} s, so the force is what the drive can push "
+                f"at its limit, not the load's at the reference; {give}"))
+        drift = float(np.polyfit(res["t"][-n:], F, 1)[0]) * w if n > 2 else 0.0  # N: least-squares trend
+        if abs(drift) > CALIBRATION_DRIFT * abs(F_Ln):
+            raise ConfigError("calibration", f"F_Ln = {F_Ln:.6g} N", "", (
+                f"a steady force over the last {w:g} s: it moved by {drift:+.3g} N ({drift / abs(F_Ln):+.0%} of "
+                f"its mean; at most {CALIBRATION_DRIFT:.0%}); lengthen calibration.duration, or {give}"))
+        return F_Ln
 
-    def resolve(self) -> "Scenario":
+    def resolve(self, check: bool = True) -> "Scenario":
         """The scenario with F_Ln calibrated where asked, the start state and force reference set.
+
+        ``check``: refuse a calibration that measures no nominal force (:meth:`calibrate_nominal_force`)
+        where the file asks for it (F_Ln, start_at_nominal_force or force_reference = "calibrate"); the
+        implicit "auto" reference of the metrics is not checked (a sine reference has no steady force).
 
         ``metrics.force_reference = "auto"`` is the impedance controller's F_Ln,
         else the calibrated force for a load cylinder, else none.
         """
         fr = self.metrics.force_reference
         auto_cal = fr == "auto" and not _has_impedance(self.controller_kind) and isinstance(self.load, ThrottlingCylinder)
-        need_cal = self.F_Ln_calibrate or self.calibration.start_at_nominal_force or fr == "calibrate" or auto_cal
+        asked = self.F_Ln_calibrate or self.calibration.start_at_nominal_force or fr == "calibrate"
         F = None
-        if need_cal:
+        if asked or auto_cal:
             with compiled_aside(self):
-                F = self.calibrate_nominal_force()
+                F = self.calibrate_nominal_force(check and asked)
         args = dict(self.controller_args)
         if self.F_Ln_calibrate:
             args["impedance"] = dataclasses.replace(args["impedance"], F_Ln=F)

@@ -55,8 +55,7 @@ def _base(duration: float) -> dict[str, Any]:
 
     base = _fig09(duration)
     if duration < 2.0:
-        base = {**base, "calibration": {"start_at_nominal_force": True, "duration": 0.3, "window": 0.1},
-                "metrics": {"settle_time": 0.1}}
+        base = {**base, "metrics": {"settle_time": 0.1}}  # Fig 9's own calibration: a shorter one is not steady
     return base
 
 

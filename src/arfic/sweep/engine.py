@@ -108,7 +108,8 @@ def warm_up(points: Sequence[Mapping[str, Any]], name: str = "scenario") -> tupl
     rows = []
     for data in points:
         try:
-            res, metrics = parse_scenario(warm_scenario(data), name=name).run()
+            sc = parse_scenario(warm_scenario(data), name=name)
+            res, metrics = sc.run(resolved=sc.resolve(check=False))  # 20 periods: no steady force to check
         except Exception as e:
             kind = (data.get("controller") or {}).get("kind", "arfic") if isinstance(data, Mapping) else "?"
             raise WarmUpError(f"the warm-up run (20 control periods of a {kind} point) failed: "
