@@ -9,6 +9,8 @@
   names): the regulated command ẋ_s [m/s] and its derivatives, the estimates θ̂1 [1/kg],
   θ̂2 [N/kg], θ̂3 [Pa], the latched fault (1.0), the output before saturation [V], the estimated
   Ḟ_L [N/s], the impedance m_c [kg] and b_c [N·s/m] in use, the velocity error z1 = v − ẋ_s [m/s].
+  A slot a controller kind does not compute is NaN ("not applicable": a PI controller has no θ̂,
+  an open-loop schedule no ẋ_s), in the record as in ``CompiledController.diag``.
 * :data:`CTRL_P`, the parameter slots every controller starts with: control period ``dt`` [s],
   valve-voltage limit ``u_max`` [V], output after a fault ``u_safe`` [V]; :data:`CTRL_S`, the
   state slot every controller starts with: the latched ``fault`` flag (1.0 = faulted).  Both go on

@@ -13,7 +13,7 @@ from arfic.control import (
 )
 from arfic.control.arc import _arc_step
 from arfic.control.arfic import _arfic_step
-from arfic.control.base import CompiledController
+from arfic.control.base import DIAG, CompiledController
 from arfic.errors import ConfigError
 from arfic.plant.params import PlantParams
 from arfic.schedule import Schedule
@@ -143,3 +143,12 @@ def test_factory_accepts_tables_of_fields():
         make_controller("pi", dt="fast")
     with pytest.raises(ConfigError, match="controller.params"):
         make_controller("arc", params=3)
+
+
+def test_diag_is_not_applicable_before_a_step_and_after_reset():
+    c = PIVelocity()
+    assert np.all(np.isnan(c.diag))  # no step yet: nothing computed
+    c.step([0.0, 0.0, 0.01, 8e6, 6e6, 1.8e4], [0.02, 0.0, 0.0])
+    assert c.diag[DIAG.z1] == pytest.approx(-0.01, abs=1e-15) and np.isnan(c.diag[DIAG.theta3])
+    c.reset()
+    assert np.all(np.isnan(c.diag))

@@ -7,7 +7,7 @@ import pytest
 
 from arfic.control import ARC, ARCParams, alpha2_terms
 from arfic.control.arc import ARC_S, N_ARC_STATE, load_rate_update
-from arfic.control.base import MEAS, N_DIAG, REF
+from arfic.control.base import DIAG, MEAS, N_DIAG, REF
 from arfic.simulation import Sine, simulate
 
 # Partials vs central differences with step h = 1e-5·max(|arg|, typical size): truncation
@@ -105,5 +105,6 @@ def test_diag_layout_is_filled():
     c = ARC()
     c.step([0.0, 0.0, 0.02, 8e6, 6e6, 1.8e4], [0.02, 0.0, 0.0])
     assert c.diag.shape == (N_DIAG,)
-    assert np.all(np.isfinite(c.diag))
+    assert np.all(np.isfinite(np.delete(c.diag, [DIAG.m_c, DIAG.b_c])))
+    assert np.isnan(c.diag[DIAG.m_c]) and np.isnan(c.diag[DIAG.b_c])  # no impedance layer in ARC
     assert c.diag[3] == pytest.approx(1 / 175.0, rel=1e-2)

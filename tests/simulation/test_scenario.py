@@ -23,9 +23,13 @@ def test_examples_are_shipped():
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_shipped_scenario_runs(path):
-    res, metrics = load_scenario(path).run()
+    sc = load_scenario(path)
+    res, metrics = sc.run()
     assert res.completed, res.message
-    assert math.isfinite(metrics["rms_velocity_error"])
+    if sc.controller_kind == "open_loop":  # a valve schedule tracks no ẋ_s: the error does not apply
+        assert metrics["rms_velocity_error"] is None
+    else:
+        assert math.isfinite(metrics["rms_velocity_error"])
     assert metrics["u_min"] >= -10.0 and metrics["u_max"] <= 10.0
     df = res.to_pandas()
     assert {"x_p", "v", "P1", "P2", "P_L", "F_L", "u", "u_L", "xd_dot", "xs_dot",

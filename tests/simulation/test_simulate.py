@@ -1,4 +1,5 @@
-"""The simulator's boundary: the RK4 step checked against the plant's fastest linear mode."""
+"""The simulator's boundary: the RK4 step checked against the plant's fastest linear mode; what a
+controller kind does not compute is NaN ("not applicable") in the record."""
 
 from __future__ import annotations
 
@@ -8,11 +9,14 @@ import math
 import numpy as np
 import pytest
 
-from arfic.control import ARC
+from arfic.control import ARC, ARFIC, OpenLoop, PIVelocity
+from arfic.control.base import DIAG_NAMES
 from arfic.errors import ConfigError
 from arfic.plant.dynamics import Actuator
 from arfic.plant.loads import SpringDamper
-from arfic.simulation import Constant, simulate
+from arfic.schedule import Schedule
+from arfic.simulation import Constant, Sine, simulate
+from arfic.simulation.metrics import compute_metrics
 from arfic.simulation.simulate import rk4_limit
 
 
@@ -42,3 +46,36 @@ def test_a_step_rk4_cannot_take_is_refused_and_the_step_it_names_works():
     assert np.max(r3.F_L) <= stall * (1 + 1e-9) and np.max(np.abs(r3.v)) < 0.012  # m/s: 0.0110 measured
     # 3 substeps against 6: 2.6 kN apart at the kink of the contact's onset (2.4 % of the stall force), then equal
     assert np.max(np.abs(r3.F_L - r6.F_L)) < 0.05 * stall and abs(r3.F_L[-1] - r6.F_L[-1]) < 1e-3
+
+
+#: The diagnostics each kind computes (the safety shell writes u_raw and fault for every kind).
+SHELL = {"u_raw", "fault"}
+COMPUTED = {
+    "open_loop": SHELL,
+    "pi": SHELL | {"xs_dot", "xs_ddot", "xs_dddot", "z1"},
+    "arc": SHELL | {"xs_dot", "xs_ddot", "xs_dddot", "z1", "theta1", "theta2", "theta3", "FL_dot"},
+    "arfic": set(DIAG_NAMES),
+}
+MAKE = {"open_loop": lambda: OpenLoop(Schedule.steps((0.0, 0.02), (1.0, -1.0))), "pi": PIVelocity, "arc": ARC,
+        "arfic": ARFIC}
+
+
+@pytest.mark.parametrize("kind", sorted(MAKE))
+def test_diagnostics_a_kind_does_not_compute_are_nan(kind):
+    runs = [simulate(MAKE[kind](), Sine(), duration=0.05, compiled=c) for c in (True, False)]
+    for res in runs:
+        nan = {n for n in DIAG_NAMES if np.all(np.isnan(res[n]))}
+        assert nan == set(DIAG_NAMES) - COMPUTED[kind]
+        assert all(np.all(np.isfinite(res[n])) for n in COMPUTED[kind])
+    for n in DIAG_NAMES:  # the compiled loop and the Python loop record the same, NaN included
+        np.testing.assert_array_equal(runs[0][n], runs[1][n])
+
+
+def test_estimates_of_a_pi_run_are_not_reported_as_zero():
+    m = compute_metrics(simulate(PIVelocity(), Sine(), duration=0.05), settle_time=0.0)
+    assert (m["theta1_final"], m["theta2_final"], m["theta3_final"]) == (None, None, None)
+    assert m["rms_velocity_error"] is not None and m["rms_velocity_error"] < 0.05  # PI tracks ẋ_d: it has z1
+    ol = compute_metrics(simulate(MAKE["open_loop"](), Sine(), duration=0.05), settle_time=0.0)
+    assert ol["rms_velocity_error"] is None and ol["theta3_final"] is None  # no command ẋ_s to track
+    assert ol["u_max"] == 1.0 and ol["u_min"] == -1.0
+

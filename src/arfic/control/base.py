@@ -14,7 +14,8 @@ Layouts (all SI):
   channel it is, since a rig with a dead sensor must stop.
 * reference, ``float64[N_REF]`` (:data:`REF`): desired velocity ẋ_d [m/s] and its first and
   second derivatives ẍ_d [m/s²], x⃛_d [m/s³].
-* diagnostics, ``float64[N_DIAG]`` (:data:`DIAG`): written by each step.
+* diagnostics, ``float64[N_DIAG]`` (:data:`DIAG`): written by each step; a slot the kind does not
+  compute (θ̂ of a PI controller) stays NaN, "not applicable", never a value that reads as one.
 * parameters: the slots of :data:`CTRL_P` (``dt`` [s], ``u_max`` [V], ``u_safe`` [V]), then
   the controller's own (each controller's layout starts with ``CTRL_P``).
 * state: :data:`CTRL_S` (``fault``, 1.0 = faulted), then the controller's own.
@@ -77,7 +78,8 @@ class CompiledController:
     kind : str
         The registered name.
     diag : ndarray
-        Diagnostics of the last step (slots :data:`DIAG`).
+        Diagnostics of the last step (slots :data:`DIAG`); NaN in the slots the kind does not compute
+        (and in every slot before the first step).
     """
 
     kind: str = ""
@@ -91,7 +93,7 @@ class CompiledController:
                              "CTRL_S slots (build them with arfic.declare.pack and common_values)")
         self._fuzzy = np.zeros(1) if fuzzy is None else np.ascontiguousarray(fuzzy, dtype=np.float64)
         self.state = self._state0.copy()
-        self.diag = np.zeros(N_DIAG)
+        self.diag = np.full(N_DIAG, np.nan)
         if type(self).kernel is None:
             raise TypeError(f"{type(self).__qualname__} has no compiled kernel: set its kernel and register it "
                             "with @register_controller (see docs/extending.md)")
@@ -127,7 +129,7 @@ class CompiledController:
 
     def reset(self) -> None:
         self.state[:] = self._state0
-        self.diag[:] = 0.0
+        self.diag[:] = np.nan
 
     def step(self, measurement: Any, reference: Any) -> float:
         """One control period; returns the valve voltage [V], already limited."""

@@ -364,7 +364,8 @@ def simulate_chunks(
     p, load, sp = inp.p, inp.load, inp.sp
     x = actuator.initial_state()
     controller.reset()
-    meas, diag, sstate = np.zeros(N_MEAS), np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE)
+    # diag starts NaN: the slots the kernel never writes stay "not applicable" (as in the Python path)
+    meas, diag, sstate = np.zeros(N_MEAS), np.full(N_DIAG, np.nan), np.zeros(N_SENSOR_STATE)
     loop = compiled_loop(type(controller).kernel, inp.load_cls) if use_compiled else None
     _say_if_compiling(loop if use_compiled else load_parts(inp.load_cls)[0])
     rows, ev, k0 = 0, 0, 0
