@@ -41,7 +41,7 @@ from gymnasium import spaces
 from arfic.layout import MEAS, N_MEAS
 from arfic.plant.dynamics import N_EXO
 from arfic.plant.sensors import N_SENSOR_STATE
-from arfic.simulation.simulate import EVENTS, load_parts, prepare_run
+from arfic.simulation.simulate import EVENTS, load_parts, prepare_run, whole_periods
 
 ENV_ID = "arfic/EHA-v0"
 DEFAULT_SCENARIO = Path(__file__).parent / "experiments" / "scenarios" / "fig09_arfic.toml"
@@ -80,7 +80,7 @@ class EHAEnv(gymnasium.Env):
         sc = sc.resolve()
         self.scenario = sc
         self.dt = sc.dt
-        self.n = int(round(sc.duration / sc.dt))
+        self.n = whole_periods("duration", sc.duration, sc.dt)
         self.u_max = float(sc.controller_args.get("u_max", 10.0))
         fr = sc.metrics.force_reference
         self.F_ref = None if fr == "none" else float(fr)

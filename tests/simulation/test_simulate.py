@@ -1,5 +1,6 @@
 """The simulator's boundary: the RK4 step checked against the plant's fastest linear mode; what a
-controller kind does not compute is NaN ("not applicable") in the record."""
+controller kind does not compute is NaN ("not applicable") in the record; a run is a whole number of
+control periods."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from arfic.plant.loads import SpringDamper
 from arfic.schedule import Schedule
 from arfic.simulation import Constant, Sine, simulate
 from arfic.simulation.metrics import compute_metrics
-from arfic.simulation.simulate import rk4_limit
+from arfic.simulation.simulate import PERIOD_RTOL, rk4_limit, whole_periods
 
 
 def _gain(z: complex) -> float:
@@ -79,3 +80,20 @@ def test_estimates_of_a_pi_run_are_not_reported_as_zero():
     assert ol["rms_velocity_error"] is None and ol["theta3_final"] is None  # no command ẋ_s to track
     assert ol["u_max"] == 1.0 and ol["u_min"] == -1.0
 
+
+@pytest.mark.parametrize("duration,rate", [(20.0, 1e3), (0.3, 1e3), (0.007, 1e3), (2.001, 1e3), (3600.0, 1e3),
+                                           (1.0, 3.0), (10.0, 300.0), (0.05, 2e4), (1e4, 1e3)])
+def test_decimal_durations_of_whole_periods_pass(duration, rate):
+    # float rounding of decimal values (0.3/1e-3 = 299.99999999999994) is ~1e-16 relative, within PERIOD_RTOL
+    assert whole_periods("duration", duration, 1.0 / rate) == round(duration * rate)
+
+
+@pytest.mark.parametrize("duration,near", [(2.0005, "2 s or 2.001 s"), (20.0 + 1e-7, "20 s or 20.001 s"),
+                                           (0.0015, "0.001 s or 0.002 s")])
+def test_a_duration_of_no_whole_number_of_periods_is_refused(duration, near):
+    assert abs(duration * 1e3 - round(duration * 1e3)) > PERIOD_RTOL * duration * 1e3  # beyond the tolerance
+    with pytest.raises(ConfigError, match=rf"duration = {duration!r} s: must be a whole number of control "
+                                          rf"periods of 0.001 s, e.g. {near}$"):
+        simulate(PIVelocity(), Sine(), duration=duration, dt=1e-3)
+    with pytest.raises(ConfigError, match="at least one control period"):
+        simulate(PIVelocity(), Sine(), duration=4e-4, dt=1e-3)

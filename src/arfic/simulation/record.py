@@ -18,7 +18,7 @@ import numpy as np
 from arfic.errors import ConfigError
 from arfic.io.tables import TableStream
 from arfic.simulation.result import SIGNAL_UNITS
-from arfic.simulation.simulate import COLUMNS
+from arfic.simulation.simulate import COLUMNS, PERIOD_RTOL
 
 
 def record_names(names: str | Iterable[str] | None) -> list[str]:
@@ -42,7 +42,7 @@ def record_stride(every: float | None, dt: float) -> int:
     if not (math.isfinite(every) and every > 0):
         raise ConfigError("--record-every", every, "s", "a finite time > 0")
     k = round(every / dt)
-    if k < 1 or abs(k * dt - every) > 1e-9 * max(every, dt):
+    if k < 1 or abs(k * dt - every) > PERIOD_RTOL * max(every, dt):
         raise ConfigError("--record-every", every, "s", f"a whole multiple of the control period {dt:g} s")
     return int(k)
 

@@ -3,7 +3,7 @@
 A scenario file (every key optional; units in brackets)::
 
     name = "fig09_arfic"
-    duration = 20.0            # [s]
+    duration = 20.0            # [s], a whole number of control periods
     control_rate = 1000.0      # [Hz]
     substeps = 2               # RK4 steps per control period
     seed = 0                   # sensor-noise seed
@@ -87,7 +87,7 @@ from arfic.simulation.references import Sine
 from arfic.simulation.result import SimulationResult
 from arfic.simulation.simulate import (
     COLUMNS, MAX_PERIODS, compile_loop, compile_parts, compiled_loop, is_cached, quiet_compiles, simulate,
-    simulate_chunks, step_limit, step_refusal,
+    simulate_chunks, step_limit, step_refusal, whole_periods,
 )
 
 #: Largest trend of the calibrated force over its window, as a fraction of its mean: half the ±10 %
@@ -331,8 +331,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", seed, "", "an integer >= 0")
     dt = 1.0 / rate
-    if duration < dt:
-        raise ConfigError("duration", duration, "s", f"at least one control period (1/control_rate = {dt} s)")
+    whole_periods("duration", duration, dt)
     if duration * rate > MAX_PERIODS:
         raise ConfigError("duration", duration, "s", f"at most {MAX_PERIODS:.0e} control periods "
                           f"(duration × control_rate; here {duration * rate:.3g})")
@@ -405,6 +404,8 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     sensors = build(SensorParams, data.get("sensors"), "sensors", faults=fault_objs)
     sensors.pack(dt)  # validates the velocity filter against the control rate
     cal = build(Calibration, data.get("calibration"), "calibration")
+    if F_cal:
+        whole_periods("calibration.duration", cal.duration, dt)
     metrics = build(MetricsSpec, data.get("metrics"), "metrics", {"settle_time": "s", "force_reference": "N"})
     if metrics.settle_time >= duration:
         raise ConfigError("metrics.settle_time", metrics.settle_time, "s", f"shorter than duration = {duration} s")

@@ -244,6 +244,25 @@ def step_refusal(need: float, mode: Mode, limit: float, h: float, at: str = "") 
             f"|λ| = {abs(mode.rate):.4g} rad/s: above RK4's stability limit {limit:.3f} for this mode")
 
 
+#: Relative tolerance of "a whole number of control periods": |duration − n·dt| <= PERIOD_RTOL·duration.
+#: Decimal durations and rates are off by float rounding only (20.0 s at 1 kHz is 20000.000000000004
+#: periods, 0.3 s is 299.99999999999994: ~1e-16 relative), a real fraction of a period far more.
+PERIOD_RTOL = 1e-9
+
+
+def whole_periods(field: str, duration: float, dt: float) -> int:
+    """The number of control periods of ``dt`` [s] in ``duration`` [s], refusing a duration that is not a
+    whole number of them (it would be rounded silently) with the two nearest durations that are."""
+    x = duration / dt
+    n = round(x)
+    if n < 1:
+        raise ConfigError(field, duration, "s", f"at least one control period ({dt:.12g} s)")
+    if abs(duration - n * dt) > PERIOD_RTOL * duration:
+        near = " or ".join(f"{k * dt:.12g} s" for k in (math.floor(x), math.ceil(x)) if k >= 1)
+        raise ConfigError(field, duration, "s", f"a whole number of control periods of {dt:.12g} s, e.g. {near}")
+    return int(n)
+
+
 def _check_run(duration: float, dt: float, substeps: int, actuator: Actuator) -> int:
     if not (math.isfinite(dt) and dt > 0):
         raise ConfigError("dt", dt, "s", "a finite control period > 0")
@@ -254,9 +273,7 @@ def _check_run(duration: float, dt: float, substeps: int, actuator: Actuator) ->
     need, mode, limit = step_limit(actuator, dt)
     if substeps < need:
         raise ConfigError("substeps", int(substeps), "", step_refusal(need, mode, limit, dt / substeps, f" at dt = {dt:.4g} s"))
-    n = int(round(duration / dt))
-    if n < 1:
-        raise ConfigError("duration", duration, "s", f"at least one control period ({dt} s)")
+    n = whole_periods("duration", duration, dt)
     if n > MAX_PERIODS:
         raise ConfigError("duration", duration, "s", f"at most {MAX_PERIODS:.0e} control periods of {dt} s")
     return n
@@ -287,7 +304,7 @@ def simulate(
     actuator : Actuator, optional
         The true plant, its load and disturbance; paper defaults if omitted.
     duration : float
-        Simulated time, s (``round(duration/dt)`` control periods).
+        Simulated time, s: a whole number of control periods (:func:`whole_periods`).
     dt : float
         Control period, s (1e-3 for the paper's 1 kHz).
     substeps : int
