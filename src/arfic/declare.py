@@ -60,6 +60,8 @@ class Param:
     optional: bool = False
     packed: bool = True
     allowed: str = ""
+    within: tuple[float, float] | None = None
+    why: str = ""
 
     def unit_of(self, i: int | None = None) -> str:
         if isinstance(self.unit, tuple):
@@ -69,7 +71,8 @@ class Param:
 
 def param(default: Any, unit: str | tuple[str, ...] = "", check: str | None = "finite", *, doc: str = "",
           eq: str = "", size: int = 0, choices: Iterable[str] = (), optional: bool = False,
-          packed: bool = True, allowed: str = "", factory: Callable[[], Any] | None = None) -> Any:
+          packed: bool = True, allowed: str = "", within: tuple[float, float] | None = None, why: str = "",
+          factory: Callable[[], Any] | None = None) -> Any:
     """A declared dataclass field.
 
     Parameters
@@ -92,11 +95,14 @@ def param(default: Any, unit: str | tuple[str, ...] = "", check: str | None = "f
         Whether the field has a slot in the component's packed layout.
     allowed : str
         Replaces the generated "what is allowed" phrase of error messages.
+    within : (float, float), optional
+        The closed range every value must lie in, in ``unit`` (a schedule: each of its values), and
+        ``why``, the reason for it; both go into error messages and the parameter reference.
     factory : callable, optional
         ``default_factory`` of the field (for a nested declared component).
     """
     meta = {_KEY: Param(unit=unit, check=check, doc=doc, eq=eq, size=size, choices=tuple(choices),
-                        optional=optional, packed=packed, allowed=allowed)}
+                        optional=optional, packed=packed, allowed=allowed, within=within, why=why)}
     if factory is not None:
         return dataclasses.field(default_factory=factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -139,6 +145,22 @@ def _check_number(path: str, v: Any, unit: str, p: Param) -> float:
     return x
 
 
+def _within_phrase(p: Param) -> str:
+    lo, hi = p.within
+    return f"within [{lo:g}, {hi:g}] {p.unit_of()}" + (f" ({p.why})" if p.why else "")
+
+
+def _check_within(path: str, v: Any, p: Param) -> None:
+    """Each value of a number or a schedule (its ``values``) inside ``p.within``."""
+    vals = getattr(v, "values", None)
+    items = [(path, v)] if vals is None else [(path, vals[0])] if len(vals) == 1 else \
+        [(f"{path}.values[{i}]", x) for i, x in enumerate(vals)]
+    lo, hi = p.within
+    for where, x in items:
+        if not lo <= x <= hi:
+            raise ConfigError(where, x, p.unit_of(), _within_phrase(p))
+
+
 def validate(obj: Any) -> None:
     """Check every declared field of ``obj`` (normalising vectors to tuples of float), then ``_check``."""
     pre = _prefix(obj)
@@ -161,6 +183,8 @@ def validate(obj: Any) -> None:
             object.__setattr__(obj, f.name, vals)
         elif p.check is not None:
             _check_number(path, v, p.unit_of(), p)
+        if p.within is not None:
+            _check_within(path, v, p)
     check = getattr(obj, "_check", None)
     if check is not None:
         check()
@@ -275,6 +299,8 @@ def markdown(cls: type) -> str:
             default = ""
         allowed = p.allowed or (" or ".join(repr(c) for c in p.choices) if p.choices else
                                 ("true or false" if p.check == "bool" else CHECKS[p.check or "finite"][1]))
+        if p.within is not None:
+            allowed = _within_phrase(p)
         if p.size:
             allowed = f"{p.size} × {allowed}"
         if p.optional:

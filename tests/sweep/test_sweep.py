@@ -177,6 +177,18 @@ def test_a_schedule_is_not_silently_replaced():
     assert gamma["gamma"] == [2e-18, 5e-12, 1e4]
 
 
+def test_load_commands_beyond_the_valve_range_are_refused_by_the_sweep():
+    # tiny_base's u_L: -1, -0.7, -1 V; the load valve takes [-10, 0] V
+    at_bounds = expand(tiny_base(), parse_vary(["load.u_L*=10,0", "load.u_L.values[1]=-10,0"]))
+    assert len(at_bounds) == 4
+    with pytest.raises(ConfigError, match=r"load.u_L.values\[0\] = -10.5 V: must be within \[-10, 0\] V .*"
+                                          r"\(sweep point 0: load.u_L\*=10.5"):
+        expand(tiny_base(), parse_vary(["load.u_L*=10.5"]))
+    with pytest.raises(ConfigError, match=r"load.u_L.values\[\d\] = -1\d.\d+ V: must be within"):
+        expand(tiny_base(), (), parse_sample(["load.u_L*=uniform(9,11)"]), n=8, seed=1)
+    assert len(expand(tiny_base(), (), parse_sample(["load.u_L*=uniform(9,10)"]), n=8, seed=1)) == 8
+
+
 def test_every_point_is_validated_before_any_work():
     with pytest.raises(ConfigError) as e:
         expand(tiny_base(), parse_vary(["plant_scale.m=1.0,-1.0"]))

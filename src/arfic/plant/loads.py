@@ -46,6 +46,11 @@ from arfic.declare import declared, param
 from arfic.registry import LOADS
 from arfic.schedule import Schedule, schedule_eval
 
+#: The load-valve commands the throttling model takes, V: a servo valve's rated input is ±10 V (like the
+#: drive valve's, u_max = 10 V), beyond which the model's opening ∝ |u_L| is no valve's (u_L = −1e6 V
+#: drained the load chamber at once); and the model opens the valve with −u_L (the paper's −0.7 … −3.5 V).
+U_L_RANGE = (-10.0, 0.0)
+
 #: Codes of the built-in kinds in ``pack()[0]``; a registered kind gets the next free code.
 LOAD_CYLINDER, LOAD_SPRING_DAMPER, LOAD_FORCE = 0, 1, 2
 _CODES: dict[int, type] = {}
@@ -133,12 +138,12 @@ class ThrottlingCylinder:
     Parameters
     ----------
     u_L : Schedule
-        Load-valve command, V (the paper uses negative values: −0.7 V … −3.5 V;
-        the opening is proportional to ``|u_L|``, a smaller opening gives a
-        larger force).
+        Load-valve command, V, within :data:`U_L_RANGE` (the paper uses negative values: −0.7 V …
+        −3.5 V; the opening is proportional to ``|u_L|``, a smaller opening gives a larger force).
     """
 
     u_L: Schedule = param(None, "V", None, packed=False, factory=lambda: Schedule.constant(-2.0, name="load.u_L"),
+                          within=U_L_RANGE, why="the load valve's rated ±10 V, opened by −u_L as the paper's −0.7 … −3.5 V",
                           doc="Load-valve command schedule (a number or {times, values, interpolation})")
     kind: int = field(default=LOAD_CYLINDER, init=False, repr=False)
     force_kernel, input_kernel, params_kernel, chamber = _cylinder_force, _schedule_input, _no_params, True

@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 from arfic.declare import fields_of, units_of
 from arfic.errors import ConfigError
-from arfic.plant.loads import PrescribedForce, ThrottlingCylinder
+from arfic.plant.loads import PrescribedForce
 from arfic.plant.params import PlantParams
 from arfic.registry import CONTROLLERS, LOADS
 from arfic.schedule import Schedule
@@ -131,10 +131,4 @@ def _load(t: Mapping[str, Any]):
     schedules = {k: _schedule(f"load.{k}", v, units.get(k, "")) for k, v in t.items()
                  if k != "kind" and hints.get(k) is Schedule}
     rest = {k: v for k, v in t.items() if k != "kind" and k not in schedules}
-    load = build(cls, rest, "load", **schedules)
-    if isinstance(load, ThrottlingCylinder):
-        pos = [v for v in load.u_L.values if v > 0]
-        if pos:   # the throttling model opens with |u_L|; a positive command has no meaning in it
-            raise ConfigError("load.u_L", pos[0], "V", "<= 0 V (the load valve of the throttling model opens "
-                              "with -u_L, as the paper's commands -0.7 ... -3.5 V)")
-    return load
+    return build(cls, rest, "load", **schedules)
