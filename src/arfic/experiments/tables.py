@@ -35,10 +35,10 @@ def _head(c: str) -> str:
 
 
 def rows_to_markdown(rows: list[dict], columns: list[str] = COLUMNS) -> str:
-    def cell(v):
+    def cell(v):  # NaN: a metric that does not apply to the run, "n/a" (metrics.csv keeps nan for programs)
         if isinstance(v, float) and math.isfinite(v):
             return f"{v:.4g}"
-        return format_cell(v)
+        return format_cell(v, nonfinite="n/a")
 
     lines = ["| " + " | ".join(_head(c) for c in columns) + " |",
              "|" + "|".join("---" for _ in columns) + "|"]

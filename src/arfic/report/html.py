@@ -29,7 +29,7 @@ def _cls(verdict: str) -> str:
 
 
 def _cell(v: Any) -> str:
-    return html.escape(format_cell(v, "{:.4g}"))
+    return html.escape(format_cell(v, "{:.4g}", nonfinite="n/a"))  # NaN: the metric does not apply
 
 
 def _table(rows: list[dict], columns: list[str], units: dict[str, str]) -> str:
