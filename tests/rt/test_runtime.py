@@ -321,3 +321,15 @@ def test_the_clock_is_anchored_on_the_first_measurements_own_number(tmp_path):
     first = np.flatnonzero(log["seq"] >= 0)[0]
     assert log["seq"][first] == 1 and log["deadline"][first] == pytest.approx(1e-3, abs=1e-12)
     assert log["arrival"][first] == pytest.approx(opts.guard_s, abs=1e-9)  # s
+
+
+def test_a_session_of_no_whole_number_of_periods_is_refused_by_control_and_rig(tmp_path):
+    from arfic.rt.rig import run_rig
+
+    sc = _scenario(tmp_path)
+    with pytest.raises(rtm.Refusal, match=r"^--duration 2.0005 s: must be a whole number of control periods of "
+                                          r"0.001 s, e.g. 2 s or 2.001 s$"):
+        rtm.check_options(_opts(sc, tmp_path / "out", 2.0005))
+    with pytest.raises(rtm.Refusal, match=r"^--duration 2.0005 s: must be a whole number"):
+        run_rig(str(sc), "127.0.0.1:0", duration=2.0005, no_rt=True)
+    assert rtm.check_options(_opts(sc, tmp_path / "out", 0.3)).dt == 1e-3  # a decimal duration passes

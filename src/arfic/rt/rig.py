@@ -37,7 +37,7 @@ from arfic.plant.dynamics import N_EXO, exogenous, rk4_advance
 from arfic.plant.sensors import N_SENSOR_STATE
 from arfic.rt import protocol as pr
 from arfic.rt.transport import clock, wait_until
-from arfic.simulation.simulate import _sense
+from arfic.simulation.simulate import _sense, whole_periods
 
 _CHUNK = 4096  # noise rows drawn at a time (the same stream as one draw of all rows)
 
@@ -379,9 +379,10 @@ def run_rig(scenario: str, listen: str, *, duration: float | None = None, no_rt:
         sc = load_scenario(scenario)
     except ConfigError as e:
         raise Refusal(f"{scenario}: {e}") from None
-    n = int(round((duration if duration is not None else sc.duration) / sc.dt))
-    if n < 1:
-        raise Refusal(f"--duration {duration!r} s: must be at least one control period ({sc.dt} s)")
+    try:
+        n = whole_periods("--duration", duration if duration is not None else sc.duration, sc.dt)
+    except ConfigError as e:
+        raise Refusal(f"--duration {duration!r} s: must be {e.allowed}") from None
     try:
         link = UDPLink.listen(host, port)
     except LinkError as e:

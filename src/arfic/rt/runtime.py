@@ -115,8 +115,13 @@ def check_options(o: ControlOptions):
         sc = load_scenario(o.scenario)
     except ConfigError as e:
         raise Refusal(f"{o.scenario}: {e}") from None
-    if o.duration is not None and o.duration < sc.dt:
-        raise Refusal(f"--duration {o.duration!r} s: must be at least one control period ({sc.dt} s)")
+    if o.duration is not None:
+        from arfic.simulation.simulate import whole_periods
+
+        try:
+            whole_periods("--duration", o.duration, sc.dt)
+        except ConfigError as e:
+            raise Refusal(f"--duration {o.duration!r} s: must be {e.allowed}") from None
     _check_out(o.out, o.force)
     return sc
 
@@ -484,7 +489,7 @@ def run_control(o: ControlOptions, transport=None, say: Callable[[str], None] | 
 
 def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list, say) -> int:
     n_rig = info.periods if info.periods > 0 else 10**12
-    n_max = min(n_rig, int(round((o.duration or sc.duration) / sc.dt)))
+    n_max = min(n_rig, round((o.duration or sc.duration) / sc.dt))  # whole periods (checked before)
     sc_r = sc.resolve()
     calibrated = None
     if sc.F_Ln_calibrate:
