@@ -143,7 +143,8 @@ class ThrottlingCylinder:
     """
 
     u_L: Schedule = param(None, "V", None, packed=False, factory=lambda: Schedule.constant(-2.0, name="load.u_L"),
-                          within=U_L_RANGE, why="the load valve's rated ±10 V, opened by −u_L as the paper's −0.7 … −3.5 V",
+                          within=U_L_RANGE,
+                          why="the load valve's rated ±10 V, opened by −u_L as the paper's −0.7 … −3.5 V",
                           doc="Load-valve command schedule (a number or {times, values, interpolation})")
     kind: int = field(default=LOAD_CYLINDER, init=False, repr=False)
     force_kernel, input_kernel, params_kernel, chamber = _cylinder_force, _schedule_input, _no_params, True
