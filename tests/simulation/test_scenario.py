@@ -103,9 +103,10 @@ def test_realistic_sensors_estimate_velocity_from_quantised_position():
      "n_bad = 0: must be an integer >= 1"),   # was "= 0.0: must be a finite number > 0"
     # a duration of no whole number of periods ran rounded (2.0005 s at 1 kHz ran 2.001 s)
     ({"duration": 2.0005}, "duration", "duration = 2.0005 s: must be a whole number of control periods of "
-     "0.001 s, e.g. 2 s or 2.001 s"),
+     "0.001 s = 1/control_rate, e.g. 2 s or 2.001 s"),
     ({"duration": 1.0, "control_rate": 300.0, "calibration": {"duration": 2.005}}, "calibration.duration",
-     "2.005 s: must be a whole number of control periods of 0.00333333333333 s, e.g. 2.00333333333 s or "
+     "2.005 s: must be a whole number of control periods of 0.00333333333333 s = 1/control_rate, e.g. "
+     "2.00333333333 s or "
      "2.00666666667 s"),
 ])
 def test_invalid_scenarios_name_field_value_and_allowed(data, field, fragment):

@@ -331,7 +331,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", seed, "", "an integer >= 0")
     dt = 1.0 / rate
-    whole_periods("duration", duration, dt)
+    whole_periods("duration", duration, dt, " = 1/control_rate")
     if duration * rate > MAX_PERIODS:
         raise ConfigError("duration", duration, "s", f"at most {MAX_PERIODS:.0e} control periods "
                           f"(duration × control_rate; here {duration * rate:.3g})")
@@ -405,7 +405,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     sensors.pack(dt)  # validates the velocity filter against the control rate
     cal = build(Calibration, data.get("calibration"), "calibration")
     if F_cal:
-        whole_periods("calibration.duration", cal.duration, dt)
+        whole_periods("calibration.duration", cal.duration, dt, " = 1/control_rate")
     metrics = build(MetricsSpec, data.get("metrics"), "metrics", {"settle_time": "s", "force_reference": "N"})
     if metrics.settle_time >= duration:
         raise ConfigError("metrics.settle_time", metrics.settle_time, "s", f"shorter than duration = {duration} s")

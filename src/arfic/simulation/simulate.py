@@ -250,16 +250,18 @@ def step_refusal(need: float, mode: Mode, limit: float, h: float, at: str = "") 
 PERIOD_RTOL = 1e-9
 
 
-def whole_periods(field: str, duration: float, dt: float) -> int:
+def whole_periods(field: str, duration: float, dt: float, period: str = "") -> int:
     """The number of control periods of ``dt`` [s] in ``duration`` [s], refusing a duration that is not a
-    whole number of them (it would be rounded silently) with the two nearest durations that are."""
+    whole number of them (it would be rounded silently) with the two nearest durations that are;
+    ``period`` says where dt comes from (" = 1/control_rate")."""
     x = duration / dt
     n = round(x)
     if n < 1:
-        raise ConfigError(field, duration, "s", f"at least one control period ({dt:.12g} s)")
+        raise ConfigError(field, duration, "s", f"at least one control period ({dt:.12g} s{period})")
     if abs(duration - n * dt) > PERIOD_RTOL * duration:
         near = " or ".join(f"{k * dt:.12g} s" for k in (math.floor(x), math.ceil(x)) if k >= 1)
-        raise ConfigError(field, duration, "s", f"a whole number of control periods of {dt:.12g} s, e.g. {near}")
+        raise ConfigError(field, duration, "s", f"a whole number of control periods of {dt:.12g} s{period}, "
+                          f"e.g. {near}")
     return int(n)
 
 
