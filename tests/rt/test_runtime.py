@@ -177,11 +177,12 @@ def test_rig_killed_mid_run_safe_output_within_watchdog(tmp_path):
     assert _json(out / "timing.json")["end"] == "watchdog"
 
 
-class _Tamper:
-    """A link that corrupts chosen measurements on the way in (with a valid CRC) and adds garbage."""
+class _Link:
+    """A link wrapped around the real one: ``tamper(buf, n, seq)`` sees each measurement on the way in
+    and may change it or queue packets for the next reads; what the controller sends is kept."""
 
-    def __init__(self, inner, nan_at: int):
-        self.inner, self.nan_at = inner, nan_at
+    def __init__(self, inner):
+        self.inner = inner
         self.queue = []
         self.sent = []
 
@@ -196,17 +197,27 @@ class _Tamper:
             return len(d)
         n = self.inner.recv_into(buf, deadline)
         if n == pr.SIZES[pr.MEAS]:
-            seq = struct.unpack_from("<I", buf, 8)[0]
-            if seq == self.nan_at:
-                struct.pack_into("<d", buf, pr.MEAS_SIGNALS_OFFSET + 8, math.nan)
-                struct.pack_into("<I", buf, n - 4, zlib.crc32(bytes(buf[:n - 4])))
-            if seq % 10 == 5:  # garbage after it: short, long, another version, NaN in a HELLO
-                good = bytes(buf[:n])
-                self.queue += [good[:40], good + b"\0" * 8, good[:4] + b"\x07\x00" + good[6:], b"\xff" * 88]
+            self.tamper(buf, n, struct.unpack_from("<I", buf, 8)[0])
         return n
 
     def close(self):
         self.inner.close()
+
+
+class _Tamper(_Link):
+    """A link that corrupts chosen measurements on the way in (with a valid CRC) and adds garbage."""
+
+    def __init__(self, inner, nan_at: int):
+        super().__init__(inner)
+        self.nan_at = nan_at
+
+    def tamper(self, buf, n, seq):
+        if seq == self.nan_at:
+            struct.pack_into("<d", buf, pr.MEAS_SIGNALS_OFFSET + 8, math.nan)
+            struct.pack_into("<I", buf, n - 4, zlib.crc32(bytes(buf[:n - 4])))
+        if seq % 10 == 5:  # garbage after it: short, long, another version, NaN in a HELLO
+            good = bytes(buf[:n])
+            self.queue += [good[:40], good + b"\0" * 8, good[:4] + b"\x07\x00" + good[6:], b"\xff" * 88]
 
 
 def test_malformed_and_nonfinite_measurements(tmp_path):
@@ -233,29 +244,16 @@ def test_malformed_and_nonfinite_measurements(tmp_path):
     assert log["flags"][row] & lg.F_NONFINITE and log["flags"][row] & lg.F_FAULT
 
 
-class _FromTheFuture:
+class _FromTheFuture(_Link):
     """A link that slips in, after measurement ``at``, a valid measurement numbered ``seq`` (CRC correct)."""
 
     def __init__(self, inner, at: int, seq: int):
-        self.inner, self.at, self.seq = inner, at, seq
-        self.queue = []
+        super().__init__(inner)
+        self.at, self.seq = at, seq
 
-    def send(self, data):
-        self.inner.send(data)
-
-    def recv_into(self, buf, deadline):
-        if self.queue:
-            d = self.queue.pop(0)
-            buf[:len(d)] = d
-            return len(d)
-        n = self.inner.recv_into(buf, deadline)
-        if n == pr.SIZES[pr.MEAS] and struct.unpack_from("<I", buf, 8)[0] == self.at:
-            m = pr.decode(buf, n)[1]
-            self.queue.append(pr.encode(pr.MEAS, self.seq, *m[1:]))
-        return n
-
-    def close(self):
-        self.inner.close()
+    def tamper(self, buf, n, seq):
+        if seq == self.at:
+            self.queue.append(pr.encode(pr.MEAS, self.seq, *pr.decode(buf, n)[1][1:]))
 
 
 @pytest.mark.parametrize("seq", [10**9, 1300])
