@@ -467,3 +467,13 @@ def test_a_plan_beyond_max_points_is_refused_before_any_expansion():
         expand(tiny_base(), [], parse_sample(["plant_scale.m=uniform(0.8,1.2)"]), n=10 ** 8)
     with pytest.raises(ConfigError, match="--vary x --n"):
         expand(tiny_base(), parse_vary(["plant_scale.m=0.9,1.1"]), n=MAX_POINTS // 2 + 1)
+
+
+def test_a_requirement_on_a_metric_that_applies_to_no_run_says_so(tiny_file, tmp_path):
+    # event_time has a value only when a run ended early: here every run completes, so it holds nowhere
+    r = CliRunner().invoke(main, ["sweep", str(tiny_file), "--vary", "plant_scale.m=1.0", "--jobs", "1",
+                                  "--require", "event_time<1", "--require", "u_rms<10", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 1, r.output
+    assert "yield event_time<1: 0/1" in r.output and "yield u_rms<10: 1/1" in r.output
+    assert "arfic: note: event_time has no value in any completed run" in r.output
+    assert "u_rms has no value" not in r.output

@@ -14,7 +14,7 @@ from arfic.sweep.engine import (
 )
 from arfic.sweep.spec import Plan, Requirement, structure
 from arfic.sweep.store import PARTS, Columns, finished_rows, write_results
-from arfic.sweep.summary import write_summary
+from arfic.sweep.summary import finite, write_summary
 
 #: Row keys that describe how a point ran, not what it computed (left out of the resume check).
 _HOW = {"attempts", "worker_error"}
@@ -232,6 +232,11 @@ def sweep_command(scenario: Path, *, vary: Sequence[str], sample: Sequence[str],
              f"(95 % Wilson [{y['wilson95_low']:.4g}, {y['wilson95_high']:.4g}])"
              + (f" < --min-yield {min_yield:g}" if low else ""))
         status |= int(low)
+    done = [row for row in res.rows if row.get("event") == "completed"]
+    for r in reqs:  # a metric that does not apply (θ̂ of PI, an open loop's tracking error, event_time) is n/a
+        if done and not any(finite(row.get(r.metric)) for row in done):
+            echo(f"arfic: note: {r.metric} has no value in any completed run (it does not apply to them), "
+                 f"so '{r.text()}' holds in none", err=True)
     if bad and not reqs:
         kinds = ", ".join(sorted(k for k in events if k != "completed"))
         echo(f"arfic: warning: {bad} of {len(res.rows)} runs did not complete ({kinds}); see the event column "

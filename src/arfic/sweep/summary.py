@@ -45,7 +45,8 @@ def yields(rows: Sequence[Mapping[str, Any]], requirements: Sequence[Requirement
     return out
 
 
-def _finite(v: Any) -> bool:
+def finite(v: Any) -> bool:
+    """Whether ``v`` is a finite number (not a bool, None or text): a metric that applies."""
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
@@ -57,8 +58,8 @@ def figure(rows: Sequence[Mapping[str, Any]], inputs: Sequence[str],
     requirement's threshold is the dashed red line.  ``None`` when nothing is finite.
     """
     thresholds = {r.metric: r.threshold for r in requirements}
-    metrics = [m for m in (list(dict.fromkeys(thresholds)) or PLOTTED) if any(_finite(r.get(m)) for r in rows)]
-    xs = [c for c in inputs if len({r.get(c) for r in rows if _finite(r.get(c))}) >= 2]
+    metrics = [m for m in (list(dict.fromkeys(thresholds)) or PLOTTED) if any(finite(r.get(m)) for r in rows)]
+    xs = [c for c in inputs if len({r.get(c) for r in rows if finite(r.get(c))}) >= 2]
     if not metrics:
         return None
     import matplotlib
@@ -71,13 +72,13 @@ def figure(rows: Sequence[Mapping[str, Any]], inputs: Sequence[str],
     for i, m in enumerate(metrics):
         unit = METRIC_UNITS.get(m, "")
         label = f"{m} [{unit}]" if unit else m
-        vals = [r[m] for r in rows if _finite(r.get(m))]
+        vals = [r[m] for r in rows if finite(r.get(m))]
         ax = axes[i][0]
         ax.hist(vals, bins=min(50, max(5, int(math.sqrt(len(vals))) + 1)), color="#4477aa", histtype="stepfilled")
         ax.set_xlabel(label)
         ax.set_ylabel("points")
         for j, c in enumerate(xs, start=1):
-            pts = [(r[c], r[m]) for r in rows if _finite(r.get(c)) and _finite(r.get(m))]
+            pts = [(r[c], r[m]) for r in rows if finite(r.get(c)) and finite(r.get(m))]
             axes[i][j].plot([p[0] for p in pts], [p[1] for p in pts], ".", ms=3, color="#228833")
             axes[i][j].set_xlabel(c)
             axes[i][j].set_ylabel(label)
