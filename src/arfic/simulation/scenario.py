@@ -485,6 +485,13 @@ def compiled_aside(sc: Scenario, force: bool = False):
             if fork:
                 sys.stdout.flush()  # else the child would write this process's buffered output again
                 sys.stderr.flush()
+                # numba's typing and lowering registries loaded here, once for both processes, rather than by
+                # each one's first compile after the fork (7 of 7 alternating cold Fig 9 runs were faster so,
+                # median 11.9 -> 10.5 s; the two processes page-faulted less as they compiled side by side)
+                from numba.core.registry import cpu_target
+
+                cpu_target.typing_context.refresh()
+                cpu_target.target_context.refresh()
             ctx = multiprocessing.get_context("fork" if fork else "spawn")
             proc = ctx.Process(target=_compile_loop_of, args=(data,), daemon=True)
             proc.start()
