@@ -218,8 +218,10 @@ def fastest_mode(plant: PlantParams, load: LoadModel) -> Mode:
     K, C, m = k_h + k_L, plant.b + plant.F_fc0 * plant.eta + c_L, plant.m
     w, zeta = math.sqrt(K / m), C / (2.0 * math.sqrt(m) * math.sqrt(K))  # rad/s, damping ratio (no overflow)
     if zeta < 1.0:
-        on = f"the oil columns and the load (K = {k_h:.4g} + {k_L:.4g} N/m" if k_L else f"the oil columns (K = {k_h:.4g} N/m"
-        mode = Mode(w * complex(-zeta, math.sqrt(1.0 - zeta * zeta)), f"the oscillation of the mass on {on}, m = {m:.4g} kg)")
+        on = (f"the oil columns and the load (K = {k_h:.4g} + {k_L:.4g} N/m" if k_L
+              else f"the oil columns (K = {k_h:.4g} N/m")
+        mode = Mode(w * complex(-zeta, math.sqrt(1.0 - zeta * zeta)),
+                    f"the oscillation of the mass on {on}, m = {m:.4g} kg)")
     else:
         mode = Mode(complex(-w * zeta * (1.0 + math.sqrt(1.0 - 1.0 / (zeta * zeta)))),
                     f"the damping decay of the mass (C = {C:.4g} N*s/m, K = {K:.4g} N/m, m = {m:.4g} kg)")

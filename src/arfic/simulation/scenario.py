@@ -203,7 +203,8 @@ class Scenario:
                               "a calibration of the nominal load force F_Ln that completes, but it ended early: "
                               f"{res.message}; check the plant, load and reference, or give F_Ln in newtons")
         n = max(1, int(round(self.calibration.window / self.dt)))
-        F, F_Ln, w = res["meas_F_L"][-n:], float(res["meas_F_L"][-n:].mean()), self.calibration.window
+        F, w = res["meas_F_L"][-n:], self.calibration.window
+        F_Ln = float(F.mean())
         if not check:
             return F_Ln
         give = ("give F_Ln in newtons (controller.impedance.F_Ln, metrics.force_reference), "
@@ -435,7 +436,8 @@ def _check_step(sc: Scenario, data: Mapping[str, Any], rate: float) -> None:
         return
     h = sc.dt / sc.substeps
     if "substeps" in data or "control_rate" not in data:
-        raise ConfigError("substeps", sc.substeps, "", step_refusal(need, mode, limit, h, f" at control_rate = {rate:g} Hz"))
+        raise ConfigError("substeps", sc.substeps, "",
+                          step_refusal(need, mode, limit, h, f" at control_rate = {rate:g} Hz"))
     raise ConfigError("control_rate", rate, "Hz", f"at least {abs(mode.rate) / (limit * sc.substeps):.4g} Hz "
                       f"at substeps = {sc.substeps}, or substeps {step_refusal(need, mode, limit, h)}")
 

@@ -210,8 +210,8 @@ def rk4_limit(rate: complex) -> float:
 
     The largest r with |R(r·λ/|λ|)| ≤ 1, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24 the amplification of
     one step: 2.785 on the real axis, 2√2 = 2.828 on the imaginary axis, 2.616 at its narrowest
-    (123° from the positive real axis: a damping ratio of 0.54).  Along each such direction the stable set is [0, limit] and
-    the limit is below 3.
+    (123° from the positive real axis: a damping ratio of 0.54).  Along each such direction the
+    stable set is [0, limit] and the limit is below 3.
     """
     d = rate / abs(rate)
     lo, hi = 0.0, 3.0
@@ -274,7 +274,8 @@ def _check_run(duration: float, dt: float, substeps: int, actuator: Actuator) ->
         raise ConfigError("substeps", substeps, "", "an integer in [1, 1000]")
     need, mode, limit = step_limit(actuator, dt)
     if substeps < need:
-        raise ConfigError("substeps", int(substeps), "", step_refusal(need, mode, limit, dt / substeps, f" at dt = {dt:.4g} s"))
+        raise ConfigError("substeps", int(substeps), "",
+                          step_refusal(need, mode, limit, dt / substeps, f" at dt = {dt:.4g} s"))
     n = whole_periods("duration", duration, dt)
     if n > MAX_PERIODS:
         raise ConfigError("duration", duration, "s", f"at most {MAX_PERIODS:.0e} control periods of {dt} s")
