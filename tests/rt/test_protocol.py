@@ -10,17 +10,20 @@ from arfic.rt import protocol as pr
 
 
 def test_sizes_are_the_documented_ones():
-    assert pr.SIZES == {pr.HELLO: 32, pr.ACK: 52, pr.START: 16, pr.MEAS: 88, pr.CMD: 36, pr.BYE: 20}
+    assert pr.SIZES == {pr.HELLO: 32, pr.ACK: 52, pr.START: 16, pr.MEAS: 92, pr.CMD: 36, pr.BYE: 20, pr.REFUSE: 32,
+                        pr.NONCE: 64, pr.CHALLENGE: 48}
+    # a refusal is never larger than what it answers (a HELLO of any version, a NONCE)
+    assert pr.SIZES[pr.REFUSE] <= min(pr.SIZES[pr.HELLO], pr.SIZES[pr.NONCE])
     # the measurement signals sit at offset 16 as 6 little-endian float64 (the controller's layout)
-    d = pr.encode(pr.MEAS, 7, 0, 0.007, 1e-3, 2e-2, 3e6, 4e6, 1.8e4, 0.5, 6, 123, 2)
+    d = pr.encode(pr.MEAS, 7, 0, 0.007, 1e-3, 2e-2, 3e6, 4e6, 1.8e4, 0.5, 6, 123, 2, 0)
     assert struct.unpack_from("<6d", d, pr.MEAS_SIGNALS_OFFSET) == (0.007, 1e-3, 2e-2, 3e6, 4e6, 1.8e4)
     assert d[:4] == b"AFRC" and struct.unpack_from("<HHI", d, 4) == (pr.VERSION, pr.MEAS, 7)
     assert struct.unpack_from("<I", d, len(d) - 4)[0] == zlib.crc32(d[:-4])
 
 
 def test_round_trips():
-    kind, m = pr.decode(pr.encode(pr.MEAS, 9, pr.ST_HELD, 0.009, 1.0, 2.0, 3.0, 4.0, 5.0, -0.25, 8, 77, 3))
-    assert kind == pr.MEAS and m == pr.Measurement(9, pr.ST_HELD, 0.009, 1.0, 2.0, 3.0, 4.0, 5.0, -0.25, 8, 77, 3)
+    kind, m = pr.decode(pr.encode(pr.MEAS, 9, pr.ST_HELD, 0.009, 1.0, 2.0, 3.0, 4.0, 5.0, -0.25, 8, 77, 3, 4))
+    assert kind == pr.MEAS and m == pr.Measurement(9, pr.ST_HELD, 0.009, 1.0, 2.0, 3.0, 4.0, 5.0, -0.25, 8, 77, 3, 4)
     kind, c = pr.decode(pr.encode_command(9, 0.009, 1.5, pr.CF_FAULT))
     assert kind == pr.CMD and c == pr.Command(9, pr.CF_FAULT, 0.009, 1.5)
     kind, h = pr.decode(pr.encode(pr.HELLO, 0, 1_000_000, 0, 0))
@@ -45,7 +48,7 @@ def _reencode(data: bytes) -> bytes:
     (lambda d: b"", "size"),
 ])
 def test_malformed_rejected(tamper, reason):
-    d = pr.encode(pr.MEAS, 1, 0, 0.001, 1.0, 2.0, 3.0, 4.0, 5.0, 0.0, 0, 0, 0)
+    d = pr.encode(pr.MEAS, 1, 0, 0.001, 1.0, 2.0, 3.0, 4.0, 5.0, 0.0, 0, 0, 0, 0)
     with pytest.raises(pr.ProtocolError) as e:
         pr.decode(tamper(d))
     assert e.value.reason == reason
@@ -56,10 +59,13 @@ def test_hello_of_another_version_is_answered_not_rejected():
                   + pr.encode(pr.HELLO, 0, 1_000_000, 0, 0)[6:-4] + b"\0" * 4)
     kind, h = pr.decode(d)
     assert kind == pr.HELLO and h.version == 2
+    with pytest.raises(pr.ProtocolError) as e:  # of any version, a HELLO has a HELLO's size
+        pr.decode(_reencode(d[:-4] + b"\0" * 64 + d[-4:]))
+    assert e.value.reason == "size"
 
 
 def test_nan_fields_decode_but_a_command_is_always_a_number():
-    kind, m = pr.decode(pr.encode(pr.MEAS, 1, 0, 0.001, math.nan, 2.0, 3.0, 4.0, 5.0, 0.0, 0, 0, 0))
+    kind, m = pr.decode(pr.encode(pr.MEAS, 1, 0, 0.001, math.nan, 2.0, 3.0, 4.0, 5.0, 0.0, 0, 0, 0, 0))
     assert math.isnan(m.x_p)
     for bad in (math.nan, math.inf, -math.inf):
         with pytest.raises(ValueError):

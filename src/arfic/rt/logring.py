@@ -50,9 +50,12 @@ F_RIG_WATCHDOG = 32  # the rig's watchdog had centred the valve
 F_SAFE = 64         # the runtime sent its safe output and stopped
 F_MISS = 128        # woke more than 100 us after the deadline
 F_OVERRUN = 256     # woke more than a period after the deadline
+F_FUTURE = 512      # a measurement numbered beyond the loop's clock was refused in this period
+F_EARLY_LAST = 1024  # a measurement marked last before the session's agreed length was refused
 FLAG_NAMES = {F_NO_MEAS: "no_measurement", F_LATE_MEAS: "late_measurement", F_NONFINITE: "nonfinite_measurement",
               F_FAULT: "fault", F_RIG_HELD: "rig_held_command", F_RIG_WATCHDOG: "rig_watchdog", F_SAFE: "safe_output",
-              F_MISS: "miss", F_OVERRUN: "overrun"}
+              F_MISS: "miss", F_OVERRUN: "overrun", F_FUTURE: "future_measurement_refused",
+              F_EARLY_LAST: "early_last_refused"}
 
 H_WRITTEN, H_STORED, H_STOP, H_OVERWRITTEN, H_READY = range(5)
 N_HEADER = 8

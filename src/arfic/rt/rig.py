@@ -28,6 +28,7 @@ import hashlib
 import json
 import math
 import sys
+from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +36,7 @@ import numpy as np
 from arfic.control.base import N_MEAS
 from arfic.plant.dynamics import N_EXO, exogenous, rk4_advance
 from arfic.plant.sensors import N_SENSOR_STATE
+from arfic.rt import auth
 from arfic.rt import protocol as pr
 from arfic.rt.transport import clock, wait_until
 from arfic.simulation.simulate import _sense, whole_periods
@@ -102,9 +104,9 @@ class RigPlant:
 
 
 def _meas_packet(k: int, status: int, meas: np.ndarray, u_applied: float, applied_seq: int, rtt_ns: int,
-                 late: int) -> bytes:
+                 late: int, rejected: int = 0) -> bytes:
     return pr.encode(pr.MEAS, k, status, meas[0], meas[1], meas[2], meas[3], meas[4], meas[5], u_applied,
-                     applied_seq, min(max(rtt_ns, 0), 0xFFFFFFFF), late)
+                     applied_seq, min(max(rtt_ns, 0), 0xFFFFFFFF), late, min(rejected, 0xFFFFFFFF))
 
 
 @dataclass
@@ -118,6 +120,9 @@ class RigReport:
     watchdog_periods: int = 0
     watchdog_trips: int = 0
     malformed: dict = field(default_factory=dict)
+    rejected: dict = field(default_factory=dict)   # well-formed but not admitted, by reason
+    refusals_sent: int = 0
+    authenticated: bool = False
     event: str = "completed"
     ended: str = "done"  # done | stopped | controller_bye | no_client
     tick_lateness_max_us: float = 0.0
@@ -125,48 +130,240 @@ class RigReport:
 
     def summary(self) -> str:
         bad = sum(self.malformed.values())
-        return (f"rig: {self.periods} periods ({self.ended}, plant {self.event}); late commands "
+        rej = ", ".join(f"{k} {v}" for k, v in sorted(self.rejected.items())) or "none"
+        return (f"rig: {self.periods} periods ({self.ended}, plant {self.event}, "
+                f"{'authenticated' if self.authenticated else 'unauthenticated'}); late commands "
                 f"{self.late_commands}, watchdog {self.watchdog_trips} trips / {self.watchdog_periods} periods, "
-                f"malformed packets {bad}, worst tick lateness {self.tick_lateness_max_us:.0f} us")
+                f"malformed packets {bad}, rejected packets {sum(self.rejected.values())} ({rej}), refusals sent "
+                f"{self.refusals_sent}, worst tick lateness {self.tick_lateness_max_us:.0f} us")
 
 
-def _handshake(link, buf, period_s: float, n: int, digest: bytes, stop, report: RigReport) -> bool:
-    """Answer HELLOs until a START from the same peer; False on stop()."""
-    period_ns = int(round(period_s * 1e9))
-    accepted = False
+class RateLimit:
+    """Answers to strangers: at most one per source per ``per_source_s`` and ``burst`` per ``window_s`` in all."""
+
+    def __init__(self, per_source_s: float = 1.0, burst: int = 5, window_s: float = 1.0) -> None:
+        self.per_source_s, self.burst, self.window_s = per_source_s, burst, window_s
+        self.last: dict = {}
+        self.window: deque[float] = deque()
+
+    def allow(self, source, now: float) -> bool:
+        w = self.window
+        while w and now - w[0] >= self.window_s:
+            w.popleft()
+        t = self.last.get(source)
+        if len(w) >= self.burst or (t is not None and now - t < self.per_source_s):
+            return False
+        if len(self.last) >= 4096:  # bounded memory under a flood of sources
+            self.last.clear()
+        self.last[source] = now
+        w.append(now)
+        return True
+
+
+class Gate:
+    """The rig's door: the handshake, the one session it pins, and which datagrams may change any state.
+
+    Without a key the session is the address of the first acceptable HELLO; with a key it is the
+    :class:`~arfic.rt.auth.Session` of the first *sealed* HELLO (the controller proved the key against
+    the rig's fresh nonce).  The session is kept until the controller's BYE, or :data:`PIN_S` without a
+    packet of it before START.  :meth:`admit` returns ``(kind, fields)`` of START, CMD and BYE packets of
+    the session only; everything else is counted (``report.malformed``, ``report.rejected``) and dropped,
+    a stranger's HELLO or NONCE getting at most one REFUSE (32 B, never larger than what it sent) per
+    :class:`RateLimit`.
+    """
+
+    PIN_S = 120.0         # a session pinned but not started is released after this long silent, s
+    PENDING = 8           # challenges outstanding at most
+    SEEN = 4096           # controller nonces remembered (a replayed NONCE is not answered)
+
+    def __init__(self, key: bytes | None, period_s: float, n: int, digest: bytes, report: RigReport) -> None:
+        self.key, self.n, self.digest, self.report = key, n, digest, report
+        self.period_ns = int(round(period_s * 1e9))
+        self.session = None            # auth.Session (with a key) once pinned
+        self.pinned = False
+        self.started = False
+        self.t_last = 0.0
+        self.pending: OrderedDict = OrderedDict()  # session id -> auth.Session awaiting its sealed HELLO
+        self.seen: OrderedDict = OrderedDict()
+        self.refusals = RateLimit()
+        self.challenges = RateLimit(per_source_s=0.0, burst=20)
+        self.dropped = 0               # everything counted and dropped (sent to the controller in MEAS)
+        report.authenticated = key is not None
+
+    # -- counting and answering
+    def _count(self, table: dict, reason: str) -> None:
+        table[reason] = table.get(reason, 0) + 1
+        self.dropped += 1
+
+    def _refuse(self, link, status: int, reason: str, now: float) -> None:
+        self._count(self.report.rejected, reason)
+        if self.refusals.allow(link.last_addr, now):
+            link.reply(pr.encode(pr.REFUSE, 0, status, pr.VERSION, 0, self.period_ns))
+            self.report.refusals_sent += 1
+
+    def out(self, packet: bytes) -> bytes:
+        """A packet to the session's controller (sealed with a key)."""
+        return self.session.seal(packet) if self.session is not None else packet
+
+    def _ack(self) -> bytes:
+        return self.out(pr.encode(pr.ACK, 0, pr.ACK_OK, pr.VERSION, 0, self.period_ns, self.n, self.digest))
+
+    def _pin(self, link, session, now: float) -> None:
+        self.pinned, self.session, self.t_last = True, session, now
+        link.peer = link.last_addr
+        self.pending.clear()
+        link.send(self._ack())
+
+    def release(self) -> None:
+        """Back to waiting for a controller (its BYE before START, or silent for PIN_S)."""
+        self.pinned, self.session, self.started = False, None, False
+
+    def expire(self, now: float) -> None:
+        if self.pinned and not self.started and now - self.t_last > self.PIN_S:
+            self.release()
+
+    # -- admission
+    def admit(self, link, buf, nb: int, now: float):
+        """``(kind, fields)`` of a START, CMD or BYE of the session, else None (handled or dropped)."""
+        if nb < 12 or bytes(buf[:4]) != pr.MAGIC:
+            self._count(self.report.malformed, "size" if nb < 12 else "magic")
+            return None
+        kind = buf[6] | buf[7] << 8
+        if self.key is None:
+            return self._admit_plain(link, buf, nb, kind, now)
+        if kind == pr.NONCE:
+            return self._nonce(link, buf, nb, now)
+        if kind == pr.HELLO and nb == pr.SIZES[pr.HELLO]:
+            return self._hello_plain(link, buf, nb, now)
+        if nb < auth.TRAILER + 16:
+            self._count(self.report.rejected, "unauthenticated")
+            return None
+        sid = auth.sid_of(buf, nb)
+        s = self.session if self.session is not None and sid == self.session.sid else self.pending.get(sid)
+        if s is None:
+            self._count(self.report.rejected, "session")
+            return None
+        try:
+            m = s.open(buf, nb)
+            _, kind, _ = pr.peek(buf, m)
+        except pr.ProtocolError as e:
+            self._count(self.report.rejected, e.reason)
+            return None
+        if s is not self.session:  # a pending session: only its sealed HELLO pins it
+            if kind != pr.HELLO:
+                self._count(self.report.rejected, "not_pinned")
+                return None
+            self._pin(link, s, now)
+            return None
+        self.t_last = now
+        return self._of_session(link, buf, m, kind)
+
+    def _of_session(self, link, buf, m: int, kind: int):
+        if kind == pr.HELLO:  # the controller did not get the ACK: again, until START
+            if not self.started:
+                link.send(self._ack())
+            return None
+        if kind in (pr.START, pr.CMD, pr.BYE):
+            return pr.decode(buf, m)
+        self._count(self.report.rejected, "kind")
+        return None
+
+    def _admit_plain(self, link, buf, nb: int, kind: int, now: float):
+        try:
+            pr.peek(buf, nb)
+        except pr.ProtocolError as e:
+            self._count(self.report.malformed, e.reason)
+            return None
+        if kind == pr.HELLO:
+            return self._hello_plain(link, buf, nb, now)
+        if kind == pr.NONCE:
+            self._refuse(link, pr.ACK_NO_KEY, "no_key", now)
+            return None
+        if not self.pinned or link.last_addr != link.peer:
+            self._count(self.report.rejected, "not_the_peer")
+            return None
+        return self._of_session(link, buf, nb, kind)
+
+    def _hello_plain(self, link, buf, nb: int, now: float):
+        try:
+            version, _, _ = pr.peek(buf, nb)
+        except pr.ProtocolError as e:
+            self._count(self.report.malformed, e.reason)
+            return None
+        if version != pr.VERSION:
+            self._refuse(link, pr.ACK_BAD_VERSION, "version", now)
+        elif self.key is not None:
+            self._refuse(link, pr.ACK_KEY_REQUIRED, "unauthenticated", now)
+        elif self.pinned and link.last_addr != link.peer:
+            self._refuse(link, pr.ACK_BUSY, "busy", now)
+        elif pr.decode(buf, nb)[1].period_ns != self.period_ns:
+            self._refuse(link, pr.ACK_BAD_PERIOD, "period", now)
+        elif not self.pinned:
+            self._pin(link, None, now)
+        elif not self.started:  # the same controller again: it did not get the ACK
+            self.t_last = now
+            link.send(self._ack())
+        return None
+
+    def _nonce(self, link, buf, nb: int, now: float):
+        try:
+            period_ns, _, nonce_c = auth.check_nonce(self.key, buf, nb)
+        except pr.ProtocolError as e:
+            if e.reason == "mac":
+                self._refuse(link, pr.ACK_BAD_KEY, "mac", now)
+            else:
+                self._count(self.report.malformed, e.reason)
+            return None
+        if nonce_c in self.seen:
+            self._count(self.report.rejected, "replay")
+            return None
+        self.seen[nonce_c] = None
+        if len(self.seen) > self.SEEN:
+            self.seen.popitem(last=False)
+        if self.pinned:
+            self._refuse(link, pr.ACK_BUSY, "busy", now)
+        elif period_ns != self.period_ns:
+            self._refuse(link, pr.ACK_BAD_PERIOD, "period", now)
+        elif not self.challenges.allow(None, now):
+            self._count(self.report.rejected, "rate")
+        else:
+            nonce_r = auth.nonce()
+            s = auth.Session(self.key, nonce_c, nonce_r, controller=False)
+            self.pending[s.sid] = s
+            if len(self.pending) > self.PENDING:
+                self.pending.popitem(last=False)
+            link.reply(auth.encode_challenge(self.key, nonce_r, nonce_c))
+        return None
+
+
+def _handshake(link, gate: Gate, buf, stop) -> bool:
+    """Admit datagrams until the session's START; False on stop()."""
     while not stop():
         nb = link.recv_into(buf, clock() + 0.05)
+        now = clock()
+        gate.expire(now)
         if not nb:
             continue
-        try:
-            version, kind, seq = pr.peek(buf, nb)
-        except pr.ProtocolError as e:
-            report.malformed[e.reason] = report.malformed.get(e.reason, 0) + 1
+        got = gate.admit(link, buf, nb, now)
+        if got is None:
             continue
-        if kind == pr.HELLO:
-            link.accept_peer()
-            _, hello = pr.decode(buf, nb)
-            if version != pr.VERSION:
-                status = pr.ACK_BAD_VERSION
-            elif hello.period_ns != period_ns:
-                status = pr.ACK_BAD_PERIOD
-            else:
-                status = pr.ACK_OK
-            link.send(pr.encode(pr.ACK, 0, status, pr.VERSION, 0, period_ns, n, digest))
-            accepted = status == pr.ACK_OK
-        elif kind == pr.START and accepted and link.last_addr == link.peer:
+        if got[0] == pr.START:
+            gate.started = True
             return True
+        if got[0] == pr.BYE:  # the controller gave up before starting
+            gate.release()
     return False
 
 
-def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, watchdog_s: float = 0.05,
-          lockstep: bool = False, lead_s: float = 0.02, spin_s: float = 3e-4, stop=lambda: False,
-          on_tick=None) -> RigReport:
-    """Serve one session over ``link`` (a listening :class:`~arfic.rt.transport.UDPLink`)."""
+def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes | None = None,
+          watchdog_s: float = 0.05, lockstep: bool = False, lead_s: float = 0.02, spin_s: float = 3e-4,
+          stop=lambda: False, on_tick=None) -> RigReport:
+    """Serve one session over ``link`` (a listening :class:`~arfic.rt.transport.UDPLink`); ``key``: authenticated."""
     report = RigReport()
-    buf = bytearray(pr.MAX_SIZE + 64)
+    buf = bytearray(pr.MAX_SIZE + auth.TRAILER + 64)
     n = plant.n
-    if not _handshake(link, buf, period_s, n, digest, stop, report):
+    gate = Gate(key, period_s, n, digest, report)
+    if not _handshake(link, gate, buf, stop):
         report.ended = "no_client"
         return report
     T = period_s
@@ -179,8 +376,7 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, watchdog_s: 
     status = 0
     wd = False
     lock_timeout = 10.0
-    malformed = report.malformed
-    decode, CMD, BYE, HELLO = pr.decode, pr.CMD, pr.BYE, pr.HELLO
+    admit, out, CMD, BYE = gate.admit, gate.out, pr.CMD, pr.BYE
     k = 0
     ev = 0
     while k < n:
@@ -193,7 +389,8 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, watchdog_s: 
         if late_us > report.tick_lateness_max_us:
             report.tick_lateness_max_us = late_us
         meas = plant.measure()
-        link.send(_meas_packet(k, status, meas, u_applied, applied_seq, rtt_ns, report.late_commands))
+        link.send(out(_meas_packet(k, status, meas, u_applied, applied_seq, rtt_ns, report.late_commands,
+                                   gate.dropped)))
         t_sent = clock()
         status = 0
         got = False
@@ -203,13 +400,12 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, watchdog_s: 
             nb = link.recv_into(buf, deadline)
             if not nb:
                 break
-            try:
-                kind, c = decode(buf, nb)
-            except pr.ProtocolError as e:
-                malformed[e.reason] = malformed.get(e.reason, 0) + 1
+            a = admit(link, buf, nb, clock())
+            if a is None:
                 continue
+            kind, c = a
             if kind == CMD:
-                if c.seq == k and link.last_addr == link.peer:
+                if c.seq == k:
                     if math.isfinite(c.u):
                         got = True
                         rtt_ns = int((clock() - t_sent) * 1e9)
@@ -218,11 +414,9 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, watchdog_s: 
                     report.nonfinite_commands += 1
                 else:
                     report.stale_commands += 1
-            elif kind == BYE and link.last_addr == link.peer:
+            elif kind == BYE:
                 bye = True
                 break
-            elif kind == HELLO and link.last_addr != link.peer:
-                link.send(pr.encode(pr.ACK, 0, pr.ACK_BUSY, pr.VERSION, 0, int(round(T * 1e9)), n, digest))
         now = clock()
         if bye:
             report.ended = "controller_bye"
@@ -259,12 +453,13 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, watchdog_s: 
         # the final state and the last command's round trip, marked as the end of the session
         meas = plant.measure() if not ev else plant.meas
         last = pr.ST_LAST | (pr.ST_EVENT if ev else 0) | status
-        link.send(_meas_packet(k, last, meas, u_applied, applied_seq, rtt_ns, report.late_commands))
+        link.send(out(_meas_packet(k, last, meas, u_applied, applied_seq, rtt_ns, report.late_commands,
+                                   gate.dropped)))
     reason = {"stopped": pr.BYE_STOPPED, "controller_bye": pr.BYE_DONE}.get(report.ended, pr.BYE_DONE)
     if ev:
         reason = pr.BYE_EVENT
     if report.ended != "controller_bye":
-        link.send(pr.encode(pr.BYE, 0, reason))
+        link.send(out(pr.encode(pr.BYE, 0, reason)))
     return report
 
 
@@ -340,8 +535,11 @@ class SimRig:
             return []
         if kind == pr.HELLO:
             _, h = pr.decode(data)
-            st = pr.ACK_OK if version == pr.VERSION and h.period_ns == int(round(self.T * 1e9)) else pr.ACK_BAD_PERIOD
-            return [pr.encode(pr.ACK, 0, st, pr.VERSION, 0, int(round(self.T * 1e9)), self.plant.n, self.digest)]
+            period_ns = int(round(self.T * 1e9))
+            if version != pr.VERSION or h.period_ns != period_ns:
+                st = pr.ACK_BAD_VERSION if version != pr.VERSION else pr.ACK_BAD_PERIOD
+                return [pr.encode(pr.REFUSE, 0, st, pr.VERSION, 0, period_ns)]
+            return [pr.encode(pr.ACK, 0, pr.ACK_OK, pr.VERSION, 0, period_ns, self.plant.n, self.digest)]
         if kind == pr.START and not self.started:
             self.started = True
             self.T0 = clock()
@@ -357,20 +555,26 @@ class SimRig:
 
 
 def run_rig(scenario: str, listen: str, *, duration: float | None = None, no_rt: bool = False,
-            cpu: int | None = None, watchdog_s: float = 0.05, lockstep: bool = False, say=print) -> int:
+            cpu: int | None = None, watchdog_s: float = 0.05, lockstep: bool = False, key_file=None,
+            insecure: bool = False, say=print) -> int:
     """``arfic rig serve``: refuse bad input (exit 2, raises ``Refusal``), then serve one session."""
     import signal
 
     from arfic.errors import ConfigError
     from arfic.rt.osrt import default_cpu, release_realtime, setup_realtime
-    from arfic.rt.runtime import EXIT_SIGNAL, Refusal
-    from arfic.rt.transport import LinkError, UDPLink, parse_listen
+    from arfic.rt.runtime import EXIT_SIGNAL, Refusal, load_key_option
+    from arfic.rt.transport import LinkError, UDPLink, is_loopback, parse_listen
     from arfic.simulation.scenario import load_scenario
 
     try:
         host, port = parse_listen(listen)
     except ValueError as e:
         raise Refusal(f"--listen {e}") from None
+    key = load_key_option(key_file)
+    if key is None and not insecure and not is_loopback(host):
+        raise Refusal(f"--listen {listen}: {host} is not a loopback address; a rig reachable from other hosts "
+                      f"needs --key FILE (make one with `arfic rig keygen FILE`), or --insecure to accept any "
+                      f"controller unauthenticated")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise Refusal(f"--duration {duration!r} s: must be a finite number > 0")
     if not (math.isfinite(watchdog_s) and watchdog_s > 0):
@@ -396,16 +600,19 @@ def run_rig(scenario: str, listen: str, *, duration: float | None = None, no_rt:
         for d in plant.dispatchers():
             d.disable_compile(True)
         h, p = link.address
+        if key is None and not is_loopback(host):
+            print(f"arfic: warning: --insecure: the rig on {h}:{p} obeys any controller that reaches it, "
+                  f"unauthenticated", file=sys.stderr)
         say(f"arfic rig: {sc.name} on {h}:{p}, {n} periods of {sc.dt * 1e3:g} ms"
-            f"{' (lockstep)' if lockstep else ''}; waiting for a controller")
+            f"{' (lockstep)' if lockstep else ''}{', authenticated' if key else ''}; waiting for a controller")
         granted = {}
         if not no_rt:
             granted = setup_realtime(cpu if cpu is not None else default_cpu("rig"))
             for msg in granted["refused"]:
                 print(f"arfic: warning: rig real-time set-up refused, running degraded: {msg}", file=sys.stderr)
         try:
-            report = serve(link, plant, sc.dt, scenario_digest(sc_r), watchdog_s=watchdog_s, lockstep=lockstep,
-                           stop=lambda: bool(stop[0]))
+            report = serve(link, plant, sc.dt, scenario_digest(sc_r), key=key, watchdog_s=watchdog_s,
+                           lockstep=lockstep, stop=lambda: bool(stop[0]))
         finally:
             release_realtime(granted)
             for d in plant.dispatchers():

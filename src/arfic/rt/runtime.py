@@ -55,9 +55,9 @@ from arfic.rt.transport import (
 )
 
 MISS_S = 100e-6
-#: A measurement whose period starts more than this after its arrival (by the loop's clock) cannot be
-#: the rig's: a sequence number corrupted under a valid CRC, dropped and counted (``future_measurements``).
-FUTURE_S = 1.0
+#: A measurement numbered more than this many periods ahead of the period of its arrival by the loop's own
+#: clock is refused, never adopted (``future_measurements``, flag F_FUTURE): the rig cannot be ahead of it.
+FUTURE_PERIODS = 10
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
@@ -79,7 +79,21 @@ class ControlOptions:
     force: bool = False
     spin_s: float = 3.0e-4
     guard_s: float = 5.0e-5
+    key: Path | None = None
+    insecure: bool = False
     argv: list = field(default_factory=list)
+
+
+def load_key_option(path) -> bytes | None:
+    """``--key FILE``: the key, or None without the option.  Raises Refusal (a file others may read, ...)."""
+    if path is None:
+        return None
+    from arfic.rt.auth import KeyFileError, read_key
+
+    try:
+        return read_key(Path(path))
+    except KeyFileError as e:
+        raise Refusal(f"--key {e}") from None
 
 
 def _percentiles(x_s: np.ndarray) -> dict:
@@ -94,10 +108,16 @@ def check_options(o: ControlOptions):
     """Everything checkable without the rig; returns the parsed scenario.  Raises Refusal."""
     from arfic.simulation.scenario import load_scenario
 
+    from arfic.rt.transport import is_loopback
+
     try:
-        parse_url(o.rig)
+        host, _ = parse_url(o.rig)
     except ValueError as e:
         raise Refusal(f"--rig {e}") from None
+    load_key_option(o.key)
+    if o.key is None and not o.insecure and not is_loopback(host):
+        raise Refusal(f"--rig {o.rig}: {host} is not a loopback address; a rig on another host needs --key FILE "
+                      f"(the rig's key), or --insecure to drive it unauthenticated")
     if not (math.isfinite(o.connect_timeout) and o.connect_timeout > 0):
         raise Refusal(f"--connect-timeout {o.connect_timeout!r} s: must be a finite number > 0")
     if o.duration is not None and not (math.isfinite(o.duration) and o.duration > 0):
@@ -191,19 +211,25 @@ class LoopResult:
     lost: int = 0
     dropped: int = 0
     future: int = 0
+    early_last: int = 0
     late_measurements: int = 0
     empty_periods: int = 0
     nonfinite: int = 0
     rig_late_commands: int = 0
     rig_watchdog: int = 0
+    rig_rejected: int = 0
     last_seq: int = -1
     signal: int | None = None
     message: str = ""
 
 
 def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *, watchdog: int, spin_s: float,
-                 guard_s: float, stop: list, start_timeout: float = 2.0) -> LoopResult:
-    """The real-time loop (see the module docstring).  ``stop[0]`` set by a signal handler ends it."""
+                 guard_s: float, stop: list, start_timeout: float = 2.0, n_agreed: int = 0) -> LoopResult:
+    """The real-time loop (see the module docstring).  ``stop[0]`` set by a signal handler ends it.
+
+    ``n_agreed``: the session's length agreed in the handshake; a measurement marked ``ST_LAST`` (without
+    ``ST_EVENT``) numbered otherwise is refused (0: none agreed, every such one is refused).
+    """
     res = LoopResult()
     T = dt
     half = 0.5 * T
@@ -215,15 +241,26 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     rows, header, cap = ring.rows, ring.header, ring.capacity
     isfinite = math.isfinite
     C_RTT = lg.C["rtt"]
-    ST_LAST, ST_HELD, ST_WD = pr.ST_LAST, pr.ST_HELD, pr.ST_WATCHDOG
+    ST_LAST, ST_HELD, ST_WD, ST_EVENT = pr.ST_LAST, pr.ST_HELD, pr.ST_WATCHDOG, pr.ST_EVENT
     t_arr = 0.0
     nan = math.nan
+    ahead = FUTURE_PERIODS
 
     tr.start()
-    t_give_up = clock() + start_timeout
-    m0 = recv(0.0)
-    while m0 is None and clock() < t_give_up and tr.bye is None:  # spin: measurement 0's arrival sets the anchor
-        m0 = recv(0.0)
+    t_start = clock()
+    t_give_up = t_start + start_timeout
+    m0 = None
+    while clock() < t_give_up and tr.bye is None:  # spin: measurement 0's arrival sets the anchor
+        m = recv(0.0)
+        if m is None:
+            continue
+        if m.seq > (clock() - t_start) / T + ahead:  # the rig cannot be ahead of our START
+            res.future += 1
+        elif m.status & ST_LAST and not m.status & ST_EVENT and m.seq != n_agreed:
+            res.early_last += 1
+        else:
+            m0 = m
+            break
     if m0 is None:
         res.reason = "no_start"
         res.message = "the rig accepted the handshake but sent no measurement"
@@ -237,6 +274,8 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     expect = 0       # the measurement due next
     last_cmd_seq, last_cmd_row = -1, -1
     bad_in_row = 0
+    t_good = anchor  # the deadline of the last timely measurement: the watchdog also counts by the clock
+    wd_s = (watchdog + 1) * T
     first = m0
     while True:
         if stop[0]:
@@ -249,6 +288,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
         lateness = 0.0
         early = True
         dropped = 0
+        flags = 0
         if best is None:
             rem = D - spin_s - clock()
             if rem > 0:
@@ -262,10 +302,14 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
                 m = recv(0.0)
                 if m is not None:
                     t_arr = clock()
-                    horizon = (t_arr + FUTURE_S - anchor) / T
+                    horizon = (t_arr - anchor) / T + ahead
                     while m is not None:  # drain: keep the newest above the last used
                         if m.seq > horizon:
                             res.future += 1
+                            flags |= lg.F_FUTURE
+                        elif m.status & ST_LAST and not m.status & ST_EVENT and m.seq != n_agreed:
+                            res.early_last += 1
+                            flags |= lg.F_EARLY_LAST
                         elif m.seq <= last_seq or (best is not None and m.seq <= best.seq):
                             dropped += 1
                         else:
@@ -282,7 +326,8 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
                 if now >= window_end or tr.bye is not None:
                     break
         res.dropped += dropped
-        flags = lg.F_MISS if lateness > MISS_S else 0
+        if lateness > MISS_S:
+            flags |= lg.F_MISS
         if lateness > T:
             flags |= lg.F_OVERRUN
         r = j % cap
@@ -300,7 +345,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
                 res.reason = "rig_stopped"
                 res.message = f"the rig ended the session: {pr.BYE_REASONS.get(tr.bye, tr.bye)}"
                 break
-            if bad_in_row >= watchdog:
+            if bad_in_row >= watchdog or clock() - t_good >= wd_s:
                 res.reason = "watchdog"
                 break
             continue
@@ -314,6 +359,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
         if best.applied_seq == last_cmd_seq and last_cmd_seq >= 0:
             rows[last_cmd_row, C_RTT] = best.rtt_ns * 1e-9
         res.rig_late_commands = best.late_commands
+        res.rig_rejected = best.rejected
         if st & ST_HELD:
             flags |= lg.F_RIG_HELD
         if st & ST_WD:
@@ -330,6 +376,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             bad_in_row += 1
         else:
             bad_in_row = 0
+            t_good = D
         meas[0], meas[1], meas[2], meas[3], meas[4], meas[5] = best.t, best.x_p, best.v, best.P1, best.P2, best.F_L
         if not (isfinite(best.t) and isfinite(best.x_p) and isfinite(best.v) and isfinite(best.P1)
                 and isfinite(best.P2) and isfinite(best.F_L)):
@@ -352,7 +399,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
         last_cmd_seq, last_cmd_row = seq, r
         header[0] = j + 1
         j += 1
-        if bad_in_row >= watchdog:
+        if bad_in_row >= watchdog or clock() - t_good >= wd_s:
             res.reason = "watchdog"
             break
         if seq + 1 >= n_max:  # the last measurement of --duration (a silent rig ends by the watchdog)
@@ -424,6 +471,7 @@ def timing_summary(cols: dict[str, np.ndarray], res: LoopResult, granted: dict, 
     real = (flags & lg.F_SAFE) == 0
     late = cols["lateness"][real]
     malformed = {k[len("malformed_"):]: v for k, v in stats.items() if k.startswith("malformed_")}
+    rejected = {k[len("rejected_"):]: v for k, v in stats.items() if k.startswith("rejected_")}
     return {
         "lateness_us": _percentiles(late),
         "rtt_us": _percentiles(cols["rtt"]),
@@ -433,11 +481,15 @@ def timing_summary(cols: dict[str, np.ndarray], res: LoopResult, granted: dict, 
         "lost": int(res.lost),
         "dropped": int(res.dropped),
         "future_measurements": int(res.future),
+        "early_last_refused": int(res.early_last),
         "late_commands": int(res.rig_late_commands),
         "late_measurements": int(res.late_measurements),
         "empty_periods": int(res.empty_periods),
         "malformed": int(sum(malformed.values())),
         "malformed_by_reason": malformed,
+        "rejected": int(sum(rejected.values())),
+        "rejected_by_reason": rejected,
+        "rig_rejected": int(res.rig_rejected),
         "nonfinite_measurements": int(res.nonfinite),
         "rig_watchdog_periods": int(res.rig_watchdog),
         "fifo": bool(granted.get("fifo")),
@@ -461,6 +513,7 @@ def run_control(o: ControlOptions, transport=None, say: Callable[[str], None] | 
     say = say or (lambda s: print(s, flush=True))
     start = _now()
     sc = check_options(o)  # Refusal → exit 2 (the caller prints it)
+    key = load_key_option(o.key)
     if transport is None:
         host, port = parse_url(o.rig)
         try:
@@ -469,7 +522,7 @@ def run_control(o: ControlOptions, transport=None, say: Callable[[str], None] | 
             raise Refusal(str(e)) from None
         if o.faults:
             link = FaultyLink(link, recv=Faults.parse(o.faults))
-        transport = PacketTransport(link, describe=o.rig)
+        transport = PacketTransport(link, describe=o.rig, key=key)
     try:
         info = transport.open(sc.dt, o.connect_timeout)
     except HandshakeError as e:
@@ -487,7 +540,21 @@ def run_control(o: ControlOptions, transport=None, say: Callable[[str], None] | 
             signal.signal(s, h)
 
 
+def _security(o: ControlOptions, transport) -> dict:
+    """How the session was secured (``timing.json`` and the manifest); warns when it is not."""
+    from arfic.rt.transport import is_loopback
+
+    authenticated = getattr(transport, "session", None) is not None
+    loopback = is_loopback(parse_url(o.rig)[0])
+    insecure = not authenticated and not loopback
+    if insecure:
+        print(f"arfic: warning: --insecure: the session with {o.rig} is not authenticated: anyone on the network "
+              f"can drive or impersonate the rig", file=sys.stderr)
+    return {"authenticated": authenticated, "insecure": insecure}
+
+
 def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list, say) -> int:
+    security = _security(o, transport)
     n_rig = info.periods if info.periods > 0 else 10**12
     n_max = min(n_rig, round((o.duration or sc.duration) / sc.dt))  # whole periods (checked before)
     sc_r = sc.resolve()
@@ -526,7 +593,7 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
             res = LoopResult(reason="signal", signal=stop[0])
         else:
             res = control_loop(transport, comp, sc.dt, n_max, ring, watchdog=o.watchdog, spin_s=o.spin_s,
-                               guard_s=o.guard_s, stop=stop)
+                               guard_s=o.guard_s, stop=stop, n_agreed=info.periods)
     finally:
         gc.enable()
         gc.unfreeze()
@@ -547,6 +614,7 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
     fault = bool(ctrl.state[CTRL_S.fault] != 0.0)
     timing["fault"] = fault
     timing["end"] = res.reason
+    timing.update(security)
     _write_json(o.out / "timing.json", timing)
     metrics = log_metrics(cols, sc_r)
     metrics["fault"] = fault
@@ -563,7 +631,7 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
     write_manifest(o.out, command="control", args=o.argv, status="complete" if clean else "incomplete",
                    start=start, end=_now(), scenario_digest=provenance["scenario_digest"],
                    identity={"scenario": str(o.scenario), "rig": o.rig},
-                   extra={"end_reason": res.reason, "message": res.message,
+                   extra={"end_reason": res.reason, "message": res.message, **security,
                           "os_granted": {k: granted.get(k) for k in ("fifo", "affinity", "mlock", "pm_qos")}})
     lat, rtt = timing["lateness_us"], timing["rtt_us"]
     say(f"arfic control: {res.periods} periods ({res.reason}); lateness p99.9 {_f(lat['p999'])} us, "

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Callable, Protocol
 from urllib.parse import urlsplit
 
+from arfic.rt import auth
 from arfic.rt import protocol as pr
 
 clock = time.perf_counter
@@ -52,6 +53,17 @@ def parse_url(url: str) -> tuple[str, int]:
     if port is None or not 1 <= port <= 65535:
         raise ValueError(f"{url!r}: must be udp://HOST:PORT with a port in 1..65535")
     return parts.hostname, port
+
+
+def is_loopback(host: str) -> bool:
+    """Does ``host`` (a name or an address) resolve to loopback addresses only?"""
+    import ipaddress
+
+    try:
+        infos = socket.getaddrinfo(host, None, type=socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError):
+        return False
+    return bool(infos) and all(ipaddress.ip_address(i[4][0].split("%")[0]).is_loopback for i in infos)
 
 
 def parse_listen(addr: str) -> tuple[str, int]:
@@ -128,10 +140,17 @@ class UDPLink:
         self.peer = self.last_addr
 
     def send(self, data: bytes) -> None:
-        if self.peer is None:
-            return
+        if self.peer is not None:
+            self._sendto(data, self.peer)
+
+    def reply(self, data: bytes) -> None:
+        """Answer the sender of the last datagram (a handshake or a refusal), whoever the peer is."""
+        if self.last_addr is not None:
+            self._sendto(data, self.last_addr)
+
+    def _sendto(self, data: bytes, addr) -> None:
         try:
-            self.sock.sendto(data, self.peer)
+            self.sock.sendto(data, addr)
         except (BlockingIOError, ConnectionRefusedError, InterruptedError):
             pass  # a full buffer or an absent peer loses the datagram, as the wire would
 
@@ -242,7 +261,7 @@ class FaultyLink:
         self.held: bytes | None = None
         self.order = 0
         self.injected: Counter = Counter()
-        self._buf = bytearray(pr.MAX_SIZE + 64)
+        self._buf = bytearray(pr.MAX_SIZE + auth.TRAILER + 64)
 
     def _corrupt(self, d: bytes) -> bytes:
         b = bytearray(d)
@@ -350,62 +369,126 @@ class Transport(Protocol):
 class PacketTransport:
     """The controller's side of :mod:`arfic.rt.protocol` over any :class:`Link`.
 
-    Malformed datagrams are counted in ``stats`` under ``malformed_<reason>``
-    and skipped; a BYE from the rig sets ``bye`` and ends ``recv_measurement``.
+    ``key``: the pre-shared key of an authenticated session (:mod:`arfic.rt.auth`): the handshake
+    NONCE, CHALLENGE, sealed HELLO and ACK, then every packet sealed both ways.  Malformed datagrams are
+    counted in ``stats`` under ``malformed_<reason>``, well-formed ones that fail the session's checks
+    under ``rejected_<reason>`` (``session``, ``mac``, ``replay``, ``unauthenticated``), and skipped; a
+    BYE from the rig sets ``bye`` and ends ``recv_measurement``.
     """
 
-    def __init__(self, link: Link, describe: str = "rig") -> None:
+    #: An unauthenticated refusal ends an authenticated handshake only when the rig repeats it this
+    #: much later (one forged datagram cannot), s.
+    REFUSAL_REPEATED_S = 0.9
+
+    def __init__(self, link: Link, describe: str = "rig", key: bytes | None = None) -> None:
         self.link = link
         self.describe = describe
+        self.key = key
+        self.session: auth.Session | None = None
         self.stats: Counter = Counter()
         self.bye: int | None = None
-        self._buf = bytearray(pr.MAX_SIZE + 64)
+        self._buf = bytearray(pr.MAX_SIZE + auth.TRAILER + 64)
         self._closed = False
 
+    def _refused(self, ack, period_s: float) -> HandshakeError:
+        return HandshakeError(f"{self.describe}: the rig refused the handshake: "
+                              f"{pr.ACK_STATUS.get(ack.status, ack.status)} (rig period {ack.period_ns * 1e-9:g} s, "
+                              f"protocol {ack.rig_version}, ours {pr.VERSION} at {period_s:g} s)")
+
+    def _timeout(self, timeout: float, refusal) -> HandshakeError:
+        refused = getattr(self.link, "refused", 0)
+        why = " (connection refused: nothing listens there)" if refused else ""
+        if refusal is not None:
+            why = f" (an unauthenticated refusal came: {pr.ACK_STATUS.get(refusal.status, refusal.status)})"
+        what = "the authenticated handshake" if self.key is not None else "the handshake"
+        return HandshakeError(f"{self.describe}: no answer to {what} within {timeout:g} s{why}")
+
     def open(self, period_s: float, timeout: float) -> RigInfo:
-        hello = pr.encode(pr.HELLO, 0, int(round(period_s * 1e9)), 0, 0)
+        period_ns = int(round(period_s * 1e9))
+        hello = pr.encode(pr.HELLO, 0, period_ns, 0, 0)
+        key, link, buf, stats = self.key, self.link, self._buf, self.stats
+        nonces: list[bytes] = []      # the controller's nonces sent (a new one per NONCE), newest last
+        refusal, t_refusal = None, 0.0
         t_end = clock() + timeout
         next_send = 0.0
         while True:
             now = clock()
             if now >= t_end:
-                refused = getattr(self.link, "refused", 0)
-                why = " (connection refused: nothing listens there)" if refused else ""
-                raise HandshakeError(f"{self.describe}: no answer to the handshake within {timeout:g} s{why}")
+                raise self._timeout(timeout, refusal)
             if now >= next_send:
-                self.link.send(hello)
+                if key is None:
+                    link.send(hello)
+                elif self.session is None:
+                    nonces = (nonces + [auth.nonce()])[-8:]
+                    link.send(auth.encode_nonce(key, period_ns, 0, nonces[-1]))
+                else:
+                    link.send(self.session.seal(hello))
                 next_send = now + 0.1
-            n = self.link.recv_into(self._buf, min(t_end, next_send))
+            n = link.recv_into(buf, min(t_end, next_send))
             if not n:
                 continue
+            kind = buf[6] | buf[7] << 8 if n >= 12 else 0
             try:
-                kind, ack = pr.decode(self._buf, n, expect=pr.ACK)
+                if kind == pr.REFUSE:
+                    ack = pr.decode(buf, n)[1]
+                    if key is None:
+                        raise self._refused(ack, period_s)
+                    stats["rejected_refusal"] += 1
+                    if refusal is not None and clock() - t_refusal >= self.REFUSAL_REPEATED_S:
+                        raise self._refused(ack, period_s)
+                    if refusal is None:
+                        refusal, t_refusal = ack, clock()
+                    continue
+                if key is None:
+                    _, ack = pr.decode(buf, n, expect=pr.ACK)
+                    return RigInfo(ack.period_ns * 1e-9, ack.periods, ack.scenario.hex(), ack.rig_version)
+                if kind == pr.CHALLENGE and self.session is None:
+                    self.session = self._answer(buf, n, nonces)
+                    refusal = None
+                    link.send(self.session.seal(hello))
+                    next_send = clock() + 0.1
+                    continue
+                if self.session is None:
+                    raise pr.ProtocolError("unauthenticated", pr.KIND_NAMES.get(kind, str(kind)))
+                m = self.session.open(buf, n)
+                _, ack = pr.decode(buf, m, expect=pr.ACK)
+                return RigInfo(ack.period_ns * 1e-9, ack.periods, ack.scenario.hex(), ack.rig_version)
             except pr.ProtocolError as e:
-                self.stats[f"malformed_{e.reason}"] += 1
+                stats[("rejected_" if e.reason in _REJECTED else "malformed_") + e.reason] += 1
+
+    def _answer(self, buf, n: int, nonces: list[bytes]) -> auth.Session:
+        """The session of a CHALLENGE that answers one of our nonces (the rig proved the key)."""
+        for nc in reversed(nonces):
+            try:
+                nonce_r = auth.check_challenge(self.key, buf, n, nc)
+            except pr.ProtocolError as e:
+                if e.reason != "mac":
+                    raise
                 continue
-            if ack.status != pr.ACK_OK:
-                raise HandshakeError(f"{self.describe}: the rig refused the handshake: "
-                                     f"{pr.ACK_STATUS.get(ack.status, ack.status)} (rig period "
-                                     f"{ack.period_ns * 1e-9:g} s, protocol {ack.rig_version}, ours {pr.VERSION} "
-                                     f"at {period_s:g} s)")
-            return RigInfo(ack.period_ns * 1e-9, ack.periods, ack.scenario.hex(), ack.rig_version)
+            return auth.Session(self.key, nc, nonce_r, controller=True)
+        raise pr.ProtocolError("mac", "CHALLENGE")
+
+    def _send(self, packet: bytes) -> None:
+        self.link.send(self.session.seal(packet) if self.session is not None else packet)
 
     def start(self) -> None:
-        self.link.send(pr.encode(pr.START, 0))
+        self._send(pr.encode(pr.START, 0))
 
     def send_command(self, seq: int, t: float, u: float, flags: int) -> None:
-        self.link.send(pr.encode_command(seq, t, u, flags))
+        self._send(pr.encode_command(seq, t, u, flags))
 
     def recv_measurement(self, deadline: float) -> pr.Measurement | None:
-        buf, link, stats = self._buf, self.link, self.stats
+        buf, link, stats, session = self._buf, self.link, self.stats, self.session
         while True:
             n = link.recv_into(buf, deadline)
             if not n:
                 return None
             try:
+                if session is not None:
+                    n = session.open(buf, n)
                 kind, m = pr.decode(buf, n)
             except pr.ProtocolError as e:
-                stats["malformed_" + e.reason] += 1
+                stats[("rejected_" if e.reason in _REJECTED else "malformed_") + e.reason] += 1
                 continue
             if kind == pr.MEAS:
                 return m
@@ -418,15 +501,19 @@ class PacketTransport:
         if not self._closed:
             self._closed = True
             try:
-                self.link.send(pr.encode(pr.BYE, 0, reason))
+                self._send(pr.encode(pr.BYE, 0, reason))
             finally:
                 self.link.close()
 
 
-def udp_transport(url: str) -> PacketTransport:
-    """The transport to ``udp://HOST:PORT``."""
+#: ProtocolError reasons of a well-formed datagram that failed the session's checks.
+_REJECTED = frozenset({"session", "mac", "replay", "unauthenticated"})
+
+
+def udp_transport(url: str, key: bytes | None = None) -> PacketTransport:
+    """The transport to ``udp://HOST:PORT`` (authenticated with ``key``)."""
     host, port = parse_url(url)
-    return PacketTransport(UDPLink.connect(host, port), describe=url)
+    return PacketTransport(UDPLink.connect(host, port), describe=url, key=key)
 
 
 def wait_until(deadline: float, spin_s: float, sleep: Callable[[float], None] = time.sleep) -> float:
