@@ -256,9 +256,10 @@ class _FromTheFuture(_Link):
             self.queue.append(pr.encode(pr.MEAS, self.seq, *pr.decode(buf, n)[1][1:]))
 
 
-@pytest.mark.parametrize("seq", [10**9, 1300])
+@pytest.mark.parametrize("seq", [10**9, 1300, 600, 100 + rtm.FUTURE_PERIODS + 5])
 def test_a_measurement_numbered_beyond_the_rigs_clock_is_dropped(tmp_path, seq):
-    """One bogus sequence number (1e9, or 1.2 s ahead) neither ends the session early nor starves it."""
+    """One bogus sequence number (1e9, 1.2 s, 0.5 s or 15 periods ahead) is refused, not adopted: it neither
+    ends the session early nor silences it, and the period it came in is flagged."""
     scen = _scenario(tmp_path)
     tr, rig, sc = _transport(scen, 300, link_wrap=lambda l: _FromTheFuture(l, at=100, seq=seq))
     out = tmp_path / "out"
@@ -269,6 +270,74 @@ def test_a_measurement_numbered_beyond_the_rigs_clock_is_dropped(tmp_path, seq):
     log = _log(out)
     seqs = log["seq"][log["seq"] >= 0]
     assert np.array_equal(seqs, np.arange(300))  # every real measurement used, the bogus one never
+    flagged = np.flatnonzero(log["flags"].astype(int) & lg.F_FUTURE)
+    assert len(flagged) == 1 and log["seq"][flagged[0]] in (100, 101)  # the period it came in
+
+
+class _Renumber(_Link):
+    """Every measurement from ``at`` on renumbered ``by`` ahead, status bits ``status`` added (CRC correct)."""
+
+    def __init__(self, inner, at: int, by: int = 0, status: int = 0, once: bool = False):
+        super().__init__(inner)
+        self.at, self.by, self.status, self.once = at, by, status, once
+
+    def tamper(self, buf, n, seq):
+        if seq >= self.at and not (self.once and seq > self.at):
+            f = pr.decode(buf, n)[1]
+            d = pr.encode(pr.MEAS, seq + self.by, f.status | self.status, *f[2:])
+            buf[:n] = d
+
+
+def _ends_by_the_watchdog_row_by_row(out: Path, last_used: int, watchdog: int) -> dict:
+    """The log after the last measurement used: one empty row per period by the loop's clock, then the safe one."""
+    log = _log(out)
+    used = np.flatnonzero(log["seq"] >= 0)
+    assert log["seq"][used[-1]] == last_used
+    gap = np.arange(used[-1] + 1, len(log["seq"]) - 1)
+    assert 1 <= len(gap) <= watchdog
+    assert np.all(log["flags"][gap].astype(int) & lg.F_NO_MEAS)
+    np.testing.assert_allclose(np.diff(log["deadline"][gap]), 1e-3, atol=1e-9)  # s: one row per period
+    assert log["deadline"][gap[0]] - log["deadline"][used[-1]] == pytest.approx(1e-3, abs=5e-5)  # after a nudge
+    assert log["flags"][-1].astype(int) & lg.F_SAFE and log["u"][-1] == 0.0
+    # the watchdog's periods in a row, or (the loop itself stalled: fewer rows) as many periods by its clock
+    since = log["deadline"][-1] - log["deadline"][used[-1]]  # s (the safe row's is the time it was sent)
+    assert len(gap) == watchdog or since >= (watchdog + 1) * 1e-3 - 5e-5
+    t = _json(out / "timing.json")
+    assert t["end"] == "watchdog" and t["empty_periods"] == len(gap)
+    return {"log": log, "timing": t}
+
+
+def test_a_rig_whose_numbering_jumps_ahead_is_refused_and_trips_the_watchdog(tmp_path):
+    """A rig numbering 500 ahead from measurement 100 on: each is refused, the loop sees silence, its watchdog
+    trips after 20 periods by its own clock, every one logged; the safe output goes out (exit 1)."""
+    scen = _scenario(tmp_path)
+    tr, rig, sc = _transport(scen, 300, link_wrap=lambda l: _Renumber(l, at=100, by=500))
+    out = tmp_path / "out"
+    assert run_control(_opts(scen, out, 0.3, watchdog=20), transport=tr, say=lambda s: None) == 1
+    r = _ends_by_the_watchdog_row_by_row(out, 99, 20)
+    assert r["timing"]["future_measurements"] >= 1
+    assert r["log"]["flags"][np.flatnonzero(r["log"]["seq"] == 99)[0] + 1].astype(int) & lg.F_FUTURE
+    assert all(seq <= 99 for seq, _ in rig.commands if _ != 0.0)  # no command answered a refused measurement
+
+
+def test_silence_trips_the_watchdog_period_by_period(tmp_path):
+    """A rig that stops sending after measurement 120 (silence of any cause)."""
+    scen = _scenario(tmp_path)
+    tr, rig, sc = _transport(scen, 2000, kill_after=121, lockstep=False)
+    out = tmp_path / "out"
+    assert run_control(_opts(scen, out, 2.0, watchdog=15), transport=tr, say=lambda s: None) == 1
+    _ends_by_the_watchdog_row_by_row(out, 120, 15)
+
+
+def test_an_early_last_measurement_is_refused(tmp_path):
+    """ST_LAST at measurement 150 of a 300-period session: refused (counted, flagged), not a success."""
+    scen = _scenario(tmp_path)
+    tr, rig, sc = _transport(scen, 300, link_wrap=lambda l: _Renumber(l, at=150, status=pr.ST_LAST, once=True))
+    out = tmp_path / "out"
+    assert run_control(_opts(scen, out, 0.3, watchdog=20), transport=tr, say=lambda s: None) == 1
+    r = _ends_by_the_watchdog_row_by_row(out, 149, 20)  # the lockstep rig waits for command 150, which never comes
+    assert r["timing"]["early_last_refused"] == 1
+    assert _json(out / "manifest.json")["status"] == "incomplete"
 
 
 class _TimedRig:
