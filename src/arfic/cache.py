@@ -34,6 +34,11 @@ from typing import Any, Callable, Mapping
 
 import numba
 import numpy as np
+
+# The same machine code on every x86-64 CPU ([D22]): numba's generic target without the host's
+# features (AVX-512 or not), set before anything compiles; the disk cache is then portable too.
+numba.config.CPU_NAME = "generic"
+numba.config.CPU_FEATURES = ""
 from numba import njit
 from numba.core import caching as _caching
 from numba.core.caching import _CacheLocator

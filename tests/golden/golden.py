@@ -6,14 +6,16 @@ sensor profiles × plants, with the ARC counterparts of the comparisons) and wri
 ``golden.json`` (metrics, per-column statistics, column names) and ``golden.npz`` (each column's
 values at :data:`N_SAMPLES` fixed rows).  ``test_golden.py`` reruns them and compares.
 
-A digest, not a hash of bytes: a refactor that reorders floating-point operations may move a value
-by a few ulps, so values compare within :data:`RTOL` of the larger magnitude plus :data:`RTOL`
-of the column's largest magnitude (a value crossing zero is judged on its column's scale).
-A commit that changes results on purpose regenerates the files and says why in its message.
+Each column is compared by the sha256 of its bytes: a scenario and seed give the same bytes on every
+x86-64 CPU ([D22] in docs/decisions.md), so any change is a change of results.  The statistics and
+the sampled values say where a run moved when it does.  A commit that changes results on purpose
+(a refactor that reorders floating-point operations does) regenerates the files and says why in its
+message.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import sys
@@ -23,30 +25,40 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-RTOL = 1e-12
 N_SAMPLES = 256
 
 
-def _scenario_runs():
+def _scenario_runs(only=None):
     from arfic.simulation.scenario import load_scenario
 
     for path in sorted((ROOT / "scenarios").glob("*.toml")):
+        if only is not None and f"scenarios/{path.stem}" not in only:
+            continue
         res, metrics = load_scenario(path).run()
         yield f"scenarios/{path.stem}", metrics, res
 
 
-def _paper_runs():
+def _paper_runs(only=None):
     from arfic.experiments import paper
 
     for exp, sensors, plant in paper.plan(paper.load_experiments()):
+        if only is not None and not any(k.startswith(f"paper/{exp.name}/") and k.endswith(f"/{sensors}/{plant}")
+                                        for k in only):
+            continue
         for r in paper.run_variant(exp, sensors, plant):
             yield f"paper/{r.experiment}/{r.controller}/{r.sensors}/{r.plant}", r.metrics, r.result
 
 
-def runs():
-    """``(key, metrics, SimulationResult)`` for every golden run."""
-    yield from _scenario_runs()
-    yield from _paper_runs()
+def runs(only=None):
+    """``(key, metrics, SimulationResult)`` for every golden run (those whose key is in ``only``)."""
+    yield from _scenario_runs(only)
+    yield from _paper_runs(only)
+
+
+def column_sha256(res) -> dict[str, str]:
+    """sha256 of every recorded column's bytes (float64, little-endian)."""
+    return {name: hashlib.sha256(np.ascontiguousarray(res.signals[name], dtype="<f8").tobytes()).hexdigest()
+            for name in res.signals}
 
 
 def sample_rows(n: int) -> np.ndarray:
@@ -84,21 +96,17 @@ def digest(metrics: dict, res) -> tuple[dict, dict[str, np.ndarray]]:
             "std": _plain(fin.std()) if fin.size else None,
             "absmax": _plain(np.abs(fin).max()) if fin.size else None,
         }
-    info = {"rows": n, "event": res.event, "columns": names, "stats": stats,
+    info = {"rows": n, "event": res.event, "columns": names, "stats": stats, "sha256": column_sha256(res),
             "metrics": {k: _plain(v) for k, v in metrics.items()}}
     arrays = {"rows": rows, "samples": np.stack([np.asarray(res.signals[c], dtype=np.float64)[rows] for c in names])}
     return info, arrays
 
 
-def close(a: float, b: float, scale: float = 0.0, rtol: float = RTOL) -> bool:
-    """``a`` and ``b`` agree within ``rtol`` of the larger magnitude plus ``rtol·scale``."""
-    if isinstance(a, str) or isinstance(b, str) or a is None or b is None:
-        return a == b
-    if math.isnan(a) or math.isnan(b):
-        return math.isnan(a) and math.isnan(b)
-    if math.isinf(a) or math.isinf(b):
-        return a == b
-    return abs(a - b) <= rtol * (max(abs(a), abs(b)) + abs(scale))
+def same(a, b) -> bool:
+    """``a`` and ``b`` are the same value (NaN equals NaN; 0.0 and -0.0 differ)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return (math.isnan(a) and math.isnan(b)) or (a == b and math.copysign(1.0, a) == math.copysign(1.0, b))
+    return a == b
 
 
 def main(argv: list[str]) -> int:

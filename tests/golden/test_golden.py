@@ -42,23 +42,22 @@ def test_run_matches_golden(current, key):
     bad = []
     assert sorted(info["metrics"]) == sorted(ref["metrics"]), "metric names changed"
     for name, v in ref["metrics"].items():
-        if not golden.close(info["metrics"][name], v):
+        if not golden.same(info["metrics"][name], v):
             bad.append(f"metric {name}: {info['metrics'][name]!r} != golden {v!r}")
     for col, st in ref["stats"].items():
-        scale = st["absmax"] or 0.0
         for stat, v in st.items():
-            got = info["stats"][col][stat]
-            if not golden.close(got, v, scale if stat != "nan" else 0.0):
-                bad.append(f"{col}.{stat}: {got!r} != golden {v!r}")
+            if not golden.same(info["stats"][col][stat], v):
+                bad.append(f"{col}.{stat}: {info['stats'][col][stat]!r} != golden {v!r}")
     rows = ARRAYS[f"{key}|rows"]
     np.testing.assert_array_equal(arrays["rows"], rows)
     samples = ARRAYS[f"{key}|samples"]
     for j, col in enumerate(ref["columns"]):
-        scale = ref["stats"][col]["absmax"] or 0.0
         a, b = arrays["samples"][j], samples[j]
-        same_nan = np.isnan(a) == np.isnan(b)
-        ok = same_nan & (np.isnan(a) | (np.abs(a - b) <= golden.RTOL * (np.maximum(np.abs(a), np.abs(b)) + scale)))
-        if not ok.all():
-            i = int(np.argmin(ok))
-            bad.append(f"{col} at row {int(rows[i])}: {a[i]!r} != golden {b[i]!r} ({int((~ok).sum())} rows differ)")
+        differ = a.view(np.uint64) != b.view(np.uint64)
+        if differ.any():
+            i = int(np.argmax(differ))
+            bad.append(f"{col} at row {int(rows[i])}: {a[i]!r} != golden {b[i]!r} "
+                       f"({int(differ.sum())} of {len(rows)} sampled rows differ)")
+        elif info["sha256"][col] != ref["sha256"][col]:
+            bad.append(f"{col}: bytes differ from the golden (outside the sampled rows)")
     assert not bad, f"{key} differs from the golden results:\n" + "\n".join(bad[:20])

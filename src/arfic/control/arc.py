@@ -250,19 +250,46 @@ def motion_observer_values(model: PlantParams, g: ARCParams, dt: float) -> dict[
     T, th1 = dt, 1.0 / model.m
     E, kv = damped_decay.py_func(th1 * model.b, T)
     # e = [x, v, F, Fd]; v⁺ = E v − kv θ1 (F + T/2 Fd); x⁺ = x + T (v + v⁺)/2; F⁺ = F + T Fd
-    A = np.array([[1.0, 0.5 * T * (1.0 + E), -0.5 * T * kv * th1, -0.25 * T * T * kv * th1],
-                  [0.0, E, -kv * th1, -0.5 * T * kv * th1],
-                  [0.0, 0.0, 1.0, T],
-                  [0.0, 0.0, 0.0, 1.0]])
-    H = np.array([[1.0, 0.0, 0.0, 0.0]])
+    A = [[1.0, 0.5 * T * (1.0 + E), -0.5 * T * kv * th1, -0.25 * T * T * kv * th1],
+         [0.0, E, -kv * th1, -0.5 * T * kv * th1],
+         [0.0, 0.0, 1.0, T],
+         [0.0, 0.0, 0.0, 1.0]]
     z = math.exp(-2.0 * math.pi * g.observer_motion * T)
-    obs = np.vstack([H @ np.linalg.matrix_power(A, i) for i in range(4)])
-    # Ackermann (dual): K = φ(A) O⁻¹ e4, φ(s) = (s − z)⁴
-    phi = np.linalg.matrix_power(A - z * np.eye(4), 4)
-    K = phi @ np.linalg.solve(obs, np.array([0.0, 0.0, 0.0, 1.0]))
-    l = np.linalg.solve(A, K)
+    # Ackermann (dual): K = φ(A) O⁻¹ e4, φ(s) = (s − z)⁴, O = [H; H A; H A²; H A³].  Plain floats in a
+    # fixed order, not BLAS/LAPACK, whose kernels (picked by CPU) round differently ([D22]).
+    obs, row = [], [1.0, 0.0, 0.0, 0.0]
+    for _ in range(4):
+        obs.append(row)
+        row = _mat_mul([row], A)[0]
+    Az = [[a - (z if i == j else 0.0) for j, a in enumerate(r)] for i, r in enumerate(A)]
+    phi = _mat_mul(_mat_mul(Az, Az), _mat_mul(Az, Az))
+    K = [r[0] for r in _mat_mul(phi, [[c] for c in _solve(obs, [0.0, 0.0, 0.0, 1.0])])]
+    l = _solve(A, K)
     out.update({f"obs_M_l{i}": float(l[i]) for i in range(4)})
     return out
+
+
+def _mat_mul(a: list[list[float]], b: list[list[float]]) -> list[list[float]]:
+    """a·b of small matrices as lists, each sum taken left to right (the same bytes on every CPU)."""
+    return [[math.fsum(a[i][k] * b[k][j] for k in range(len(b))) for j in range(len(b[0]))] for i in range(len(a))]
+
+
+def _solve(M: list[list[float]], rhs: list[float]) -> list[float]:
+    """x with M x = rhs for a small square M: Gaussian elimination with partial pivoting, plain floats."""
+    n = len(M)
+    a = [list(r) + [rhs[i]] for i, r in enumerate(M)]
+    for c in range(n):
+        piv = max(range(c, n), key=lambda r: abs(a[r][c]))
+        if a[piv][c] == 0.0:
+            raise ZeroDivisionError("singular matrix")
+        a[c], a[piv] = a[piv], a[c]
+        for r in range(c + 1, n):
+            f = a[r][c] / a[c][c]
+            a[r] = [x - f * y for x, y in zip(a[r], a[c])]
+    x = [0.0] * n
+    for r in range(n - 1, -1, -1):
+        x[r] = (a[r][n] - math.fsum(a[r][k] * x[k] for k in range(r + 1, n))) / a[r][r]
+    return x
 
 
 def init_arc_state(state: np.ndarray, th0: tuple[float, float, float]) -> None:

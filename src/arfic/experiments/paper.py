@@ -208,10 +208,10 @@ def extra_metrics(rs: Scenario, res: SimulationResult, base: dict) -> dict:
     # (0 for a smooth command; ẋ_d itself is left out, so a sine reference does not count).
     n = max(1, int(round(0.05 / res.dt)))
     if len(corr) > 2 * n:
-        k = np.ones(2 * n + 1) / (2 * n + 1)
-        sm = np.convolve(corr, k, mode="same")
-        inner = slice(n, len(corr) - n)
-        out["xs_roughness"] = float(np.sqrt(np.mean((corr[inner] - sm[inner]) ** 2)))
+        # Sums, not np.convolve: that goes through BLAS's ddot, whose kernel (chosen by CPU) rounds
+        # differently ([D22]).
+        sm = np.lib.stride_tricks.sliding_window_view(corr, 2 * n + 1).mean(axis=1)
+        out["xs_roughness"] = float(np.sqrt(np.mean((corr[n:len(corr) - n] - sm) ** 2)))
     else:
         out["xs_roughness"] = float("nan")
     # Impedance inside the band: |ẋ_d − ẋ_s| where the measured force has been inside the band

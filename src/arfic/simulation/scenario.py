@@ -58,6 +58,7 @@ A scenario file (every key optional; units in brackets)::
 from __future__ import annotations
 
 import contextlib
+import math
 import dataclasses
 import os
 import warnings
@@ -125,6 +126,14 @@ class Calibration:
         _number("calibration.window", self.window, "s", positive=True)
         if self.window > self.duration:
             raise ConfigError("calibration.window", self.window, "s", f"at most calibration.duration = {self.duration} s")
+
+
+
+def _trend(t: np.ndarray, y: np.ndarray) -> float:
+    """Slope of the least-squares line through ``(t, y)`` [unit of y / s], in plain floats (no LAPACK)."""
+    tm, ym = math.fsum(t) / len(t), math.fsum(y) / len(y)
+    dt = t - tm
+    return math.fsum(dt * (y - ym)) / math.fsum(dt * dt)
 
 
 @dataclass(frozen=True)
@@ -204,7 +213,7 @@ class Scenario:
                               f"{res.message}; check the plant, load and reference, or give F_Ln in newtons")
         n = max(1, int(round(self.calibration.window / self.dt)))
         F, w = res["meas_F_L"][-n:], self.calibration.window
-        F_Ln = float(F.mean())
+        F_Ln = math.fsum(F) / len(F)  # a correctly rounded sum: the same bytes on every CPU ([D22])
         if not check:
             return F_Ln
         give = ("give F_Ln in newtons (controller.impedance.F_Ln, metrics.force_reference), "
@@ -216,7 +225,7 @@ class Scenario:
                 f"a calibration run in which the valve is not saturated: |u| was within 1 % of u_max = "
                 f"{u_max:g} V for {saturated:.0%} of the last {w:g} s, so the force is what the drive can push "
                 f"at its limit, not the load's at the reference; {give}"))
-        drift = float(np.polyfit(res["t"][-n:], F, 1)[0]) * w if n > 2 else 0.0  # N: least-squares trend
+        drift = _trend(res["t"][-n:], F) * w if n > 2 else 0.0  # N: least-squares trend
         if abs(drift) > CALIBRATION_DRIFT * abs(F_Ln):
             raise ConfigError("calibration", f"F_Ln = {F_Ln:.6g} N", "", (
                 f"a steady force over the last {w:g} s: it moved by {drift:+.3g} N ({drift / abs(F_Ln):+.0%} of "

@@ -150,18 +150,37 @@ def _frozen(dist: str, p: tuple[float, ...]):
 def ppf(dist: str, p: tuple[float, ...], u: np.ndarray) -> np.ndarray:
     """The quantile function of ``dist`` at ``u``: scipy.stats' ``ppf`` (:data:`DISTRIBUTIONS`).
 
-    uniform, normal and lognormal evaluate the very expressions scipy.stats
-    does (``scipy.special.ndtri`` for the normal quantile) without importing
-    scipy.stats (a second of start-up); truncnormal calls scipy.stats.truncnorm.
+    The expressions scipy.stats evaluates, with ``scipy.special`` for the normal quantile and
+    ``math`` for logarithms and exponentials: numpy's own ``exp`` and ``log`` loops are chosen by
+    CPU (AVX-512 has its own) and may round differently, and the samples must be the same bytes on
+    every machine ([D22]).  No scipy.stats import (a second of start-up).
     """
+    from scipy.special import log_ndtr, ndtri, ndtri_exp
+
+    u = np.asarray(u, dtype=np.float64)
     if dist == "uniform":
         return p[0] + (p[1] - p[0]) * u
     if dist in ("normal", "lognormal"):
-        from scipy.special import ndtri
-
         z = p[0] + p[1] * ndtri(u)
-        return z if dist == "normal" else np.exp(z)
-    return _frozen(dist, p).ppf(u)
+        return z if dist == "normal" else _each(math.exp, z)
+    mu, sigma, a, b = p
+    a, b = (a - mu) / sigma, (b - mu) / sigma
+    if a >= 0.0:  # right tail: mirror it, as scipy's _truncnorm_ppf does
+        a, b, u, sign = -b, -a, 1.0 - u, -1.0
+    else:
+        sign = 1.0
+    la, lb = float(log_ndtr(a)), float(log_ndtr(b))
+    mass = lb + math.log1p(-math.exp(la - lb))  # log(Φ(b) − Φ(a))
+    lq = _each(lambda q: math.log(q) if q > 0.0 else -math.inf, u)
+    big, small = np.maximum(la, lq + mass), np.minimum(la, lq + mass)  # log(Φ(a) + q (Φ(b) − Φ(a)))
+    x = ndtri_exp(big + _each(math.log1p, _each(math.exp, small - big)))
+    return mu + sigma * sign * np.clip(x, a, b)
+
+
+def _each(f, x: np.ndarray) -> np.ndarray:
+    """``f`` (a ``math`` function) applied to every element of ``x``."""
+    x = np.asarray(x, dtype=np.float64)
+    return np.fromiter(map(f, x.ravel().tolist()), np.float64, x.size).reshape(x.shape)
 
 
 def parse_vary(vary: Sequence[str]) -> list[Vary]:
