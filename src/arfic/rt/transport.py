@@ -35,6 +35,8 @@ clock = time.perf_counter
 
 #: Waits longer than this go to select() (the rest is spun).
 SPIN_S = 1.0e-3
+#: The rig's receive buffer asked for (the kernel caps it at net.core.rmem_max), bytes.
+RCVBUF_BYTES = 4 << 20
 
 
 class LinkError(OSError):
@@ -123,6 +125,10 @@ class UDPLink:
             raise LinkError(f"{host}:{port}: cannot resolve the host ({e.strerror})") from None
         fam, typ, proto, _, addr = infos[0]
         s = socket.socket(fam, typ, proto)
+        try:  # room for a flood while the rig is descheduled: the controller's datagrams are not pushed out
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+        except OSError:
+            pass  # the system's maximum applies
         try:
             s.bind(addr)
         except OSError as e:
