@@ -111,6 +111,31 @@ def test_port_in_use_exit_2_one_line():
     assert "the port is in use" in _one_error_line(r.stderr)
 
 
+@pytest.mark.parametrize("argv, needle", [
+    (["rig", "serve", str(FIG9), "--listen", "0.0.0.0:47999"], "--listen 0.0.0.0:47999: 0.0.0.0 is not a loopback"),
+    (["rig", "serve", str(FIG9), "--listen", "[::]:47999"], "is not a loopback address"),
+    (["control", str(FIG9), "--rig", "udp://192.0.2.7:47999", "--out", "OUT"], "192.0.2.7 is not a loopback address"),
+])
+def test_a_non_loopback_address_without_a_key_is_refused(tmp_path, argv, needle):
+    """Nothing is bound or sent: the refusal comes first (192.0.2.7 is TEST-NET-1, never contacted)."""
+    argv = [str(tmp_path / "o") if a == "OUT" else a for a in argv]
+    r = subprocess.run(ARFIC + argv, capture_output=True, text=True, env=_env())
+    assert r.returncode == 2
+    line = _one_error_line(r.stderr)
+    assert needle in line and "--key FILE" in line and "--insecure" in line
+
+
+def test_a_keyless_controller_hears_that_the_rig_requires_a_key(tmp_path):
+    from arfic.rt.auth import write_key
+
+    write_key(tmp_path / "rig.key")
+    rig, port = _rig("--duration", "1", "--key", str(tmp_path / "rig.key"))
+    r = subprocess.run(ARFIC + ["control", str(FIG9), "--rig", f"udp://127.0.0.1:{port}", "--out", str(tmp_path / "o"),
+                                "--connect-timeout", "60"], capture_output=True, text=True, env=_env(), timeout=120)
+    assert r.returncode == 2
+    assert "requires an authenticated session (--key FILE)" in _one_error_line(r.stderr)
+
+
 def test_no_handshake_exit_2_before_real_time(tmp_path):
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # bound, silent: nobody answers
     s.bind(("127.0.0.1", 0))
@@ -125,10 +150,17 @@ def test_no_handshake_exit_2_before_real_time(tmp_path):
     assert "no answer to the handshake within 0.3 s" in line
 
 
-def test_udp_lockstep_closed_loop_bit_identical_to_run(tmp_path):
-    rig, port = _rig("--lockstep", "--duration", "0.5")
+@pytest.mark.parametrize("keyed", [False, True])
+def test_udp_lockstep_closed_loop_bit_identical_to_run(tmp_path, keyed):
+    from arfic.rt.auth import write_key
+
+    key = []
+    if keyed:
+        write_key(tmp_path / "rig.key")
+        key = ["--key", str(tmp_path / "rig.key")]
+    rig, port = _rig("--lockstep", "--duration", "0.5", *key)
     out = tmp_path / "out"
-    c = _control(port, out, "--duration", "0.5", "--watchdog", "100000")
+    c = _control(port, out, "--duration", "0.5", "--watchdog", "100000", *key)
     _, err = c.communicate(timeout=120)
     rig.wait(30)
     assert c.returncode == 0, err
@@ -145,6 +177,7 @@ def test_udp_lockstep_closed_loop_bit_identical_to_run(tmp_path):
     timing = json.loads((out / "timing.json").read_text())
     assert timing["late_commands"] == 0 and timing["lost"] == 0 and timing["periods"] >= 500
     assert np.isfinite(timing["rtt_us"]["p99"])
+    assert timing["authenticated"] is keyed and timing["rejected"] == 0 and timing["rig_rejected"] == 0
     assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
 
 

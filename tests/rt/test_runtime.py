@@ -400,3 +400,18 @@ def test_a_session_of_no_whole_number_of_periods_is_refused_by_control_and_rig(t
     with pytest.raises(rtm.Refusal, match=r"^--duration 2.0005 s: must be a whole number"):
         run_rig(str(sc), "127.0.0.1:0", duration=2.0005, no_rt=True)
     assert rtm.check_options(_opts(sc, tmp_path / "out", 0.3)).dt == 1e-3  # a decimal duration passes
+
+
+def test_insecure_is_a_warning_recorded_in_timing_and_manifest(tmp_path, capsys):
+    scen = _scenario(tmp_path)
+    remote = "udp://192.0.2.7:9"  # TEST-NET-1: never contacted, the tests hand run_control their transport
+    with pytest.raises(rtm.Refusal, match="not a loopback address.*--key FILE.*--insecure"):
+        rtm.check_options(ControlOptions(scenario=scen, rig=remote, out=tmp_path / "o0", duration=0.1, no_rt=True))
+    tr, rig, sc = _transport(scen, 100)
+    out = tmp_path / "out"
+    o = ControlOptions(scenario=scen, rig=remote, out=out, duration=0.1, no_rt=True, watchdog=100000, insecure=True)
+    assert run_control(o, transport=tr, say=lambda s: None) == 0
+    assert "arfic: warning: --insecure: the session with udp://192.0.2.7:9 is not authenticated" in capsys.readouterr().err
+    t, man = _json(out / "timing.json"), _json(out / "manifest.json")
+    assert t["insecure"] is True and t["authenticated"] is False
+    assert man["insecure"] is True and man["authenticated"] is False
