@@ -19,3 +19,9 @@ def test_realtime_bench_tiny_no_rt():
     assert r["no_rt"]["wait_alone"]["lateness_max_us"] >= r["no_rt"]["wait_alone"]["lateness_p50_us"] >= 0
     assert realtime_targets(r) == {}  # targets apply to the SCHED_FIFO runs only
     assert any("--no-rt" in row[0] for row in format_rows(r))
+    auth = r["no_rt_auth"]["runs"][0]  # the same run authenticated, right after it
+    assert auth["authenticated"] is True and run["authenticated"] is False
+    assert auth["lost"] >= 0 and (auth["identical_to_run"] in (True, None))
+    c = r["mac"]  # the key's per-packet work, against the plain packet's
+    assert c["sealed_cmd_us"] > c["plain_cmd_us"] > 0 and c["sealed_meas_us"] > c["plain_meas_us"] > 0
+    assert any("authenticated" in row[0] for row in format_rows(r))

@@ -411,7 +411,8 @@ def test_insecure_is_a_warning_recorded_in_timing_and_manifest(tmp_path, capsys)
     out = tmp_path / "out"
     o = ControlOptions(scenario=scen, rig=remote, out=out, duration=0.1, no_rt=True, watchdog=100000, insecure=True)
     assert run_control(o, transport=tr, say=lambda s: None) == 0
-    assert "arfic: warning: --insecure: the session with udp://192.0.2.7:9 is not authenticated" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "arfic: warning: --insecure: the session with udp://192.0.2.7:9 is not authenticated" in err
     t, man = _json(out / "timing.json"), _json(out / "manifest.json")
     assert t["insecure"] is True and t["authenticated"] is False
     assert man["insecure"] is True and man["authenticated"] is False

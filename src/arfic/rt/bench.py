@@ -7,6 +7,11 @@ mlockall; ``no_rt``: ``--no-rt`` on both) as the median over the runs of each
 run's ``timing.json`` figures.  Targets (the issue's, for ``rt`` only):
 lateness p99.9 <= 100 us, <= 10 misses per 10 000 periods, round trip p99 <=
 200 us, 0 lost.
+
+Each run is followed by the same run authenticated (``--key`` on both ends; runs alternate, so
+both see the same machine), reported as ``<mode>_auth``: its round trip p99 within 20 us of the
+unauthenticated one (target, ``rt``).  :func:`mac_cost` times the per-packet work of the key
+(seal on one side, open on the other) against the plain packet's encode and decode, in process.
 """
 
 from __future__ import annotations
@@ -20,7 +25,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
-TARGETS = {"lateness_p999_us": 100.0, "misses_per_10k": 10.0, "rtt_p99_us": 200.0, "lost": 0}
+TARGETS = {"lateness_p999_us": 100.0, "misses_per_10k": 10.0, "rtt_p99_us": 200.0, "lost": 0,
+           "auth_rtt_p99_extra_us": 20.0}
 SIZES = {"full": {"periods": 10_000, "runs": 5}, "tiny": {"periods": 500, "runs": 1}}
 _KEYS = ("lateness_p50_us", "lateness_p99_us", "lateness_p999_us", "lateness_max_us", "rtt_p50_us", "rtt_p99_us",
          "rtt_max_us", "misses", "misses_per_10k", "overruns", "lost", "dropped", "late_commands")
@@ -45,16 +51,16 @@ def rig_port(rig: subprocess.Popen) -> int:
     raise RuntimeError("the rig did not start: " + "".join(seen))
 
 
-def one_run(periods: int, rt: bool, workdir: Path, timeout: float = 600.0) -> dict[str, Any]:
+def one_run(periods: int, rt: bool, workdir: Path, timeout: float = 600.0, key: Path | None = None) -> dict[str, Any]:
     """One rig + controller pair; the controller's ``timing.json`` (and the rig's summary line)."""
     py = [sys.executable, "-m", "arfic.cli"]
     dur = f"{periods * 1e-3:.3f}"
-    flags = [] if rt else ["--no-rt"]
+    flags = ([] if rt else ["--no-rt"]) + (["--key", str(key)] if key else [])
     rig = subprocess.Popen(py + ["rig", "serve", str(_scenario()), "--listen", "127.0.0.1:0", "--duration", dur,
                                  *flags], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     try:
         port = rig_port(rig)
-        out = workdir / f"run-{'rt' if rt else 'nort'}"
+        out = workdir / f"run-{'rt' if rt else 'nort'}{'-auth' if key else ''}"
         c = subprocess.run(py + ["control", str(_scenario()), "--rig", f"udp://127.0.0.1:{port}", "--out",
                                  str(out), "--duration", dur, "--force", *flags],
                            capture_output=True, text=True, timeout=timeout)
@@ -71,8 +77,47 @@ def one_run(periods: int, rt: bool, workdir: Path, timeout: float = 600.0) -> di
             "rtt_p99_us": rtt["p99"], "rtt_max_us": rtt["max"], "misses": t["misses"],
             "misses_per_10k": t["misses"] * 1e4 / max(t["periods"], 1), "overruns": t["overruns"], "lost": t["lost"],
             "dropped": t["dropped"], "late_commands": t["late_commands"], "fifo": t["fifo"],
-            "affinity": t["affinity"], "mlock": t["mlock"], "pm_qos": t.get("pm_qos"), "rig": rig_err.strip().splitlines()[-1:],
+            "affinity": t["affinity"], "mlock": t["mlock"], "pm_qos": t.get("pm_qos"),
+            "authenticated": t.get("authenticated"), "rig": rig_err.strip().splitlines()[-1:],
             "identical_to_run": same, "identical_periods": until}
+
+
+def mac_cost(n: int = 20000, repeat: int = 5) -> dict[str, float]:
+    """Per-packet cost of the key, us (best of ``repeat`` loops of ``n``): a CMD encoded and decoded plain,
+    and encoded, sealed, opened and decoded; the same for a MEAS."""
+    import timeit
+
+    from arfic.rt import auth
+    from arfic.rt import protocol as pr
+
+    nc, nr = auth.nonce(), auth.nonce()
+    ctrl, rig = auth.Session(b"k" * 32, nc, nr, True), auth.Session(b"k" * 32, nc, nr, False)
+    buf = bytearray(pr.MAX_SIZE + auth.TRAILER)
+
+    def plain_cmd():
+        d = pr.encode_command(7, 0.007, 1.5, 0)
+        pr.decode(d, len(d))
+
+    def sealed_cmd():
+        d = ctrl.seal(pr.encode_command(7, 0.007, 1.5, 0))
+        buf[:len(d)] = d
+        pr.decode(buf, rig.open(buf, len(d)))
+
+    def plain_meas():
+        d = pr.encode(pr.MEAS, 7, 0, 0.007, 1e-3, 2e-2, 3e6, 4e6, 1.8e4, 0.5, 6, 123, 2, 0)
+        pr.decode(d, len(d))
+
+    def sealed_meas():
+        d = rig.seal(pr.encode(pr.MEAS, 7, 0, 0.007, 1e-3, 2e-2, 3e6, 4e6, 1.8e4, 0.5, 6, 123, 2, 0))
+        buf[:len(d)] = d
+        pr.decode(buf, ctrl.open(buf, len(d)))
+
+    us = {name: min(timeit.repeat(f, number=n, repeat=repeat)) / n * 1e6
+          for name, f in (("plain_cmd_us", plain_cmd), ("sealed_cmd_us", sealed_cmd), ("plain_meas_us", plain_meas),
+                          ("sealed_meas_us", sealed_meas))}
+    us["mac_per_packet_us"] = 0.5 * (us["sealed_cmd_us"] - us["plain_cmd_us"] + us["sealed_meas_us"]
+                                     - us["plain_meas_us"])
+    return us
 
 
 def baseline_loop(periods: int, rt: bool, cpu: int | None) -> dict[str, Any]:
@@ -133,27 +178,41 @@ def identical_to_simulation(log_path: Path, periods: int) -> tuple[bool, int]:
     return bool(np.array_equal(u[:n], res["u"][:n])), n
 
 
+def _median(runs: list[dict]) -> dict:
+    return {k: statistics.median(r[k] for r in runs if r[k] is not None) if any(r[k] is not None for r in runs)
+            else None for k in _KEYS}
+
+
 def bench_realtime(size: str = "full", say: Callable[[str], None] = lambda s: None,
                    modes: tuple[str, ...] = ("rt", "no_rt")) -> dict[str, Any]:
-    """Median of ``runs`` runs per mode; ``runs`` lists each run's figures (``exit`` 1: stopped by the
-    controller's watchdog, its figures cover the periods it ran)."""
+    """Median of ``runs`` runs per mode, and of as many authenticated ones (``<mode>_auth``) alternating
+    with them; ``runs`` lists each run's figures (``exit`` 1: stopped by the controller's watchdog, its
+    figures cover the periods it ran)."""
     cfg = SIZES[size]
     import os
 
+    from arfic.rt.auth import write_key
+
     out: dict[str, Any] = {"periods": cfg["periods"], "scenario": "fig09_arfic", "transport": "UDP loopback",
                            "load_average_at_start": os.getloadavg()[0]}
+    say("real time: the key's cost per packet")
+    out["mac"] = mac_cost()
     with tempfile.TemporaryDirectory(prefix="arfic-rt-bench-") as tmp:
+        key = Path(tmp) / "rig.key"
+        write_key(key)
         for mode in modes:
-            runs = []
+            runs, auth_runs = [], []
             for i in range(cfg["runs"]):
-                say(f"real time ({mode}): run {i + 1}/{cfg['runs']}, {cfg['periods']} periods")
+                say(f"real time ({mode}): run {i + 1}/{cfg['runs']}, {cfg['periods']} periods, then authenticated")
                 runs.append(one_run(cfg["periods"], mode == "rt", Path(tmp)))
-            say(f"real time ({mode}): {sum(r['exit'] == 0 for r in runs)}/{len(runs)} runs ran to the end")
-            med = {k: statistics.median(r[k] for r in runs if r[k] is not None) if any(r[k] is not None for r in runs)
-                   else None for k in _KEYS}
+                auth_runs.append(one_run(cfg["periods"], mode == "rt", Path(tmp), key=key))
+            say(f"real time ({mode}): {sum(r['exit'] == 0 for r in runs)}/{len(runs)} runs ran to the end "
+                f"({sum(r['exit'] == 0 for r in auth_runs)}/{len(auth_runs)} authenticated)")
             say(f"real time ({mode}): the wait alone, {cfg['periods']} periods")
-            out[mode] = {"median": med, "runs": runs, "granted": {k: runs[0][k] for k in ("fifo", "affinity", "mlock", "pm_qos")},
+            out[mode] = {"median": _median(runs), "runs": runs,
+                         "granted": {k: runs[0][k] for k in ("fifo", "affinity", "mlock", "pm_qos")},
                          "wait_alone": baseline(cfg["periods"], mode == "rt")}
+            out[mode + "_auth"] = {"median": _median(auth_runs), "runs": auth_runs}
     return out
 
 
@@ -169,7 +228,14 @@ def realtime_targets(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
     runs = r["rt"]["runs"]
     done = sum(x["exit"] == 0 for x in runs)
-    return {"rt_runs_to_the_end": {"target": f"{len(runs)}/{len(runs)}", "value": done, "met": done == len(runs)},
+    extra = {}
+    if "rt_auth" in r:
+        a, p = r["rt_auth"]["median"]["rtt_p99_us"], m["rtt_p99_us"]
+        d = None if a is None or p is None else a - p
+        extra["rt_auth_rtt_p99_extra_us"] = {"target": f"<= {T['auth_rtt_p99_extra_us']:g}", "value": d,
+                                             "met": d is not None and d <= T["auth_rtt_p99_extra_us"]}
+    return {**extra,
+            "rt_runs_to_the_end": {"target": f"{len(runs)}/{len(runs)}", "value": done, "met": done == len(runs)},
             "rt_lateness_p999_us": le("lateness_p999_us", T["lateness_p999_us"]),
             "rt_misses_per_10k": le("misses_per_10k", T["misses_per_10k"]),
             "rt_rtt_p99_us": le("rtt_p99_us", T["rtt_p99_us"]),
@@ -185,6 +251,12 @@ def format_rows(r: dict[str, Any]) -> list[tuple[str, str, str, str]]:
 
     def g(v, spec=".0f"):
         return "-" if v is None else format(v, spec)
+
+    if "mac" in r:
+        c = r["mac"]
+        rows.append(("  the key per packet (seal + open), CMD / MEAS: plain -> sealed",
+                     f"{c['plain_cmd_us']:.2f} -> {c['sealed_cmd_us']:.2f} / {c['plain_meas_us']:.2f} -> "
+                     f"{c['sealed_meas_us']:.2f} us (+{c['mac_per_packet_us']:.2f} us a packet)", "", ""))
 
     for mode, label in (("rt", "SCHED_FIFO, pinned, mlockall"), ("no_rt", "--no-rt")):
         if mode not in r:
@@ -219,6 +291,19 @@ def format_rows(r: dict[str, Any]) -> list[tuple[str, str, str, str]]:
                          f"{g(statistics.median(x['identical_periods'] for x in same))} periods)", "", ""))
         rows.append(("    lost / dropped / late commands", f"{g(m['lost'])} / {g(m['dropped'])} / {g(m['late_commands'])}",
                      *(("0 lost", "yes" if tg["rt_lost"]["met"] else "NO") if mode == "rt" else ("", ""))))
+        if mode + "_auth" in r:
+            a = r[mode + "_auth"]["median"]
+            ar = r[mode + "_auth"]["runs"]
+            t = tg.get("rt_auth_rtt_p99_extra_us") if mode == "rt" else None
+            extra = None if a["rtt_p99_us"] is None or m["rtt_p99_us"] is None else a["rtt_p99_us"] - m["rtt_p99_us"]
+            rows.append((f"  {label}, authenticated (--key, runs alternating): runs to the end",
+                         f"{sum(x['exit'] == 0 for x in ar)}/{len(ar)}", "", ""))
+            rows.append(("    round trip p50 / p99 / max; p99 minus the unauthenticated one",
+                         f"{g(a['rtt_p50_us'])} / {g(a['rtt_p99_us'])} / {g(a['rtt_max_us'])} us; "
+                         f"{g(extra, '+.0f')} us",
+                         *((t["target"] + " us", "yes" if t["met"] else "NO") if t else ("", ""))))
+            rows.append(("    lateness p99.9, lost / late commands",
+                         f"{g(a['lateness_p999_us'], '.1f')} us, {g(a['lost'])} / {g(a['late_commands'])}", "", ""))
     return rows
 
 
