@@ -155,7 +155,7 @@ class Session:
             raise ProtocolError("session", f"session id {sid:08x}, expected {self.sid:08x}")
         h = self._rx.copy()
         h.update(memoryview(data)[:m])
-        if not hmac.compare_digest(h.digest(), bytes(memoryview(data)[m:n])):
+        if not hmac.compare_digest(h.digest(), data[m:n]):
             raise ProtocolError("mac")
         if ctr <= self.received:
             raise ProtocolError("replay", f"counter {ctr}, last accepted {self.received}")

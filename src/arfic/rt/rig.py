@@ -244,45 +244,45 @@ class Gate:
             self._count(self.report.rejected, "session")
             return None
         try:
-            m = s.open(buf, nb)
-            _, kind, _ = pr.peek(buf, m)
+            got = pr.decode(buf, s.open(buf, nb))
         except pr.ProtocolError as e:
             self._count(self.report.rejected, e.reason)
             return None
         if s is not self.session:  # a pending session: only its sealed HELLO pins it
-            if kind != pr.HELLO:
+            if got[0] != pr.HELLO:
                 self._count(self.report.rejected, "not_pinned")
                 return None
             self._pin(link, s, now)
             return None
         self.t_last = now
-        return self._of_session(link, buf, m, kind)
+        return self._of_session(link, got)
 
-    def _of_session(self, link, buf, m: int, kind: int):
+    def _of_session(self, link, got):
+        kind = got[0]
         if kind == pr.HELLO:  # the controller did not get the ACK: again, until START
             if not self.started:
                 link.send(self._ack())
             return None
         if kind in (pr.START, pr.CMD, pr.BYE):
-            return pr.decode(buf, m)
+            return got
         self._count(self.report.rejected, "kind")
         return None
 
     def _admit_plain(self, link, buf, nb: int, kind: int, now: float):
+        if kind == pr.HELLO:
+            return self._hello_plain(link, buf, nb, now)
         try:
-            pr.peek(buf, nb)
+            got = pr.decode(buf, nb)
         except pr.ProtocolError as e:
             self._count(self.report.malformed, e.reason)
             return None
-        if kind == pr.HELLO:
-            return self._hello_plain(link, buf, nb, now)
         if kind == pr.NONCE:
             self._refuse(link, pr.ACK_NO_KEY, "no_key", now)
             return None
         if not self.pinned or link.last_addr != link.peer:
             self._count(self.report.rejected, "not_the_peer")
             return None
-        return self._of_session(link, buf, nb, kind)
+        return self._of_session(link, got)
 
     def _hello_plain(self, link, buf, nb: int, now: float):
         try:

@@ -20,10 +20,12 @@ Order of work (everything that can be refused is refused first, exit 2):
    * sequence checks: packets with a sequence number not above the last one
      used (stale, duplicate, out of order) are dropped, of several queued the
      newest is used; skipped numbers count as lost; a number more than
-     :data:`FUTURE_S` ahead of the loop's clock is dropped and counted;
+     :data:`FUTURE_PERIODS` ahead of the loop's clock, or ``ST_LAST`` before the
+     agreed length, is refused and counted;
    * the controller's compiled step, the command sent, the period's row
      written to the shared-memory log ring;
-   * watchdog: ``watchdog`` periods in a row without a timely measurement →
+   * watchdog: ``watchdog`` periods in a row without a timely measurement, or
+     ``watchdog + 1`` periods by the loop's own clock since the last timely one →
      the safe output is sent, and the run stops (exit 1);
 
 6. ``timing.json``, ``metrics.json``, ``log.parquet`` (a clean end only), and
