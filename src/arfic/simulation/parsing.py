@@ -94,7 +94,7 @@ def _schedule(path: str, value: Any, unit: str, default_interp: str = "previous"
 
 def _reference(t: Mapping[str, Any]):
     _table("reference", t)
-    kind = _kind("reference.kind", t.get("kind", "sine"))
+    kind = _kind("reference.kind", t.get("kind", "constant"))
     fields = {"sine": {"offset", "amplitude", "frequency", "phase"}, "constant": {"value"},
               "steps": {"times", "values"}, "trapezoid": {"peak", "start", "ramp", "hold"},
               "table": {"times", "values", "interpolation"}}

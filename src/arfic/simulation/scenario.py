@@ -1,6 +1,8 @@
 """Scenarios: a whole experiment as one TOML file, validated before any work starts.
 
-A scenario file (every key optional; units in brackets)::
+A scenario file (every key optional; units in brackets).  An empty file is ARFIC holding the
+constant ẋ_d = 0.02 m/s of the paper's Figs 9-10 against a constant load command u_L = −2 V, with
+F_Ln calibrated ([D12]), ideal sensors, the paper's plant (``tests/simulation/test_defaults.py``)::
 
     name = "fig09_arfic"
     duration = 20.0            # [s], a whole number of control periods
@@ -14,9 +16,10 @@ A scenario file (every key optional; units in brackets)::
     m = 1.3
 
     [reference]                # desired velocity ẋ_d [m/s]
-    kind = "sine"              # sine | constant | steps | trapezoid | table
-    offset = 0.03              # sine: offset, amplitude [m/s], frequency [Hz], phase [rad]
-                               # constant: value; steps/table: times [s], values [m/s]
+    kind = "constant"          # constant | sine | steps | trapezoid | table
+    value = 0.02               # constant: value [m/s]
+                               # sine: offset, amplitude [m/s], frequency [Hz], phase [rad] (Fig 5's)
+                               # steps/table: times [s], values [m/s]
                                # (table: interpolation = "linear"|"previous");
                                # trapezoid: peak [m/s], start, ramp, hold [s]
     [load]
