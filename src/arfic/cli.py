@@ -31,12 +31,12 @@ def _imported() -> None:
 import click  # noqa: E402
 import tomli_w  # noqa: E402
 
-from arfic.errors import ConfigError, ConfigNote  # noqa: E402
+from arfic.errors import ConfigError, ConfigNote, message  # noqa: E402
 from arfic.options import OutFolder  # noqa: E402
 
 
 def _fail(msg: str) -> None:
-    click.echo(f"arfic: error: {msg}", err=True)
+    click.echo(message("error", msg), err=True)
     sys.exit(2)
 
 
@@ -47,11 +47,11 @@ def _terminate(signum, frame) -> None:
 
 def _note_or(show):
     """A ``warnings.showwarning`` that prints a :class:`ConfigNote` as one ``arfic: note:`` line, others with ``show``."""
-    def showwarning(message, category, filename, lineno, file=None, line=None):
+    def showwarning(msg, category, filename, lineno, file=None, line=None):
         if issubclass(category, ConfigNote):
-            click.echo(f"arfic: note: {message}", err=True)
+            click.echo(message("note", msg), err=True)
         else:
-            show(message, category, filename, lineno, file, line)
+            show(msg, category, filename, lineno, file, line)
     return showwarning
 
 
@@ -72,10 +72,10 @@ class _Group(click.Group):
         except click.exceptions.Exit as e:
             sys.exit(e.exit_code)
         except click.ClickException as e:
-            click.echo(f"arfic: error: {e.format_message()}", err=True)
+            click.echo(message("error", e.format_message()), err=True)
             sys.exit(e.exit_code)
         except click.exceptions.Abort:
-            click.echo("arfic: error: aborted", err=True)
+            click.echo(message("error", "aborted"), err=True)
             sys.exit(1)
         sys.exit(0)
 
@@ -87,19 +87,19 @@ class _Group(click.Group):
                 warnings.showwarning = _note_or(warnings.showwarning)
                 return super().invoke(ctx)
         except (ConfigError, FolderError) as e:
-            click.echo(f"arfic: error: {e}", err=True)
+            click.echo(message("error", e), err=True)
             sys.exit(2)
         except KeyboardInterrupt:
-            click.echo("arfic: error: interrupted (SIGINT); finished results kept, unfinished ones removed",
+            click.echo(message("error", "interrupted (SIGINT); finished results kept, unfinished ones removed"),
                        err=True)
             sys.exit(130)
         except SystemExit as e:
             if e.code == 128 + signal.SIGTERM:
-                click.echo("arfic: error: terminated (SIGTERM); finished results kept, unfinished ones removed",
+                click.echo(message("error", "terminated (SIGTERM); finished results kept, unfinished ones removed"),
                            err=True)
             raise
         except OSError as e:
-            click.echo(f"arfic: error: {describe_error(e)}", err=True)
+            click.echo(message("error", describe_error(e)), err=True)
             sys.exit(1)
 
 
@@ -143,7 +143,7 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
 
     t0 = time.perf_counter()
     clock = {"startup_s": _process_age()}
-    from arfic.io import ResultFolder, provenance
+    from arfic.io import ResultFolder, input_identity, provenance
     from arfic.io.bounded import read_toml
 
     data = read_toml(scenario)  # bounded, before the simulator is imported
@@ -157,7 +157,7 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
     _imported()
     names = record_names(record)
     every = record_stride(record_every, sc.dt)
-    folder = ResultFolder(out, command="run", args=sys.argv[2:], identity={"scenario": str(scenario.absolute())},
+    folder = ResultFolder(out, command="run", args=sys.argv[2:], identity={"scenario": input_identity(scenario)},
                           force=force)
     t1 = time.perf_counter()
     clock["load_s"] = t1 - t0
@@ -198,7 +198,7 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
     if sat > 0.1 * metrics["simulated_time"]:
         warnings.append(f"the valve was saturated for {sat:.3g} s of {metrics['simulated_time']:.3g} s")
     for w in warnings:
-        click.echo(f"arfic: warning: {w}", err=True)
+        click.echo(message("warning", w), err=True)
     _wrote(folder.out, folder.written + ["manifest.json"])
     if not res.completed or metrics["fault"]:
         sys.exit(1)
@@ -246,7 +246,7 @@ def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> N
         write_json(json_path, results)
     missed = [k for k, t in results["targets"].items() if not t["met"]]
     if check and missed:
-        click.echo(f"arfic: error: missed targets: {', '.join(missed)}", err=True)
+        click.echo(message("error", f"missed targets: {', '.join(missed)}"), err=True)
         sys.exit(1)
 
 
@@ -280,7 +280,7 @@ def sweep(scenario: Path, out: Path, **options) -> None:
     try:
         status = sweep_command(scenario, out=out, args=sys.argv[2:], echo=click.echo, **options)
     except WarmUpError as e:  # no point can run, or a worker cannot: one line, not a traceback
-        click.echo(f"arfic: error: {e}", err=True)
+        click.echo(message("error", e), err=True)
         sys.exit(1)
     sys.exit(status)
 
@@ -363,9 +363,9 @@ def check_cmd(scenario: Path, out: Path | None, force: bool, v3: bool) -> None:
         raise ConfigError("--v3", True, "", "given with --out (V3 is written to DIR/v3.parquet)")
     rf = None
     if out is not None:
-        from arfic.io import ResultFolder, digest
+        from arfic.io import ResultFolder, digest, input_identity
 
-        rf = ResultFolder(out, command="check", args=sys.argv[2:], identity={"scenario": str(scenario)},
+        rf = ResultFolder(out, command="check", args=sys.argv[2:], identity={"scenario": input_identity(scenario)},
                           force=force, scenario_digest=digest(sc.source))
     report = check(sc)
     for line in report.lines():
@@ -403,15 +403,15 @@ def identify() -> None:
 def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force: bool) -> None:
     """Fit plant parameters of SCENARIO to LOG (Parquet or CSV) by simulation error."""
     from arfic.analysis.identify import DEFAULT_FIT, fit, fitted_scenario, plot_fit, read_log
-    from arfic.io import ResultFolder, digest
+    from arfic.io import ResultFolder, digest, input_identity
     from arfic.report.files import atomic_write_text, write_json
     from arfic.simulation.scenario import load_scenario
 
     sc = load_scenario(scenario)
     names = tuple(n.strip() for n in params.split(",") if n.strip()) if params else DEFAULT_FIT
-    lg = read_log(log)
+    lg = read_log(log, sc.plant, float(sc.controller_args.get("u_max", 10.0)))
     rf = ResultFolder(out, command="identify fit", args=sys.argv[2:],
-                      identity={"log": str(log), "scenario": str(scenario)}, force=force,
+                      identity={"log": input_identity(log), "scenario": input_identity(scenario)}, force=force,
                       scenario_digest=digest(sc.source))
     result = fit(lg, sc, names)
     with rf:
@@ -429,9 +429,9 @@ def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force
     if not result.explains_log:
         over = ", ".join(f"{k.rsplit('_', 1)[0]} {r:.3g}" for k, r in result.rms_over_noise.items())
         bounds = (f"; stopped at x0.2 or x5 of the start: {', '.join(result.at_bounds)}" if result.at_bounds else "")
-        click.echo(f"arfic: warning: the fitted model does not explain the log: rms error / sensor noise {over} "
+        click.echo(message("warning", f"the fitted model does not explain the log: rms error / sensor noise {over} "
                    f"(about 1 when it does){bounds}; check that the scenario's load, disturbance and fixed plant "
-                   "numbers are the log's", err=True)
+                   "numbers are the log's"), err=True)
         sys.exit(1)
 
 
@@ -445,7 +445,7 @@ def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force
 def identify_design(scenario: Path | None, duration: float, seed: int, out: Path, force: bool) -> None:
     """Write an identification experiment for SCENARIO's plant and load (the paper's if omitted)."""
     from arfic.analysis.identify import design
-    from arfic.io import ResultFolder, digest
+    from arfic.io import ResultFolder, digest, input_identity
     from arfic.report.files import atomic_write_text
     from arfic.simulation.scenario import load_scenario, parse_scenario
 
@@ -454,7 +454,7 @@ def identify_design(scenario: Path | None, duration: float, seed: int, out: Path
     if seed < 0:
         raise ConfigError("--seed", seed, "", "an integer >= 0")
     rf = ResultFolder(out, command="identify design", args=sys.argv[2:],
-                      identity={"scenario": str(scenario)}, force=force, scenario_digest=digest(sc.source))
+                      identity={"scenario": input_identity(scenario)}, force=force, scenario_digest=digest(sc.source))
     data = design(sc, duration=duration, seed=seed)
     with rf:
         atomic_write_text(rf.path / "scenario.toml", tomli_w.dumps(data))
@@ -513,7 +513,7 @@ def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: i
                        force=force, args=sys.argv[2:], progress=lambda m: click.echo(m, err=True), corners=corners,
                        executor=executor, scheduler=scheduler)
     except WarmUpError as e:  # a scenario that cannot run at its starting gains: one line, not a traceback
-        click.echo(f"arfic: error: {e}", err=True)
+        click.echo(message("error", e), err=True)
         sys.exit(1)
     for n, g in summary["gains"].items():
         click.echo(f"{n:18s} {g['start']:.4g} -> {g['tuned']:.4g}")

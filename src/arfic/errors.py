@@ -3,7 +3,21 @@
 from __future__ import annotations
 
 import numbers
+import re
 from typing import Any
+
+# C0 and C1 controls, DEL, and the Unicode line and paragraph separators: what could end a line
+# or move the cursor on a terminal (a key "x\rarfic: error: ..." forged a second error line)
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+_ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
+def one_line(text: str) -> str:
+    """``text`` with every control character escaped (``\\n``, ``\\r``, ``\\x07``, ``\\u2028``): one
+    printable line whatever a file's keys, values or names hold.  Every ``arfic: error:``, ``note:`` and
+    ``warning:`` line goes through it."""
+    return _CONTROL.sub(lambda m: _ESCAPES.get(m.group(0)) or (
+        f"\\x{ord(m.group(0)):02x}" if ord(m.group(0)) < 0x100 else f"\\u{ord(m.group(0)):04x}"), str(text))
 
 
 class ConfigError(ValueError):
@@ -45,3 +59,8 @@ class ConfigNote(UserWarning):
 
 class StrokeEndError(RuntimeError):
     """The piston reached an end of its stroke (used by the Python API)."""
+
+
+def message(kind: str, text: Any) -> str:
+    """The command line's ``arfic: error: …`` (``note``, ``warning``) line, control characters escaped."""
+    return f"arfic: {kind}: {one_line(str(text))}"

@@ -63,7 +63,7 @@ class Schedule:
             raise ConfigError(f"{self.name}", (self.times, self.values), "", "finite numbers only")
         if np.any(np.diff(t) <= 0):
             raise ConfigError(f"{self.name}.times", self.times, "s", "strictly increasing times")
-        if self.interpolation not in _INTERP:
+        if not isinstance(self.interpolation, str) or self.interpolation not in _INTERP:
             raise ConfigError(
                 f"{self.name}.interpolation", self.interpolation, "", "'previous' or 'linear'"
             )

@@ -100,6 +100,28 @@ def texts() -> list[tuple[str, bytes, str]]:
         ("plant integer too large", b"[plant]\nm = 99999999999999999999999\n", "plant.m"),
         ("seed integer too large for TOML", b"seed = 99999999999999999999999\n", "seed"),
         ("plant mass enormous", b"[plant]\nm = 1e308\n", "theta0"),  # 1/m leaves the estimate's bounds
+        # issue 20's held-out classes: a list where a word goes, extremes the compiled loop met as 0/0,
+        # control characters that forged a second error line
+        ("reference interpolation a list", b'[reference]\nkind = "table"\ntimes = [0.0, 1.0]\nvalues = [0.0, 0.1]\n'
+         b'interpolation = ["linear"]\n', "reference.interpolation"),
+        ("u_L interpolation a list", b'[load]\nkind = "cylinder"\nu_L = { times = [0.0, 1.0], values = [-1.0, -2.0], '
+         b'interpolation = [1] }\n', "load.u_L.interpolation"),
+        ("load force 1e308", b'[load]\nkind = "force"\nforce = 1e308\n', "load.force"),
+        ("load force -1e308 in a table", b'[load]\nkind = "force"\nforce = { times = [0.0, 1.0], values = [0.0, -1e308] }\n',
+         "load.force.values[1]"),
+        ("disturbance 1e308", b"disturbance = 1e308\n", "disturbance"),
+        ("contact position -1e308", b'[load]\nkind = "spring_damper"\ncontact_position = -1e308\n',
+         "load.contact_position"),
+        ("supply pressure 1e308", b"[plant]\nP_s = 1e308\n", "plant.P_s"),
+        ("piston area 1e308", b"[plant]\nA1 = 1e308\n", "plant.A1"),
+        ("gravity 1e308", b"[plant]\nG = -1e308\n", "plant.G"),
+        ("polytropic index 1e-300", b"[plant]\npolytropic_n = 1e-300\n", "plant.polytropic_n"),
+        ("laminar transition 1e-300", b"[plant]\ndp_transition = 1e-300\n", "plant.dp_transition"),
+        ("load pressure 1e308", b"[plant]\nP_L_init = 1e308\n", "plant.P_L_init"),
+        ("flow gain scaled to 1e300", b"[plant_scale]\nk_qx = 1e308\n", "plant_scale.k_qx"),
+        ("newline in a quoted key", b'"a\\nb" = 1\n', "a\\nb"),
+        ("carriage return forging a line", b'[controller]\n"x\\rarfic: error: forged" = 1\n', "x\\rarfic"),
+        ("control characters in a value", b'[plant]\nm = "x\\ny\\u0007\\u2028"\n', "x\\ny\\x07\\u2028"),
         # structure
         ("dotted key too deep", b"plant.a.b.c.d.e.f.g.h.i = 1\n", "nested"),
         ("one very long dotted key", ("a" + ".a" * 20000 + " = 1\n").encode(), "nested"),

@@ -97,3 +97,160 @@ def test_special_files_are_refused_without_blocking(tmp_path, special):
     proc = subprocess.run([sys.executable, "-m", "arfic.cli", "run", special, "--out", str(tmp_path / "o")],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "not a" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+# ----------------------------------------------------------------------------- issue 20: held-out classes
+def _one_line_exit_2(r, needle: str) -> None:
+    err = r.stderr.strip().splitlines()  # splitlines: also \r, \x1c-\x1e, \x85, \u2028, \u2029
+    assert r.exit_code == 2 and len(err) == 1 and err[0].startswith("arfic: error: "), (r.exit_code, err, r.exception)
+    assert needle in err[0], err[0]
+
+
+def _numeric_fields():
+    """(table, key) of every float a scenario's [plant], [plant_scale], [controller.params], [controller.impedance]
+    and [sensors] declare, and the scenario-level numbers and schedules."""
+    from arfic.control.arc import ARCParams
+    from arfic.control.impedance import ImpedanceParams
+    from arfic.declare import declared_fields
+    from arfic.plant.params import PlantParams
+    from arfic.plant.sensors import SensorParams
+
+    def floats(cls):
+        return [f.name for f, _ in declared_fields(cls) if f.type in ("float", float, "float | None")]
+
+    out = [("plant", k) for k in floats(PlantParams)] + [("plant_scale", k) for k in floats(PlantParams)]
+    out += [("controller.params", k) for k in floats(ARCParams)]
+    out += [("controller.impedance", k) for k in floats(ImpedanceParams)]
+    out += [("sensors", k) for k in floats(SensorParams)]
+    return out + [("load", "u_L"), ("", "disturbance"), ("controller", "u_max"), ("controller", "u_safe"),
+                  ("reference", "value"), ("load:force", "force"), ("load:spring_damper", "stiffness"),
+                  ("load:spring_damper", "damping"), ("load:spring_damper", "contact_position")]
+
+
+def test_numeric_extremes_of_every_field_are_refused_by_the_checks_or_run():
+    """1e308, -1e308 and 1e-300 in every numeric field: a ConfigError before any work, or a run that ends
+    (completed, or an event the simulator names), never an exception from the compiled loop or the
+    Python set-up (load.force = 1e308 was a ZeroDivisionError from the loop; plant.A1 an OverflowError)."""
+    import copy
+    import warnings
+
+    from arfic.errors import ConfigError
+    from arfic.simulation.scenario import parse_scenario
+
+    base = {"duration": 0.02, "reference": {"kind": "constant", "value": 0.02}, "metrics": {"settle_time": 0.0},
+            "load": {"kind": "cylinder", "u_L": -1.0}, "controller": {"kind": "arfic", "impedance": {"F_Ln": 1.8e4}}}
+    crashes = []
+    for table, key in _numeric_fields():
+        for v in (1e308, -1e308, 1e-300):
+            d = copy.deepcopy(base)
+            if table.startswith("load:"):
+                d["load"] = {"kind": table[5:], key: v}
+            elif table:
+                t = d
+                for part in table.split("."):
+                    t = t.setdefault(part, {})
+                t[key] = v
+                if table == "sensors":
+                    t["profile"] = "realistic"
+            else:
+                d[key] = v
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    res, _ = parse_scenario(d).run()
+                assert res.event
+            except ConfigError:
+                pass
+            except Exception as e:  # noqa: BLE001 - what the test looks for
+                crashes.append(f"{table}.{key} = {v}: {type(e).__name__}: {e}")
+    assert not crashes, "\n".join(crashes)
+
+
+def test_a_log_that_is_not_a_measurement_is_refused_in_one_line(tmp_path):
+    """`arfic identify fit`: a non-UTF-8 CSV, a Parquet column of lists, P1 = 1e308 Pa, a FIFO, a CSV over
+    the size bound (refused from its size, before a byte of it is parsed)."""
+    import os
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from arfic.io.bounded import MAX_LOG_BYTES
+
+    fig9 = Path(__file__).resolve().parents[2] / "scenarios" / "paper" / "fig09_arfic.toml"
+    n = 50
+    t = [i * 1e-3 for i in range(n)]
+    good = {"t": t, "u": [0.1] * n, "x_p": [0.0] * n, "P1": [1e7] * n, "P2": [1e7] * n}
+    header = "t [s],u [V],x_p [m],P1 [Pa],P2 [Pa]\n"
+
+    def csv(rows) -> bytes:
+        return (header + "".join(",".join(f"{c[i]!r}" for c in rows.values()) + "\n" for i in range(n))).encode()
+
+    cases = {}
+    (tmp_path / "latin1.csv").write_bytes(csv(good).replace(b"t [s]", b"t [\xb5s]"))
+    cases["latin1.csv"] = "not UTF-8"
+    pq.write_table(pa.table({**good, "P1": pa.array([[1.0, 2.0]] * n)}), tmp_path / "lists.parquet")
+    cases["lists.parquet"] = "column P1"
+    (tmp_path / "huge_p1.csv").write_bytes(csv({**good, "P1": [1e7] * 10 + [1e308] + [1e7] * (n - 11)}))
+    cases["huge_p1.csv"] = "P1[row 11] = 1e+308 Pa"
+    os.mkfifo(tmp_path / "fifo.csv")
+    cases["fifo.csv"] = "not a FIFO"
+    with open(tmp_path / "big.csv", "wb") as f:  # sparse: the size without the disk
+        f.write(header.encode())
+        f.truncate(MAX_LOG_BYTES + 1)
+    cases["big.csv"] = f"not {MAX_LOG_BYTES + 1} bytes"
+    for name, needle in cases.items():
+        out = tmp_path / f"out_{name}"
+        r = CliRunner().invoke(main, ["identify", "fit", str(tmp_path / name), "--scenario", str(fig9),
+                                      "--out", str(out)])
+        _one_line_exit_2(r, needle)
+        assert not out.exists()
+
+
+def test_a_fis_file_that_contradicts_itself_is_refused_in_one_line(tmp_path):
+    from arfic.fuzzy import paper_impedance_system, save
+
+    good = save(paper_impedance_system(), tmp_path / "paper.fis").read_text()
+    cases = {
+        "more_mfs.fis": (good.replace("NumMFs=5", "NumMFs=9", 1), "MF6"),
+        "huge_mfs.fis": (good.replace("NumMFs=5", "NumMFs=999999999", 1), "NumMFs"),
+        "no_range.fis": ("\n".join(l for l in good.splitlines() if not l.startswith("Range")), "Range"),
+        "bad_rule.fis": (good.replace("[Rules]\n", "[Rules]\n7 7, 7 7 (1) : 1\n", 1), "FIS rule"),
+    }
+    for name, (text, needle) in cases.items():
+        (tmp_path / name).write_text(text)
+        r = CliRunner().invoke(main, ["fuzzy", "eval", str(tmp_path / name), "0.0", "0.0"])
+        _one_line_exit_2(r, needle)
+
+
+def test_fuzzy_eval_refuses_a_fifo_without_blocking(tmp_path):
+    import os
+
+    fifo = tmp_path / "system.fis"
+    os.mkfifo(fifo)
+    proc = subprocess.run([sys.executable, "-m", "arfic.cli", "fuzzy", "eval", str(fifo), "0", "0"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "not a FIFO" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_linked_out_folder_is_replaced_through_the_link_and_leaves_nothing_behind(tmp_path):
+    empty = tmp_path / "empty.toml"
+    empty.write_text('duration = 0.1\n[controller]\nkind = "arc"\n[metrics]\nsettle_time = 0.0\n')
+    real = tmp_path / "real"
+    link = tmp_path / "link"
+    link.symlink_to(real, target_is_directory=True)
+    for _ in range(2):  # new, then replaced as its own
+        r = CliRunner().invoke(main, ["run", str(empty), "--out", str(link)])
+        assert r.exit_code == 0, r.output
+    assert link.is_symlink() and (real / "manifest.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.toml", "link", "real"]  # no .old, no .tmp
+
+
+def test_the_same_scenario_through_a_link_is_the_same_input(tmp_path):
+    root = Path(__file__).resolve().parents[2]
+    via_link = root / "scenarios" / "paper" / "fig05_arc_sine.toml"
+    direct = root / "src" / "arfic" / "experiments" / "scenarios" / "fig05_arc_sine.toml"
+    assert via_link.resolve() == direct.resolve()
+    out = tmp_path / "out"
+    for path in (via_link, direct):
+        r = CliRunner().invoke(main, ["check", str(path), "--out", str(out)])
+        assert r.exit_code in (0, 1) and "arfic: error" not in r.output, r.output

@@ -80,33 +80,16 @@ class Log:
         return len(self.t)
 
 
-def _read_columns(path: Path) -> dict[str, np.ndarray]:
-    if not path.is_file():
-        raise ConfigError("LOG", str(path), "", "a readable Parquet or CSV file")
-    if path.suffix.lower() == ".csv":
-        with open(path, encoding="utf-8") as f:
-            header = f.readline().strip().split(",")
-        names = [h.split("[")[0].strip() for h in header]
-        try:
-            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-        except ValueError as e:
-            raise ConfigError("LOG", str(path), "", f"a CSV file of numbers under a header ({e})") from None
-        if data.shape[1] != len(names):
-            raise ConfigError("LOG", str(path), "", f"{len(names)} numbers per row as in its header")
-        return {n: data[:, i] for i, n in enumerate(names)}
-    from arfic.io import read_table
+def read_log(path: str | Path, plant=None, u_max: float = 10.0) -> Log:
+    """Read (bounded: :func:`arfic.io.bounded.read_log_columns`) and check a log: required columns present,
+    time increasing; flagged samples marked invalid.  With ``plant`` (:class:`~arfic.plant.PlantParams`),
+    a finite sample outside the range a controller accepts as plausible
+    (:class:`~arfic.control.plausibility.Plausibility`, ``u_max`` [V] the valve's limit) is refused: a log
+    with P1 = 1e308 Pa is not a measurement."""
+    from arfic.io.bounded import read_log_columns
 
-    try:
-        tab = read_table(path)
-    except Exception as e:  # pyarrow's errors for a file that is not Parquet
-        raise ConfigError("LOG", str(path), "", f"a Parquet or CSV file ({type(e).__name__}: {e})") from None
-    return {n: np.asarray(tab[n], dtype=float) for n in tab.columns}
-
-
-def read_log(path: str | Path) -> Log:
-    """Read and check a log: required columns present, time increasing; flagged samples marked invalid."""
     path = Path(path)
-    cols = _read_columns(path)
+    cols = read_log_columns(path)
 
     def pick(key: str, required: bool) -> np.ndarray | None:
         for name in _CHANNELS[key]:
@@ -137,6 +120,22 @@ def read_log(path: str | Path) -> Log:
     u_L = _hold(u_L) if u_L is not None else None
     if not np.all(np.isfinite(u)):
         raise ConfigError("LOG", str(path), "V", "a log with a finite valve command u at its first sample")
+    if plant is not None:
+        from arfic.control.plausibility import Plausibility
+
+        lim = Plausibility().limits(plant, u_max)
+        for name, col, unit, (lo, hi) in [("u", u, "V", (-u_max, u_max)),
+                                          ("u_L", u_L, "V", (-u_max, u_max)), ("x_p", x, "m", lim["x_p"][:2]),
+                                          ("P1", P1, "Pa", lim["P1"][:2]), ("P2", P2, "Pa", lim["P2"][:2]),
+                                          ("F_L", F_L, "N", lim["F_L"][:2])]:
+            if col is None:
+                continue
+            bad = np.isfinite(col) & ((col < lo) | (col > hi))
+            if bad.any():
+                k = int(np.argmax(bad))
+                raise ConfigError(f"LOG {path}: {name}[row {k + 1}]", float(col[k]), unit,
+                                  f"within [{lo:.6g}, {hi:.6g}] {unit} (the range a controller accepts as plausible "
+                                  "for this plant; see controller.plausibility)")
     return Log(t, u, x, P1, P2, F_L, u_L, valid, str(path))
 
 

@@ -16,6 +16,7 @@ a different fallback is written as the arfic extension line ``Fallback=...``.
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -169,6 +170,20 @@ def to_fis(system: MamdaniSystem) -> str:
     return "\n".join(lines) + "\n"
 
 
+_MAX_TERMS = 64  # terms per variable
+
+
+def _numbers(where: str, text: str) -> list[float]:
+    """The finite numbers of a space-separated list, or one ConfigError naming ``where``."""
+    try:
+        out = [float(v) for v in text.split()]
+    except ValueError:
+        raise ConfigError(where, text, "", "space-separated numbers") from None
+    if not out or not all(math.isfinite(v) for v in out):
+        raise ConfigError(where, text, "", "finite numbers")
+    return out
+
+
 def from_fis(text: str) -> MamdaniSystem:
     """Read MATLAB ``.fis`` text (Mamdani, min AND, max aggregation, centroid)."""
     sections: list[tuple[str, dict[str, str], list[str]]] = []
@@ -205,28 +220,49 @@ def from_fis(text: str) -> MamdaniSystem:
         m = re.fullmatch(r"(Input|Output)\d+", sec)
         if not m:
             continue
-        lo, hi = (float(s) for s in d["Range"].strip("[]").split())
+
+        def key(k: str) -> str:
+            if k not in d:
+                raise ConfigError(f"FIS [{sec}] {k}", None, "", "present (missing)")
+            return d[k]
+
+        rng = _numbers(f"FIS [{sec}] Range", key("Range").strip("[]"))
+        if len(rng) != 2 or not rng[0] < rng[1]:
+            raise ConfigError(f"FIS [{sec}] Range", d["Range"], "", "'[low high]' with low < high")
+        n_mf = key("NumMFs")
+        if not re.fullmatch(r"\d{1,3}", n_mf.strip()) or not 1 <= int(n_mf) <= _MAX_TERMS:
+            raise ConfigError(f"FIS [{sec}] NumMFs", n_mf, "", f"an integer in [1, {_MAX_TERMS}]")
         terms: dict[str, MembershipFunction] = {}
-        for j in range(1, int(d["NumMFs"]) + 1):
-            mm = re.fullmatch(r"'([^']*)'\s*:\s*'(\w+)'\s*,\s*\[([^\]]*)\]", d[f"MF{j}"])
+        for j in range(1, int(n_mf) + 1):
+            mm = re.fullmatch(r"'([^']*)'\s*:\s*'(\w+)'\s*,\s*\[([^\]]*)\]", key(f"MF{j}"))
             if not mm or mm.group(2) not in ("trimf", "trapmf"):
                 raise ConfigError(f"FIS [{sec}] MF{j}", d.get(f"MF{j}"), "", "a 'trimf' or 'trapmf' term")
-            p = [float(s) for s in mm.group(3).replace(",", " ").split()]
+            p = _numbers(f"FIS [{sec}] MF{j}", mm.group(3).replace(",", " "))
+            if len(p) != (3 if mm.group(2) == "trimf" else 4):
+                raise ConfigError(f"FIS [{sec}] MF{j}", d[f"MF{j}"], "", f"{mm.group(2)} with "
+                                  f"{3 if mm.group(2) == 'trimf' else 4} numbers")
             terms[mm.group(1)] = from_vertices(p[0], p[1], p[1], p[2]) if mm.group(2) == "trimf" else from_vertices(*p)
-        fb = float(d["Fallback"]) if "Fallback" in d else None
-        (inputs if m.group(1) == "Input" else outputs).append(FuzzyVariable(unq(d["Name"]), (lo, hi), terms, fb))
+        fb = _numbers(f"FIS [{sec}] Fallback", d["Fallback"])[0] if "Fallback" in d else None
+        (inputs if m.group(1) == "Input" else outputs).append(FuzzyVariable(unq(key("Name")), tuple(rng), terms, fb))
     rules = []
     for line in rule_lines:
         mm = re.fullmatch(r"([-\d.\s]+),([-\d.\s]+)\(\s*([^)]+)\)\s*:\s*([\d.]+)", line)
-        if not mm or float(mm.group(4)) != 1.0:
+        if not mm or _numbers("FIS rule", mm.group(4)) != [1.0]:
             raise ConfigError("FIS rule", line, "", "'i1 i2 ..., o1 o2 ... (w) : 1' (AND rules only)")
-        ante = [int(float(s)) for s in mm.group(1).split()]
-        cons = [int(float(s)) for s in mm.group(2).split()]
+        ante = [int(v) for v in _numbers("FIS rule", mm.group(1))]
+        cons = [int(v) for v in _numbers("FIS rule", mm.group(2))]
         if min(ante + cons) < 0:
             raise ConfigError("FIS rule", line, "", "non-negative term indices (NOT is not supported)")
+        if len(ante) != len(inputs) or len(cons) != len(outputs) or any(
+                i > len(v.terms) for i, v in zip(ante + cons, inputs + outputs)):
+            raise ConfigError("FIS rule", line, "", f"one term index per input ({len(inputs)}) and output "
+                              f"({len(outputs)}), each at most its variable's NumMFs")
+        w = _numbers("FIS rule", mm.group(3))
+        if len(w) != 1:
+            raise ConfigError("FIS rule", line, "", "one weight in the parentheses")
         rules.append(Rule(tuple(None if i == 0 else inputs[k].term_names[i - 1] for k, i in enumerate(ante)),
                           tuple(None if i == 0 else outputs[k].term_names[i - 1] for k, i in enumerate(cons)),
-                          float(mm.group(3))))
+                          w[0]))
     return MamdaniSystem(tuple(inputs), tuple(outputs), tuple(rules), inv[imp], name=unq(sysd.get("Name", "arfic")))
 
 
@@ -248,4 +284,6 @@ def load(path: str | Path) -> MamdaniSystem:
     readers = {".fis": from_fis, ".fll": from_fll}
     if p.suffix.lower() not in readers:
         raise ConfigError("path", str(path), "", "a file name ending in .fis or .fll")
-    return readers[p.suffix.lower()](p.read_text(encoding="utf-8"))
+    from arfic.io.bounded import decode_utf8, read_bytes
+
+    return readers[p.suffix.lower()](decode_utf8(read_bytes(p, "system file"), p, "system file", p.suffix.lower()))

@@ -6,7 +6,7 @@ Light to import (pyarrow is imported when a table is written or read).  See
 """
 
 from arfic.io.folders import (
-    MANIFEST, FolderError, LongRunFolder, ResultFolder, clean_stale, describe_error, read_manifest,
+    MANIFEST, FolderError, LongRunFolder, ResultFolder, clean_stale, describe_error, input_identity, read_manifest,
     verify_manifest, write_manifest,
 )
 from arfic.io.provenance import digest, git_commit, now_utc, provenance, versions
@@ -16,6 +16,7 @@ from arfic.io.tables import (
 )
 
 __all__ = ["MANIFEST", "FolderError", "LongRunFolder", "PartWriter", "ResultFolder", "Table", "TableStream",
-           "clean_stale", "consolidate", "describe_error", "digest", "git_commit", "now_utc", "part_files",
+           "clean_stale", "consolidate", "describe_error", "digest", "git_commit", "input_identity", "now_utc",
+           "part_files",
            "provenance", "read_manifest", "read_metadata", "read_parts", "read_table", "verify_manifest",
            "versions", "write_csv", "write_manifest", "write_table"]

@@ -42,7 +42,10 @@ def _line_col(text: str, pos: int) -> tuple[int, int]:
     return line, pos - (text.rfind("\n", 0, pos) + 1) + 1
 
 
-def _read_bytes(path: Path, what: str) -> bytes:
+def open_regular(path: str | Path, what: str) -> tuple[int, os.stat_result]:
+    """``(fd, stat)`` of ``path`` opened for reading, or one :class:`ConfigError`: every command that
+    reads a file opens it here, so a FIFO (which would block), a device such as ``/dev/zero`` (which
+    never ends), a folder or a missing file is refused the same way.  The caller closes ``fd``."""
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
     except OSError as e:
@@ -53,23 +56,52 @@ def _read_bytes(path: Path, what: str) -> bytes:
             kind = ("a folder" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
                     else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "a special file")
             raise ConfigError(what, str(path), "", f"a regular file, not {kind}")
-        if st.st_size > MAX_BYTES:
-            raise ConfigError(what, str(path), "", f"a file of at most 1 MiB ({MAX_BYTES} bytes), "
-                              f"not {st.st_size} bytes")
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd, st
+
+
+def _size_text(n: int) -> str:
+    return f"{n >> 20} MiB" if n >= 1 << 20 else f"{n >> 10} kiB"
+
+
+def read_bytes(path: str | Path, what: str, max_bytes: int = MAX_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes`` (:func:`open_regular`; read one byte past
+    the limit at most, since the size can change after ``fstat``)."""
+    fd, st = open_regular(path, what)
+    limit = f"a file of at most {_size_text(max_bytes)} ({max_bytes} bytes)"
+    try:
+        if st.st_size > max_bytes:
+            raise ConfigError(what, str(path), "", f"{limit}, not {st.st_size} bytes")
         chunks, size = [], 0
-        while size <= MAX_BYTES:  # the size can change after fstat: read one byte past the limit at most
-            b = os.read(fd, MAX_BYTES + 1 - size)
+        while size <= max_bytes:
+            b = os.read(fd, max_bytes + 1 - size)
             if not b:
                 break
             chunks.append(b)
             size += len(b)
-        if size > MAX_BYTES:
-            raise ConfigError(what, str(path), "", f"a file of at most 1 MiB ({MAX_BYTES} bytes)")
+        if size > max_bytes:
+            raise ConfigError(what, str(path), "", limit)
         return b"".join(chunks)
     except OSError as e:
         raise ConfigError(what, str(path), "", f"a readable file ({e.strerror})") from None
     finally:
         os.close(fd)
+
+
+def decode_utf8(raw: bytes, path: str | Path, what: str, kind: str) -> str:
+    """``raw`` as UTF-8 text without NUL characters, or one :class:`ConfigError` naming the line and column."""
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line, col = _line_col(raw[:e.start].decode("utf-8", "replace"), e.start)
+        raise ConfigError(what, str(path), "", f"a UTF-8 text file ({kind}); byte 0x{raw[e.start]:02x} at line "
+                          f"{line}, column {col} is not UTF-8") from None
+    if "\x00" in text:
+        line, col = _line_col(text, text.index("\x00"))
+        raise ConfigError(what, str(path), "", f"a text file ({kind}); a NUL character at line {line}, column {col}")
+    return text
 
 
 def _prescan(text: str, path: Path, what: str) -> None:
@@ -120,16 +152,7 @@ def read_toml(path: str | Path, what: str = "scenario") -> dict[str, Any]:
     import tomllib
 
     p = Path(path)
-    raw = _read_bytes(p, what)
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line, col = _line_col(raw[:e.start].decode("utf-8", "replace"), e.start)
-        raise ConfigError(what, str(p), "", f"a UTF-8 text file (TOML); byte 0x{raw[e.start]:02x} at line {line}, "
-                          f"column {col} is not UTF-8") from None
-    if "\x00" in text:
-        line, col = _line_col(text, text.index("\x00"))
-        raise ConfigError(what, str(p), "", f"a text file (TOML); a NUL character at line {line}, column {col}")
+    text = decode_utf8(read_bytes(p, what), p, what, "TOML")
     _prescan(text, p, what)
     try:
         data = tomllib.loads(text)
@@ -142,3 +165,74 @@ def read_toml(path: str | Path, what: str = "scenario") -> dict[str, Any]:
         raise ConfigError(what, str(p), "", f"values nested at most {MAX_DEPTH} deep") from None
     _check_tree(data, p, what)
     return data
+
+
+#: Bounds of a log read for identification (``arfic identify fit``): a 10 s experiment at 1 kHz is
+#: 10 000 rows of about 200 bytes in CSV; these allow some 5 minutes of it.
+MAX_LOG_BYTES = 64 << 20
+MAX_LOG_ROWS = 1_000_000
+MAX_LOG_COLUMNS = 64
+MAX_LOG_VALUES = 20_000_000  # rows × columns: 160 MB as float64
+
+
+def _log_shape(path: Path, what: str, rows: int, columns: int) -> None:
+    if columns > MAX_LOG_COLUMNS:
+        raise ConfigError(what, str(path), "", f"a log of at most {MAX_LOG_COLUMNS} columns, not {columns}")
+    if rows > MAX_LOG_ROWS:
+        raise ConfigError(what, str(path), "", f"a log of at most {MAX_LOG_ROWS} rows, not {rows}")
+    if rows * columns > MAX_LOG_VALUES:
+        raise ConfigError(what, str(path), "", f"a log of at most {MAX_LOG_VALUES} values (rows × columns), "
+                          f"not {rows} × {columns}")
+
+
+def read_log_columns(path: str | Path, what: str = "LOG") -> dict[str, Any]:
+    """The numeric columns of a log (CSV with a header, or Parquet) as float64 arrays, read with the bounds
+    of a scenario: a regular file (:func:`open_regular`) of at most :data:`MAX_LOG_BYTES`, rows, columns and
+    values checked before the data are parsed, UTF-8 text (CSV) or numeric column types (Parquet)."""
+    import numpy as np
+
+    p = Path(path)
+    if p.suffix.lower() == ".csv":
+        text = decode_utf8(read_bytes(p, what, MAX_LOG_BYTES), p, what, "CSV")
+        head, _, body = text.partition("\n")
+        names = [h.split("[")[0].strip() for h in head.strip().split(",")]
+        rows = body.count("\n") + (bool(body) and not body.endswith("\n"))
+        _log_shape(p, what, rows, len(names))
+        if len(set(names)) != len(names) or not all(names):
+            raise ConfigError(what, str(p), "", f"a CSV header of distinct, non-empty column names (has {head[:80]!r})")
+        import io
+
+        try:
+            data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
+        except ValueError as e:
+            raise ConfigError(what, str(p), "", f"a CSV file of numbers under a header ({e})") from None
+        if data.size and data.shape[1] != len(names):
+            raise ConfigError(what, str(p), "", f"{len(names)} numbers per row as in its header")
+        return {n: (data[:, i] if data.size else np.empty(0)) for i, n in enumerate(names)}
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    fd, st = open_regular(p, what)
+    with os.fdopen(fd, "rb") as f:
+        if st.st_size > MAX_LOG_BYTES:
+            raise ConfigError(what, str(p), "", f"a log of at most {_size_text(MAX_LOG_BYTES)}, not {st.st_size} bytes")
+        try:
+            pf = pq.ParquetFile(f)
+            schema = pf.schema_arrow
+        except Exception as e:  # noqa: BLE001 - pyarrow's errors for a file that is not Parquet
+            raise ConfigError(what, str(p), "", f"a Parquet or CSV file ({type(e).__name__}: "
+                              f"{str(e)[:200]})") from None
+        _log_shape(p, what, pf.metadata.num_rows, len(schema))
+        for fld in schema:
+            t = fld.type
+            if not (pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_boolean(t)):
+                raise ConfigError(f"{what} column {fld.name}", str(t), "", "a column of numbers (integer, float "
+                                  "or boolean), one per row")
+        try:
+            tab = pf.read()
+        except Exception as e:  # noqa: BLE001 - a corrupt page
+            raise ConfigError(what, str(p), "", f"a readable Parquet file ({type(e).__name__}: "
+                              f"{str(e)[:200]})") from None
+    from arfic.io.tables import _to_numpy
+
+    return {n: np.asarray(_to_numpy(tab.column(n)), dtype=np.float64) for n in tab.column_names}

@@ -46,6 +46,12 @@ class FolderError(ValueError):
     """``--out`` cannot be used as asked (not a folder, someone else's, not writable): one line."""
 
 
+def input_identity(path: str | Path | None) -> str | None:
+    """How a manifest's ``identity`` names an input file: its resolved path, so the same file reached
+    through a link (``scenarios/paper/…``) or a relative path is the same input."""
+    return None if path is None else str(Path(path).resolve())
+
+
 def file_entry(path: Path, root: Path) -> dict[str, Any]:
     """``{"path", "size", "sha256"}`` of one file, the path relative to ``root``."""
     h = hashlib.sha256()
@@ -222,7 +228,7 @@ class ResultFolder:
     def __init__(self, out: str | Path, *, command: str, args: Sequence[str] = (),
                  identity: Mapping[str, Any] | None = None, force: bool = False,
                  scenario_digest: str | None = None, earlier: Callable[[Path], bool] | None = None) -> None:
-        self.out = Path(out).absolute()
+        self.out = Path(out).resolve()  # a link to a folder: the folder is checked and replaced, the link kept
         self.command = command
         self.args = list(args)
         self.identity = dict(identity or {})
@@ -306,7 +312,7 @@ class LongRunFolder:
     def __init__(self, out: str | Path, *, command: str, args: Sequence[str] = (),
                  identity: Mapping[str, Any] | None = None, force: bool = False,
                  scenario_digest: str | None = None) -> None:
-        self.path = Path(out).absolute()
+        self.path = Path(out).resolve()
         self.command = command
         self.args = list(args)
         self.identity = dict(identity or {})

@@ -21,6 +21,11 @@ from arfic.errors import ConfigError
 BULK_MODELS = ("entrained_air", "constant")
 
 
+# Bounds of the numbers a scenario may give (a piston area of 1e308 m^2 overflowed before the run).
+_AREA, _BORE = (0.0, 1.0), "a bore of at most 1.13 m"
+_FLOW, _FLOW_WHY = (0.0, 1e-4), "about 3000 times the paper's valve"
+
+
 @declared()
 class PlantParams:
     """Physical parameters of the drive cylinder, servo valve, mass and load cylinder.
@@ -37,20 +42,27 @@ class PlantParams:
     lists them.
     """
 
-    A1: float = param(5.0265e-3, "m^2", "positive", eq="Eq 1-2, Table 3", doc="Cap-side piston area")
-    A2: float = param(3.0631e-3, "m^2", "positive", eq="Eq 1-2, Table 3", doc="Rod-side piston area (< A1)")
+    A1: float = param(5.0265e-3, "m^2", "positive", within=_AREA, why=_BORE, eq="Eq 1-2, Table 3",
+                      doc="Cap-side piston area")
+    A2: float = param(3.0631e-3, "m^2", "positive", within=_AREA, why=_BORE, eq="Eq 1-2, Table 3",
+                      doc="Rod-side piston area (< A1)")
     m: float = param(175.0, "kg", "positive", eq="Eq 1, Table 4", doc="Lumped moving mass (1/θ1 of Table 4)")
     b: float = param(1.0e5, "N*s/m", "nonneg", eq="Eq 1, Table 3", doc="Viscous damping coefficient")
     F_fc0: float = param(1.2e3, "N", "nonneg", eq="Eq 1, Table 3",
                          doc="Coulomb friction level; friction is F_fc0·tanh(eta·ẋ_p)")
     eta: float = param(10.0, "s/m", "nonneg", eq="Eq 1", doc="Friction smoothing slope")
-    G: float = param(1715.0, "N", eq="Eq 1, Table 3", doc="Gravity force on the lumped mass along +x")
-    A3: float = param(3.8485e-3, "m^2", "positive", eq="Table 3", doc="Load-cylinder area; F_L = A3·P_L")
-    P_s: float = param(2.1e7, "Pa", "positive", eq="Eq 3, Table 3 (erratum: 21 MPa)", doc="Supply pressure")
+    G: float = param(1715.0, "N", within=(-1e7, 1e7), why="the weight of at most 1000 t", eq="Eq 1, Table 3",
+                     doc="Gravity force on the lumped mass along +x")
+    A3: float = param(3.8485e-3, "m^2", "positive", within=_AREA, why=_BORE, eq="Table 3",
+                      doc="Load-cylinder area; F_L = A3·P_L")
+    P_s: float = param(2.1e7, "Pa", "positive", within=(0.0, 1e9),
+                      why="1 GPa, above the oil's own bulk modulus; industrial supplies reach 70 MPa",
+                      eq="Eq 3, Table 3 (erratum: 21 MPa)", doc="Supply pressure")
     P_t: float = param(0.0, "Pa", "nonneg", eq="Eq 3", doc="Tank pressure (below P_s)")
     C_t: float = param(0.0, "m^5/(N*s)", "nonneg", eq="Eq 2",
                        doc="Internal leakage coefficient (= m⁴·s/kg, [D16])")
-    k_qx: float = param(3.5635e-8, "m^3/(s*V*sqrt(Pa))", "positive", eq="Eq 3, Table 3",
+    k_qx: float = param(3.5635e-8, "m^3/(s*V*sqrt(Pa))", "positive", within=_FLOW, why=_FLOW_WHY,
+                        eq="Eq 3, Table 3",
                         doc="Drive valve flow gain k_q·k_x")
     beta_e: float = param(7.0e8, "Pa", "positive", eq="Eq 2, Table 4", doc=(
         "Bulk modulus of the oil without free air (θ3 of Table 4): the liquid's modulus of the "
@@ -61,7 +73,7 @@ class PlantParams:
         "the literal Eq 2 with the constant beta_e (pressures may go below vacuum)"))
     air_fraction: float = param(1.0e-3, "", "fraction", doc=(
         "Volume of free (entrained) air per volume of oil at p_atm, α of the entrained-air model [D21]"))
-    polytropic_n: float = param(1.0, "", "positive", doc=(
+    polytropic_n: float = param(1.0, "", "positive", within=(1.0, 1.4), why="isothermal to adiabatic air", doc=(
         "Polytropic index n of the entrained air (1: isothermal, 1.4: adiabatic) [D21]"))
     p_atm: float = param(101325.0, "Pa", "positive", doc=(
         "Atmospheric pressure: absolute = gauge + p_atm (every pressure state is gauge, P_t = 0 the tank)"))
@@ -75,7 +87,8 @@ class PlantParams:
     V_dead2: float = param(1.0e-4, "m^3", "positive", packed=False,
                            doc="Dead volume of chamber 2 (lines and end cap)")
     V_L0: float = param(3.56e-3, "m^3", "positive", doc="Load-chamber volume at x_p = 0")
-    k_qxL: float = param(3.5635e-8, "m^3/(s*V*sqrt(Pa))", "nonneg", doc="Load valve flow gain")
+    k_qxL: float = param(3.5635e-8, "m^3/(s*V*sqrt(Pa))", "nonneg", within=_FLOW, why=_FLOW_WHY,
+                         doc="Load valve flow gain")
     dp_transition: float = param(
         2.0e3, "Pa", "nonneg", doc="Pressure difference below which the orifice flows of both valves "
         "turn laminar: Δp/(Δp² + dp_transition²)^¼ instead of sign(Δp)√|Δp| (0: the pure root; "
@@ -107,8 +120,12 @@ class PlantParams:
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and self.P_t <= v <= self.P_s):
                 raise ConfigError(name, v, "Pa", f"a pressure in [P_t, P_s] = [{self.P_t}, {self.P_s}] Pa, or omitted")
-        if self.P_L_init is not None and not (math.isfinite(self.P_L_init) and self.P_L_init >= self.P_t):
-            raise ConfigError("P_L_init", self.P_L_init, "Pa", f"a pressure >= P_t = {self.P_t} Pa, or omitted")
+        P_L = self.P_L_init
+        if P_L is not None and not (math.isfinite(P_L) and self.P_t <= P_L <= 3 * self.P_s):
+            raise ConfigError("P_L_init", self.P_L_init, "Pa", f"a pressure in [P_t, 3·P_s] = [{self.P_t}, "
+                              f"{3 * self.P_s:g}] Pa (the plausible range of a measured pressure), or omitted")
+        if 0.0 < self.dp_transition < 1.0:  # squared, a smaller one underflows: 0/0 where a drop crosses zero
+            raise ConfigError("dp_transition", self.dp_transition, "Pa", "0 (the pure root) or at least 1 Pa")
 
     # Derived quantities -------------------------------------------------------
     @property

@@ -7,11 +7,12 @@ from pathlib import Path
 
 import click
 
+from arfic.errors import message
 from arfic.options import OutFolder
 
 
 def _refuse(msg: str) -> None:
-    click.echo(f"arfic: error: {msg}", err=True)
+    click.echo(message("error", msg), err=True)
     sys.exit(2)
 
 

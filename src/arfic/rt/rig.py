@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from arfic.control.base import N_MEAS
+from arfic.errors import message
 from arfic.plant.dynamics import N_EXO, exogenous, rk4_advance
 from arfic.plant.sensors import N_SENSOR_STATE
 from arfic.rt import protocol as pr
@@ -402,7 +403,7 @@ def run_rig(scenario: str, listen: str, *, duration: float | None = None, no_rt:
         if not no_rt:
             granted = setup_realtime(cpu if cpu is not None else default_cpu("rig"))
             for msg in granted["refused"]:
-                print(f"arfic: warning: rig real-time set-up refused, running degraded: {msg}", file=sys.stderr)
+                print(message("warning", f"rig real-time set-up refused, running degraded: {msg}"), file=sys.stderr)
         try:
             report = serve(link, plant, sc.dt, scenario_digest(sc_r), watchdog_s=watchdog_s, lockstep=lockstep,
                            stop=lambda: bool(stop[0]))

@@ -46,7 +46,7 @@ from typing import Callable
 import numpy as np
 
 from arfic.control.base import CTRL_P, CTRL_S, N_MEAS, N_REF
-from arfic.errors import ConfigError
+from arfic.errors import ConfigError, message
 from arfic.rt import logring as lg
 from arfic.rt import protocol as pr
 from arfic.rt.osrt import default_cpu, not_requested, release_realtime, setup_realtime
@@ -509,13 +509,13 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
     ring = lg.LogRing()
     writer = lg.start_writer(ring, o.out / "log", provenance, 0.5, n_max, sys.stderr.isatty())
     if not lg.wait_ready(ring, writer):
-        print("arfic: warning: the log writer did not start; the log may be incomplete", file=sys.stderr)
+        print(message("warning", "the log writer did not start; the log may be incomplete"), file=sys.stderr)
     cpu = o.cpu if o.cpu is not None else default_cpu("controller")
     granted = not_requested() if o.no_rt or stop[0] else setup_realtime(cpu)
     if not o.no_rt:
         granted["requested"] = True
         for msg in granted["refused"]:
-            print(f"arfic: warning: real-time set-up refused, running degraded: {msg}", file=sys.stderr)
+            print(message("warning", f"real-time set-up refused, running degraded: {msg}"), file=sys.stderr)
     freeze_compilation(comp.dispatchers(), True)
     gc.collect()
     gc.freeze()
@@ -558,11 +558,11 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
         from arfic.io import consolidate
 
         consolidate(o.out / "log", o.out / "log.parquet")
-    from arfic.io import write_manifest
+    from arfic.io import input_identity, write_manifest
 
     write_manifest(o.out, command="control", args=o.argv, status="complete" if clean else "incomplete",
                    start=start, end=_now(), scenario_digest=provenance["scenario_digest"],
-                   identity={"scenario": str(o.scenario), "rig": o.rig},
+                   identity={"scenario": input_identity(o.scenario), "rig": o.rig},
                    extra={"end_reason": res.reason, "message": res.message,
                           "os_granted": {k: granted.get(k) for k in ("fifo", "affinity", "mlock", "pm_qos")}})
     lat, rtt = timing["lateness_us"], timing["rtt_us"]
@@ -582,7 +582,7 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
     elif fault:
         msg = "the controller latched a fault (non-finite measurement or output): its output went to u_safe"
     if msg:
-        print(f"arfic: error: {msg}", file=sys.stderr)
+        print(message("error", msg), file=sys.stderr)
         return 1
     return 0
 

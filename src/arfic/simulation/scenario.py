@@ -421,6 +421,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
                   plant_scale=scale, reference=reference, load=load, disturbance=disturbance,
                   controller_kind=kind, controller_args=args, F_Ln_calibrate=F_cal, calibration=cal,
                   sensors=sensors, metrics=metrics, source=dict(data))
+    _check_forces(sc)
     _check_step(sc, data, rate)
     try:
         make_controller(kind, dt=dt, **args)  # validates the combination
@@ -429,6 +430,26 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             raise
         raise ConfigError(f"controller.{e.field}", e.value, e.unit, e.allowed) from None  # a keyword: u_safe
     return sc
+
+
+def _check_forces(sc: Scenario) -> None:
+    """Refuse an external force [N] (a prescribed load force, the disturbance) beyond the largest the
+    load-force measurement accepts as plausible, 3·P_s·max(A1, A3) (:mod:`arfic.control.plausibility`); or a contact
+    position [m] more than a stroke beyond either end (the compiled loop met 1e308 N as 0/0)."""
+    p = sc.true_plant
+    F_max = 3.0 * p.P_s * max(p.A1, p.A3)
+    why = f"within ±3·P_s·max(A1, A3) = ±{F_max:.4g} N, the plausible range of a measured load force"
+    for path, sched in (("load.force", getattr(sc.load, "force", None)), ("disturbance", sc.disturbance)):
+        if sched is None:
+            continue
+        for i, f in enumerate(sched.values):
+            if abs(f) > F_max:
+                where = path if len(sched.values) == 1 else f"{path}.values[{i}]"
+                raise ConfigError(where, f, "N", why)
+    x_c = getattr(sc.load, "contact_position", None)
+    if x_c is not None and not p.x_min - p.stroke <= x_c <= p.x_max + p.stroke:
+        raise ConfigError("load.contact_position", x_c, "m", f"within [{p.x_min - p.stroke:g}, "
+                          f"{p.x_max + p.stroke:g}] m (at most a stroke beyond either end)")
 
 
 def _check_step(sc: Scenario, data: Mapping[str, Any], rate: float) -> None:

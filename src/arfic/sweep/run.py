@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from arfic.errors import ConfigError
+from arfic.errors import ConfigError, message
 from arfic.sweep.engine import (
     DaskEngine, LocalEngine, WarmUpError, check_executor, compiled_here, default_jobs, run_point, warm_up,
 )
@@ -217,7 +217,7 @@ def sweep_command(scenario: Path, *, vary: Sequence[str], sample: Sequence[str],
     plan = expand(load_base(scenario), parse_vary(vary), parse_sample(sample), n=n, seed=seed,
                   name=Path(scenario).stem)
     for note in plan.notices:
-        echo(f"arfic: note: {note}", err=True)
+        echo(message("note", f"{note}"), err=True)
     res = run_plan(plan, out, requirements=reqs, jobs=jobs, executor=executor, scheduler=scheduler,
                    keep_timeseries=keep_timeseries, force=force, args=args)
     events = res.summary["events"]
@@ -235,12 +235,12 @@ def sweep_command(scenario: Path, *, vary: Sequence[str], sample: Sequence[str],
     done = [row for row in res.rows if row.get("event") == "completed"]
     for r in reqs:  # a metric that does not apply (θ̂ of PI, an open loop's tracking error, event_time) is n/a
         if done and not any(finite(row.get(r.metric)) for row in done):
-            echo(f"arfic: note: {r.metric} has no value in any completed run (it does not apply to them), "
-                 f"so '{r.text()}' holds in none", err=True)
+            echo(message("note", f"{r.metric} has no value in any completed run (it does not apply to them), "
+                 f"so '{r.text()}' holds in none"), err=True)
     if bad and not reqs:
         kinds = ", ".join(sorted(k for k in events if k != "completed"))
-        echo(f"arfic: warning: {bad} of {len(res.rows)} runs did not complete ({kinds}); see the event column "
-             f"of {out / 'results.parquet'}", err=True)
+        echo(message("warning", f"{bad} of {len(res.rows)} runs did not complete ({kinds}); see the event column "
+             f"of {out / 'results.parquet'}"), err=True)
         status = 1
     echo(f"results in {out} (results.parquet, summary.html)")
     return status
