@@ -280,3 +280,27 @@ def test_a_key_of_another_kind_is_a_one_line_note(tmp_path):
     assert r.exit_code == 0, r.output
     assert "arfic: note: s: controller.impedance does not apply to controller.kind = 'arc': ignored\n" in r.output
     assert "UserWarning" not in r.output and "parse_scenario(" not in r.output
+
+
+def test_shipped_scenarios_run_by_name_and_are_listed(tmp_path):
+    from arfic.options import shipped_scenario, shipped_scenarios
+
+    table = shipped_scenarios()
+    assert {"paper/fig09_arfic", "paper/fig05_arc_sine", "examples/pi_trapezoid_realistic"} <= set(table)
+    assert shipped_scenario("paper/fig09") == shipped_scenario("fig09_arfic.toml") == table["paper/fig09_arfic"]
+    assert shipped_scenario("nothing") is None
+    # one copy: the checkout's scenarios/ links to the packaged files
+    assert (ROOT / "scenarios" / "pi_trapezoid_realistic.toml").resolve() == table["examples/pi_trapezoid_realistic"]
+    assert FIG9.resolve() == table["paper/fig09_arfic"]
+    r = CliRunner().invoke(main, ["scenarios", "list"])
+    assert r.exit_code == 0 and "paper/fig09_arfic" in r.output and "(paper Fig 9)" in r.output
+    r = CliRunner().invoke(main, ["check", "soak", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "several shipped scenarios" in r.stderr and not (tmp_path / "o").exists()
+
+
+def test_version_names_the_commit():
+    from arfic.io.provenance import git_commit
+
+    r = CliRunner().invoke(main, ["--version"])
+    commit, _ = git_commit()
+    assert r.exit_code == 0 and r.output.startswith("arfic ") and f"(commit {commit}" in r.output

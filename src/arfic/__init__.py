@@ -11,4 +11,7 @@ ARFIC and baselines), :mod:`arfic.simulation` (simulator, scenarios),
 from __future__ import annotations
 
 
-__version__ = "0.1.0"
+try:  # written by setuptools-scm at build or (editable) install time, from git
+    from arfic._version import __commit__, __version__
+except ImportError:  # a tree that was never installed (PYTHONPATH=src): the commit comes from git itself
+    __version__, __commit__ = "0.1.0+unknown", None

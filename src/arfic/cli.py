@@ -32,7 +32,7 @@ import click  # noqa: E402
 import tomli_w  # noqa: E402
 
 from arfic.errors import ConfigError, ConfigNote, message  # noqa: E402
-from arfic.options import OutFolder  # noqa: E402
+from arfic.options import OutFolder, ScenarioFile  # noqa: E402
 
 
 def _fail(msg: str) -> None:
@@ -103,8 +103,20 @@ class _Group(click.Group):
             sys.exit(1)
 
 
+def _version(ctx, param, value) -> None:
+    if not value or ctx.resilient_parsing:
+        return
+    from arfic import __version__
+    from arfic.io.provenance import git_commit
+
+    commit, dirty = git_commit()
+    click.echo(f"arfic {__version__} (commit {commit or 'unknown'}{', modified' if dirty else ''})")
+    ctx.exit()
+
+
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="arfic")
+@click.option("--version", is_flag=True, expose_value=False, is_eager=True, callback=_version,
+              help="Show the version and the git commit it was built from, and exit.")
 def main() -> None:
     """Adaptive robust fuzzy impedance control of an electro-hydraulic actuator."""
     signal.signal(signal.SIGTERM, _terminate)
@@ -126,7 +138,7 @@ def _wrote(out: Path, files: list[str]) -> None:
 
 
 @main.command()
-@click.argument("scenario", type=click.Path(path_type=Path))
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for timeseries.parquet, metrics.json, scenario.toml and manifest.json.")
 @click.option("--record", "record", default=None, metavar="NAMES",
@@ -251,7 +263,7 @@ def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> N
 
 
 @main.command()
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--vary", "vary", multiple=True, metavar="KEY=V1,V2,...",
               help="A scenario key and its values (KEY=..., KEY:=... to replace a table, KEY*=... to scale); "
                    "repeat to form a grid.")
@@ -337,6 +349,22 @@ def fuzzy_eval(system_file: Path, inputs: tuple[float, ...]) -> None:
         click.echo(f"flags = {int(flags)} (1: input clamped, 2: no rule fired, fallback used)", err=True)
 
 
+@main.group()
+def scenarios() -> None:
+    """The shipped scenarios: each runs by name (arfic run paper/fig09)."""
+
+
+@scenarios.command("list")
+def scenarios_list() -> None:
+    """Name, description and path of every shipped scenario."""
+    from arfic.io.bounded import read_toml
+    from arfic.options import SHIPPED, shipped_scenarios
+
+    table = shipped_scenarios()
+    for name, path in table.items():
+        click.echo(f"{name:38s} {read_toml(path).get('description', '')}")
+    click.echo(f"({len(table)} scenarios in {SHIPPED}; run one with `arfic run NAME --out DIR`)")
+
 from arfic.rt.cli import control, rig  # noqa: E402  (arfic rig serve, arfic control)
 
 main.add_command(rig)
@@ -345,7 +373,7 @@ main.add_command(control)
 
 # ----------------------------------------------------------------------------- issue 14: analysis
 @main.command("check")
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--out", "out", type=OutFolder(), default=None,
               help="Also write check.json (and manifest.json) to this folder.")
 @click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
@@ -393,7 +421,7 @@ def identify() -> None:
 
 @identify.command("fit")
 @click.argument("log", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--scenario", "scenario", type=click.Path(dir_okay=False, path_type=Path), required=True,
+@click.option("--scenario", "scenario", type=ScenarioFile(), required=True,
               help="The model's structure, load and starting values (its [plant] table).")
 @click.option("--params", "params", default=None, metavar="NAME,NAME,...",
               help="Parameters to fit (default: m,b,F_fc0,beta_e,k_qx,C_t and k_qxL for the load cylinder).")
@@ -436,7 +464,7 @@ def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force
 
 
 @identify.command("design")
-@click.argument("scenario", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenario", required=False, type=ScenarioFile())
 @click.option("--duration", type=float, default=10.0, show_default=True, help="Experiment length, s.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the multisine's phases.")
 @click.option("--out", "out", type=OutFolder(), required=True,
@@ -462,7 +490,7 @@ def identify_design(scenario: Path | None, duration: float, seed: int, out: Path
 
 
 @main.command("tune")
-@click.argument("scenarios", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenarios", nargs=-1, required=True, type=ScenarioFile())
 @click.option("--gains", "gains", default="k1,k2s1,k3s1", show_default=True, metavar="NAME,NAME,...",
               help="controller.params entries to tune (positive numbers); impedance.NAME and impedance.scaling.NAME for the impedance layer and its fuzzy ranges.")
 @click.option("--seeds", default="0,1", show_default=True, help="Training seeds (sensor noise), comma-separated.")

@@ -64,3 +64,15 @@ class StrokeEndError(RuntimeError):
 def message(kind: str, text: Any) -> str:
     """The command line's ``arfic: error: …`` (``note``, ``warning``) line, control characters escaped."""
     return f"arfic: {kind}: {one_line(str(text))}"
+
+
+def need(module: str, extra: str):
+    """Import an optional dependency, or raise a ModuleNotFoundError that names the extra which installs it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as e:
+        raise ModuleNotFoundError(f"{module} is not installed; it comes with arfic's '{extra}' extra: "
+                                  f"pip install -e '.[{extra}]' in a checkout (or pip install "
+                                  f"'arfic[{extra}]' from a wheel)", name=e.name) from None

@@ -34,9 +34,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import gymnasium
 import numpy as np
-from gymnasium import spaces
+
+from arfic.errors import need
+
+gymnasium = need("gymnasium", "analysis")
+spaces = gymnasium.spaces
 
 from arfic.layout import MEAS, N_MEAS
 from arfic.plant.dynamics import N_EXO

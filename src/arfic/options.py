@@ -30,3 +30,49 @@ class OutFolder(click.Path):
             self.fail(f"{str(value)!r} is {what} ({where}), which --force would replace as a whole; "
                       "give a folder of its own, e.g. results/run1", param, ctx)
         return path
+
+
+#: The shipped scenarios (package data): ``paper/NAME`` (the paper's experiments; ``scenarios/paper`` in a
+#: checkout links here) and ``examples/NAME`` (``scenarios/*.toml`` in a checkout link here).
+SHIPPED = Path(__file__).resolve().parent / "experiments" / "scenarios"
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """``{"paper/fig09_arfic": path, "examples/pi_trapezoid_realistic": path, ...}``, sorted by name."""
+    found = {f"paper/{p.stem}": p for p in SHIPPED.glob("*.toml")}
+    found.update({f"examples/{p.stem}": p for p in (SHIPPED / "examples").glob("*.toml")})
+    return dict(sorted(found.items()))
+
+
+def shipped_scenario(name: str) -> Path | None:
+    """The shipped scenario a name means: exact (``paper/fig09_arfic``, ``.toml`` optional) or the one name it
+    begins (``paper/fig09``, ``fig09``); None when none matches; a ``click.BadParameter`` when several do."""
+    name = name.removesuffix(".toml")
+    table = shipped_scenarios()
+    if name in table:
+        return table[name]
+    hits = [k for k in table if k.startswith(name) or k.split("/", 1)[1].startswith(name)]
+    if len(hits) > 1:
+        raise click.BadParameter(f"{name!r} names several shipped scenarios: {', '.join(hits)}")
+    return table[hits[0]] if hits else None
+
+
+class ScenarioFile(click.ParamType):
+    """A scenario: a TOML file's path, or the name of a shipped one (``paper/fig09``; ``arfic scenarios list``).
+
+    An existing path wins; a name that is no file and no shipped scenario stays a path, which the bounded
+    reader refuses in one line ("No such file")."""
+
+    name = "scenario"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, Path):
+            return value
+        path = Path(value)
+        if path.exists() or path.is_symlink():
+            return path
+        try:
+            found = shipped_scenario(value)
+        except click.BadParameter as e:
+            self.fail(str(e), param, ctx)
+        return found if found is not None else path

@@ -438,7 +438,9 @@ def closed_loop_ss(pm: PeriodMap, z: np.ndarray | None = None):
     state (names of ``pm.names``).  Its poles are the eigenvalues of
     :func:`jacobian`; ``control.bode_plot`` gives the command response.
     """
-    import control
+    from arfic.errors import need
+
+    control = need("control", "analysis")
 
     z = steady_point(pm) if z is None else z
     A = jacobian(pm, z)

@@ -166,7 +166,9 @@ def tune(sources: Sequence[dict], names_values: dict[str, float], out: Path, *, 
     Candidates are evaluated on the sweep engine's warm workers (:class:`arfic.sweep.engine.LocalEngine`,
     or :class:`~arfic.sweep.engine.DaskEngine` with ``executor="dask"``).
     """
-    import cma
+    from arfic.errors import need
+
+    cma = need("cma", "analysis")
 
     from arfic.io import LongRunFolder, PartWriter, consolidate, digest, read_parts, read_table
     from arfic.io.files import atomic_write_text, write_json

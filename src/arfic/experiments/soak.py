@@ -20,7 +20,7 @@ import numpy as np
 from arfic.simulation.scenario import Scenario, load_scenario
 from arfic.simulation.simulate import COLUMNS
 
-SCENARIOS = Path(__file__).resolve().parents[3] / "scenarios"
+SCENARIOS = Path(__file__).resolve().parent / "scenarios" / "examples"  # package data
 SOAKS = ("soak_1h_arc", "soak_1h_arfic")
 
 #: Acceptance targets: the last window's RMS error over the first's, at most this.

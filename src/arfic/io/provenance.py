@@ -55,10 +55,11 @@ def _installed_version(name: str) -> str | None:
 
 @functools.lru_cache(maxsize=None)
 def git_commit() -> tuple[str | None, bool | None]:
-    """``(commit, dirty)`` of the checkout arfic runs from; ``(None, None)`` for an installed copy."""
+    """``(commit, dirty)`` of the checkout arfic runs from; for an installed wheel, the commit it was built
+    from (setuptools-scm's abbreviated hash, ``arfic._version``); ``(None, None)`` when neither is known."""
     src = Path(__file__).resolve().parents[1]  # .../arfic
     if not any((d / ".git").exists() for d in src.parents):
-        return None, None
+        return _built_commit()
     try:
         head = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True,
                               text=True, timeout=5)
@@ -69,6 +70,20 @@ def git_commit() -> tuple[str | None, bool | None]:
         return head.stdout.strip(), bool(st.stdout.strip()) if st.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         return None, None
+
+
+def _built_commit() -> tuple[str | None, bool | None]:
+    try:
+        from arfic._version import __commit__, __dirty__, __version__
+    except ImportError:
+        return None, None
+    if isinstance(__commit__, str):
+        return __commit__.removeprefix("g"), __dirty__
+    # a wheel built from an sdist: the commit only in the version's local part, 0.1.dev5+g1a2b3c4[.d20261223]
+    import re
+
+    m = re.search(r"\+g([0-9a-f]{7,40})(\.d\d{8})?$", __version__)
+    return (m.group(1), m.group(2) is not None) if m else (None, None)
 
 
 def _platform() -> str:

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from arfic.errors import ConfigError
+from arfic.errors import ConfigError, need
 from arfic.plant.dynamics import N_STATE, STATE_NAMES, Actuator, contact_force, rhs_into, ssqrt
 from arfic.plant.loads import LOAD_CYLINDER, LOAD_FORCE, LOAD_SPRING_DAMPER
 
@@ -71,7 +71,7 @@ def nlsys(actuator: Actuator | None = None, *, name: str = "eha"):
     >>> op = ap.operating_point(0.02, -2.0)
     >>> lin = sys.linearize(op.x, op.u)          # doctest: +SKIP
     """
-    import control
+    control = need("control", "analysis")
 
     act = Actuator() if actuator is None else actuator
     p, load, _ = act.packed
@@ -109,7 +109,7 @@ def _system_class():
     """
     if _CLASS:
         return _CLASS[0]
-    import control
+    control = need("control", "analysis")
 
     class PlantSystem(control.NonlinearIOSystem):
         def __init__(self, updfcn, outfcn, *, typical, **kwargs):

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from arfic.errors import message
-from arfic.options import OutFolder
+from arfic.options import OutFolder, ScenarioFile
 
 
 def _refuse(msg: str) -> None:
@@ -22,7 +22,7 @@ def rig() -> None:
 
 
 @rig.command("serve")
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--listen", required=True, metavar="HOST:PORT", help="Address to listen on (UDP).")
 @click.option("--duration", type=float, default=None, help="Length of the session, s (default: the scenario's).")
 @click.option("--no-rt", is_flag=True, help="No SCHED_FIFO, CPU pinning or mlockall.")
@@ -46,7 +46,7 @@ def rig_serve(scenario: Path, listen: str, duration: float | None, no_rt: bool, 
 
 
 @click.command()
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--rig", "rig_url", required=True, metavar="udp://HOST:PORT", help="The rig to control.")
 @click.option("--out", type=OutFolder(), required=True,
               help="Folder for log.parquet, timing.json, metrics.json and manifest.json.")

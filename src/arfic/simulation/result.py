@@ -135,8 +135,10 @@ class SimulationResult:
         return axes[0] if len(axes) == 1 else axes
 
     def to_pandas(self):
-        """The signals as a :class:`pandas.DataFrame` indexed by time (needs pandas)."""
-        import pandas as pd
+        """The signals as a :class:`pandas.DataFrame` indexed by time (needs pandas: the ``pandas`` extra)."""
+        from arfic.errors import need
+
+        pd = need("pandas", "pandas")
 
         df = pd.DataFrame({k: v for k, v in self.signals.items() if k != "t"},
                           index=pd.Index(self.signals["t"], name="t"))
