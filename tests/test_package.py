@@ -35,9 +35,9 @@ def test_a_wheel_runs_a_shipped_scenario_by_name_and_names_its_commit(tmp_path):
     py = venv / "bin" / "python"
     purelib = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                              capture_output=True, text=True, check=True).stdout.strip()
-    Path(purelib, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)], check=True,
                    timeout=300)
+    Path(purelib, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")  # after: pip saw no other arfic
     arfic = venv / "bin" / "arfic"
     version = subprocess.run([str(arfic), "--version"], capture_output=True, text=True, cwd=tmp_path, check=True)
     short = head.stdout.strip()[:7]
