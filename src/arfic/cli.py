@@ -247,15 +247,21 @@ def reproduce(out: Path, quick: bool, force: bool) -> None:
 @click.option("--only", type=click.Choice(["sweep", "realtime", "soak", "analysis", "outputs"]), default=None,
               help="Run one section of the benchmark.")
 @click.option("--check", is_flag=True, help="Exit 1 when a target is missed.")
-def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> None:
+@click.option("--markdown", "md_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write the table as a Markdown page naming the command, date and commit.")
+def bench(json_path: Path | None, size: str, only: str | None, check: bool, md_path: Path | None) -> None:
     """Measure arfic against the tools a user would pick instead (scipy, scikit-fuzzy, simpful)."""
     from arfic.bench import format_table, run_benchmarks
-    from arfic.io.files import write_json
+    from arfic.io.files import atomic_write_text, write_json
 
     results = run_benchmarks(size=size, progress=True, only=only)
     click.echo(format_table(results))
     if json_path is not None:
         write_json(json_path, results)
+    if md_path is not None:
+        from arfic.bench.table import format_markdown
+
+        atomic_write_text(md_path, format_markdown(results, " ".join(["arfic", *sys.argv[1:]])))
     missed = [k for k, t in results["targets"].items() if not t["met"]]
     if check and missed:
         click.echo(message("error", f"missed targets: {', '.join(missed)}"), err=True)

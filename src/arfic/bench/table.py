@@ -154,4 +154,15 @@ def _render(r: dict[str, Any], note: str, rows: list) -> str:
     v = m["versions"]
     mach = (f"machine: {m['cores']} cores, {m['cpu_model']}; Python {m['python']}; "
             + ", ".join(f"{k} {v[k]}" for k in v if v[k]))
-    return "\n".join([mach, f"size: {r.get('size', '?')}; {note}", line, head, line, body, line])
+    took = [f"ran for {r['total_wall_s']:.0f} s"] if isinstance(r.get("total_wall_s"), (int, float)) else []
+    return "\n".join([mach, f"size: {r.get('size', '?')}; {note}", line, head, line, body, line] + took)
+
+
+def format_markdown(results: dict[str, Any], command: str) -> str:
+    """The table of :func:`format_table` as a Markdown page that names the command, date and commit."""
+    from arfic.io.provenance import git_commit, now_utc
+
+    commit, dirty = git_commit()
+    return (f"# Benchmark run\n\nWritten by `{command}` at {now_utc()[:16]} UTC, commit "
+            f"{commit or 'unknown'}{' (modified)' if dirty else ''}; do not edit by hand, run it again.\n\n"
+            f"```\n{format_table(results)}\n```\n")
