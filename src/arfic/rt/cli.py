@@ -7,11 +7,12 @@ from pathlib import Path
 
 import click
 
-from arfic.options import OutFolder
+from arfic.errors import message
+from arfic.options import OutFolder, ScenarioFile
 
 
 def _refuse(msg: str) -> None:
-    click.echo(f"arfic: error: {msg}", err=True)
+    click.echo(message("error", msg), err=True)
     sys.exit(2)
 
 
@@ -38,7 +39,7 @@ _INSECURE_HELP = "Allow an unauthenticated session with a non-loopback address (
 
 
 @rig.command("serve")
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--listen", required=True, metavar="HOST:PORT", help="Address to listen on (UDP).")
 @click.option("--duration", type=float, default=None, help="Length of the session, s (default: the scenario's).")
 @click.option("--no-rt", is_flag=True, help="No SCHED_FIFO, CPU pinning or mlockall.")
@@ -64,7 +65,7 @@ def rig_serve(scenario: Path, listen: str, duration: float | None, no_rt: bool, 
 
 
 @click.command()
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--rig", "rig_url", required=True, metavar="udp://HOST:PORT", help="The rig to control.")
 @click.option("--out", type=OutFolder(), required=True,
               help="Folder for log.parquet, timing.json, metrics.json and manifest.json.")
