@@ -32,7 +32,7 @@ import click  # noqa: E402
 import tomli_w  # noqa: E402
 
 from arfic.errors import ConfigError, ConfigNote  # noqa: E402
-from arfic.options import OutFolder  # noqa: E402
+from arfic.options import OutFolder, import_option  # noqa: E402
 
 
 def _fail(msg: str) -> None:
@@ -126,6 +126,7 @@ def _wrote(out: Path, files: list[str]) -> None:
 
 
 @main.command()
+@import_option
 @click.argument("scenario", type=click.Path(path_type=Path))
 @click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for timeseries.parquet, metrics.json, scenario.toml and manifest.json.")
@@ -251,6 +252,7 @@ def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> N
 
 
 @main.command()
+@import_option
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--vary", "vary", multiple=True, metavar="KEY=V1,V2,...",
               help="A scenario key and its values (KEY=..., KEY:=... to replace a table, KEY*=... to scale); "
@@ -462,6 +464,7 @@ def identify_design(scenario: Path | None, duration: float, seed: int, out: Path
 
 
 @main.command("tune")
+@import_option
 @click.argument("scenarios", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--gains", "gains", default="k1,k2s1,k3s1", show_default=True, metavar="NAME,NAME,...",
               help="controller.params entries to tune (positive numbers); impedance.NAME and impedance.scaling.NAME for the impedance layer and its fuzzy ranges.")

@@ -1,4 +1,4 @@
-"""The command line's ``--out`` folder type (a click parameter type, shared by every command)."""
+"""The command line's shared options: the ``--out`` folder type and ``--import MODULE``."""
 
 from __future__ import annotations
 
@@ -30,3 +30,20 @@ class OutFolder(click.Path):
             self.fail(f"{str(value)!r} is {what} ({where}), which --force would replace as a whole; "
                       "give a folder of its own, e.g. results/run1", param, ctx)
         return path
+
+
+def _import_extensions(ctx, param, value):
+    from arfic.extensions import load, load_entry_points
+
+    load_entry_points()
+    load(value)  # a module that cannot be imported: a ConfigError naming it (one line, exit 2)
+    return value
+
+
+def import_option(command):
+    """``--import MODULE`` (repeatable) on a command: extension modules imported before the command runs."""
+    return click.option(
+        "--import", "imports", multiple=True, metavar="MODULE", is_eager=True, expose_value=False,
+        callback=_import_extensions,
+        help="An extension to import first (registers its controller and load kinds): a module name or a .py "
+             "file; repeatable. Modules of the 'arfic.extensions' entry-point group are always imported.")(command)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from arfic.options import OutFolder
+from arfic.options import OutFolder, import_option
 
 
 def _refuse(msg: str) -> None:
@@ -21,6 +21,7 @@ def rig() -> None:
 
 
 @rig.command("serve")
+@import_option
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--listen", required=True, metavar="HOST:PORT", help="Address to listen on (UDP).")
 @click.option("--duration", type=float, default=None, help="Length of the session, s (default: the scenario's).")
@@ -45,6 +46,7 @@ def rig_serve(scenario: Path, listen: str, duration: float | None, no_rt: bool, 
 
 
 @click.command()
+@import_option
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--rig", "rig_url", required=True, metavar="udp://HOST:PORT", help="The rig to control.")
 @click.option("--out", type=OutFolder(), required=True,

@@ -33,11 +33,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from arfic.control.base import N_MEAS
-from arfic.plant.dynamics import N_EXO, exogenous, rk4_advance
+from arfic.plant.dynamics import N_EXO, plant_kernels
 from arfic.plant.sensors import N_SENSOR_STATE
 from arfic.rt import protocol as pr
 from arfic.rt.transport import clock, wait_until
-from arfic.simulation.simulate import _sense, whole_periods
+from arfic.simulation.simulate import load_parts, whole_periods
 
 _CHUNK = 4096  # noise rows drawn at a time (the same stream as one draw of all rows)
 
@@ -57,6 +57,10 @@ class RigPlant:
         self.h = self.dt / self.n_sub
         act = sc.actuator()
         self.p, self.load, self.dist = act.packed
+        # the load kind's own kernels, as simulate() compiles them (the templates are the cylinder's)
+        load_cls = type(act.load)
+        self._exogenous = plant_kernels(load_cls).exogenous
+        _, self._sense, self._rk4 = load_parts(load_cls)
         self.sp = sc.sensors.pack(self.dt)
         self.x = act.initial_state().copy()
         self.sstate = np.zeros(N_SENSOR_STATE)
@@ -78,27 +82,26 @@ class RigPlant:
         """Sample the sensors at the start of period ``self.k``: the measurement array."""
         k = self.k
         t = k * self.dt
-        exogenous(t, self.load, self.dist, self.exo)
-        self.FL = _sense(t, self.x, self.p, self.load, self.exo, self.sp, self._noise_row(k), self.sstate,
+        self._exogenous(t, self.load, self.dist, self.exo)
+        self.FL = self._sense(t, self.x, self.p, self.load, self.exo, self.sp, self._noise_row(k), self.sstate,
                          self.meas)
         return self.meas
 
     def advance(self, u: float) -> int:
         """Hold ``u`` [V] over period ``self.k``; 0, or the event code (1 stroke end, 2 diverged)."""
-        ev = rk4_advance(self.x, float(u), self.exo, self.h, self.n_sub, self.p, self.load)
+        ev = self._rk4(self.x, float(u), self.exo, self.h, self.n_sub, self.p, self.load)
         self.k += 1
         return ev
 
     def warm(self) -> None:
         """Compile both steps for these exact argument types (on copies; the state is untouched)."""
         x, ss, meas, exo = self.x.copy(), self.sstate.copy(), self.meas.copy(), self.exo.copy()
-        exogenous(0.0, self.load, self.dist, exo)
-        _sense(0.0, x, self.p, self.load, exo, self.sp, self._noise[0], ss, meas)
-        rk4_advance(x, 0.0, exo, self.h, self.n_sub, self.p, self.load)
+        self._exogenous(0.0, self.load, self.dist, exo)
+        self._sense(0.0, x, self.p, self.load, exo, self.sp, self._noise[0], ss, meas)
+        self._rk4(x, 0.0, exo, self.h, self.n_sub, self.p, self.load)
 
-    @staticmethod
-    def dispatchers():
-        return (exogenous, _sense, rk4_advance)
+    def dispatchers(self):
+        return (self._exogenous, self._sense, self._rk4)
 
 
 def _meas_packet(k: int, status: int, meas: np.ndarray, u_applied: float, applied_seq: int, rtt_ns: int,

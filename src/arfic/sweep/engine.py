@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 from arfic.errors import ConfigError
+from arfic.extensions import ensure as ensure_extensions, loaded as loaded_extensions
 
 
 class WarmUpError(RuntimeError):
@@ -169,7 +170,8 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="arfic-parent-watchdog", daemon=True).start()
 
 
-def _init_worker(parent: int, warm: list, name: str, slots, counter, barrier, errors, info) -> None:
+def _init_worker(parent: int, warm: list, name: str, slots, counter, barrier, errors, info,
+                 extensions: tuple[str, ...] = ()) -> None:
     global _SLOTS, _SLOT, _COMPILED_BEFORE
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what an interrupt does
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -188,6 +190,7 @@ def _init_worker(parent: int, warm: list, name: str, slots, counter, barrier, er
         slots[2 * _SLOT], slots[2 * _SLOT + 1] = os.getpid(), -1
     try:
         _COMPILED_BEFORE = compiled_here()
+        ensure_extensions(extensions)  # a spawned worker imports the parent's --import modules
         warm_up(warm, name)
     except BaseException as e:
         errors.put(f"worker {os.getpid()}: {e}")
@@ -229,13 +232,17 @@ class LocalEngine:
         every worker, before the constructor returns).
     start_method : {"fork", "spawn", "forkserver"}, optional
         How workers start (default :func:`default_start_method`).
+    extensions : sequence of str, optional
+        Extension modules every worker imports before its warm-up (default: the ones this process
+        imported, :func:`arfic.extensions.loaded`).
 
     Use as a context manager; :meth:`submit` returns a
     :class:`concurrent.futures.Future` of the point's row.
     """
 
     def __init__(self, jobs: int | None = None, warm: Sequence[Mapping[str, Any]] = (), name: str = "scenario",
-                 start_method: str | None = None, warm_here: bool = True, warm_timeout: float = 600.0) -> None:
+                 start_method: str | None = None, warm_here: bool = True, warm_timeout: float = 600.0,
+                 extensions: Sequence[str] | None = None) -> None:
         jobs = default_jobs() if jobs is None else jobs
         if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
             raise ConfigError("--jobs", jobs, "", "an integer >= 1")
@@ -244,6 +251,7 @@ class LocalEngine:
             raise ConfigError("start_method", method, "", f"one of {multiprocessing.get_all_start_methods()}")
         self.jobs, self.name, self.method, self.warm_timeout = jobs, name, method, warm_timeout
         self.warm = [copy.deepcopy(dict(w)) for w in warm]
+        self.extensions = loaded_extensions() if extensions is None else tuple(extensions)
         self.ctx = multiprocessing.get_context(method)
         # compiles (cold cache) or loads each loop once, here, before any worker starts
         self.warm_s, self.warm_rows = warm_up(self.warm, name) if warm_here else (0.0, [])
@@ -261,7 +269,8 @@ class LocalEngine:
         errors, info = self.ctx.Queue(), self.ctx.Queue()
         self._ex = ProcessPoolExecutor(
             max_workers=self.jobs, mp_context=self.ctx, initializer=_init_worker,
-            initargs=(os.getpid(), self.warm, self.name, self._slots, counter, barrier, errors, info))
+            initargs=(os.getpid(), self.warm, self.name, self._slots, counter, barrier, errors, info,
+                      self.extensions))
         pings = []
         try:
             for _ in range(self.jobs):
@@ -440,8 +449,9 @@ def _signal_text(code: int) -> str:
 
 
 # ------------------------------------------------------------------ dask
-def _dask_warm(warm: list, name: str) -> float:
+def _dask_warm(warm: list, name: str, extensions: tuple[str, ...] = ()) -> float:
     """Runs on every Dask worker (``Client.run``)."""
+    ensure_extensions(extensions)
     return warm_up(warm, name)[0]
 
 
@@ -475,17 +485,20 @@ class DaskEngine:
 
     Every worker runs the warm-up (``Client.run``) before the first point, so
     a worker that cannot run arfic fails loudly.  ``start_s`` is the time to
-    start (or connect to) the cluster and warm it up.
+    start (or connect to) the cluster and warm it up.  ``extensions`` (default:
+    :func:`arfic.extensions.loaded`) go with the warm-up and with every task, so a
+    worker that joins later imports them too; a ``.py`` path must be readable there.
     """
 
     def __init__(self, jobs: int | None = None, warm: Sequence[Mapping[str, Any]] = (), name: str = "scenario",
-                 scheduler: str | None = None) -> None:
+                 scheduler: str | None = None, extensions: Sequence[str] | None = None) -> None:
         check_dask(None)
         import dask
         from distributed import Client, LocalCluster
 
         self.name = name
         self.warm = [copy.deepcopy(dict(w)) for w in warm]
+        self.extensions = loaded_extensions() if extensions is None else tuple(extensions)
         t0 = time.perf_counter()
         # one retry of a task whose worker died; no statistical profiler sampling every worker thread
         dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.profile.enabled": False})
@@ -502,7 +515,7 @@ class DaskEngine:
                 raise ConfigError("--scheduler", scheduler, "", f"a reachable Dask scheduler ({e})") from None
         self.jobs = len(self.client.scheduler_info()["workers"])
         try:
-            self.client.run(_dask_warm, self.warm, name)
+            self.client.run(_dask_warm, self.warm, name, self.extensions)
         except Exception as e:
             self.close()
             raise WarmUpError(f"a Dask worker failed its warm-up: {e}") from e
@@ -545,7 +558,8 @@ class DaskEngine:
         for j in range(0, len(items), size):
             batch = items[j:j + size]
             key = f"arfic-points-{batch[0][0]}-{tag}"
-            futs[self.client.submit(run_points, batch, self.name, pure=False, key=key)] = [i for i, _, _ in batch]
+            futs[self.client.submit(run_points, batch, self.name, self.extensions, pure=False,
+                                    key=key)] = [i for i, _, _ in batch]
         try:
             for f in as_completed(futs):
                 try:
@@ -567,6 +581,9 @@ class DaskEngine:
 DASK_POINTS_PER_TASK = 8
 
 
-def run_points(batch: Sequence[tuple[int, Mapping[str, Any], str | None]], name: str) -> list[tuple[int, dict[str, Any]]]:
-    """:func:`run_point` of each ``(index, data, timeseries)`` of ``batch`` (one Dask task)."""
+def run_points(batch: Sequence[tuple[int, Mapping[str, Any], str | None]], name: str,
+               extensions: Sequence[str] = ()) -> list[tuple[int, dict[str, Any]]]:
+    """:func:`run_point` of each ``(index, data, timeseries)`` of ``batch`` (one Dask task), after
+    importing ``extensions`` (a worker that joined after the warm-up has not)."""
+    ensure_extensions(extensions)
     return [(idx, run_point(data, name, ts)) for idx, data, ts in batch]
