@@ -13,8 +13,8 @@ import numpy as np
 
 from arfic.cache import njit
 from arfic.control import CompiledController, register_controller
-from arfic.control.arc import common_values
-from arfic.declare import declared, pack, param, slots
+from arfic.control.plausibility import Plausibility
+from arfic.declare import declared, param, slots
 from arfic.layout import CTRL_P, CTRL_S, DIAG, MEAS, REF
 from arfic.plant.params import PlantParams
 
@@ -46,11 +46,12 @@ def p_ff_step(params, state, fuzzy, meas, ref, diag):
 class PFeedForward(CompiledController):
     """P velocity control with flow feed-forward (see the module docstring)."""
 
-    kernel = p_ff_step
+    kernel, layout = p_ff_step, P_FF
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: PFFParams = PFFParams(),
-                 dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0) -> None:
-        self.model, self.p_params = model, params
+                 dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0,
+                 plausibility: Plausibility = Plausibility()) -> None:
+        self.p_params = params
         ff = model.A1 / (model.k_qx * math.sqrt(0.5 * (model.P_s - model.P_t))) if params.feedforward else 0.0
-        p = pack(P_FF, {**common_values(dt, u_max, u_safe), "kp": params.kp, "ff_gain": ff})
-        super().__init__(p, np.zeros(len(S_FF)))
+        super().__init__({"kp": params.kp, "ff_gain": ff}, np.zeros(len(S_FF)), model=model, dt=dt, u_max=u_max,
+                         u_safe=u_safe, plausibility=plausibility)

@@ -131,8 +131,8 @@ def test_spawned_workers_import_the_extensions():
 
 def test_control_against_rig_serve(scenario, tmp_path):
     rig = subprocess.Popen(ARFIC + ["rig", "serve", *EXT, str(scenario), "--listen", "127.0.0.1:0", "--no-rt",
-                                    "--lockstep", "--duration", "0.2"], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
-                           env=_env())
+                                    "--lockstep", "--duration", "0.2"],
+                           stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=_env())
     try:
         port = rig_port(rig)
         c = _arfic("control", *EXT, scenario, "--rig", f"udp://127.0.0.1:{port}", "--out", tmp_path / "c",

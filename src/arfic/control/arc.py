@@ -77,7 +77,7 @@ import numpy as np
 from arfic.cache import njit
 
 from arfic.control.base import CTRL_P, CTRL_S, DIAG, MEAS, REF, CompiledController, register_controller
-from arfic.declare import declared, field_values, pack, param, slot_names, slots
+from arfic.declare import declared, field_values, param, slot_names, slots
 from arfic.errors import ConfigError
 from arfic.control.plausibility import Plausibility
 from arfic.plant.params import PLANT, PlantParams
@@ -267,21 +267,6 @@ def motion_observer_values(model: PlantParams, g: ARCParams, dt: float) -> dict[
 
 def init_arc_state(state: np.ndarray, th0: tuple[float, float, float]) -> None:
     state[ARC_S.theta1], state[ARC_S.theta2], state[ARC_S.theta3] = th0
-
-
-def common_values(dt: float, u_max: float, u_safe: float, model: PlantParams | None = None,
-                  plausibility: Plausibility | None = None) -> dict[str, float]:
-    """The validated entries of :data:`arfic.control.base.CTRL_P` (plausibility from ``model``)."""
-    for key, v, unit in (("dt", dt, "s"), ("u_max", u_max, "V")):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (math.isfinite(v) and v > 0):
-            raise ConfigError(key, v, unit, "a finite number > 0")
-    if not (math.isfinite(u_safe) and abs(u_safe) <= u_max):
-        raise ConfigError("u_safe", u_safe, "V", f"a finite voltage within ±u_max = ±{u_max} V")
-    pl = Plausibility() if plausibility is None else plausibility
-    if not isinstance(pl, Plausibility):
-        raise ConfigError("plausibility", pl, "", "an arfic.control.plausibility.Plausibility")
-    return {"dt": float(dt), "u_max": float(u_max), "u_safe": float(u_safe),
-            **pl.values(PlantParams() if model is None else model, float(u_max))}
 
 
 # ----------------------------------------------------------------------------- compiled maths
@@ -586,17 +571,16 @@ class ARC(CompiledController):
         Output after a fault, V.
     """
 
-    kernel = _arc_step
+    kernel, layout = _arc_step, ARC_P
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: ARCParams = ARCParams(),
                  dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0,
                  plausibility: Plausibility = Plausibility()) -> None:
-        self.model = model
         self.arc_params = params
-        p = pack(ARC_P, {**common_values(dt, u_max, u_safe, model, plausibility), **arc_values(model, params, dt)})
         s = np.zeros(N_ARC_STATE)
         init_arc_state(s, params.initial_theta(model))
-        super().__init__(p, s)
+        super().__init__(lambda: arc_values(model, params, dt), s, model=model, dt=dt, u_max=u_max, u_safe=u_safe,
+                         plausibility=plausibility)
 
 
 @register_controller("drc")

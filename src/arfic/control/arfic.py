@@ -16,14 +16,14 @@ import numpy as np
 from arfic.cache import njit
 
 from arfic.control.arc import (
-    ARC_P, ARC_S, ARCParams, arc_core, arc_values, common_values, init_arc_state, observe, remember_output,
+    ARC_P, ARC_S, ARCParams, arc_core, arc_values, init_arc_state, observe, remember_output,
 )
 from arfic.control.base import DIAG, MEAS, REF, CompiledController, register_controller
 from arfic.control.impedance import (
     IMP_FUZZY, IMPEDANCE_SLOTS, ImpedanceParams, force_deviation, impedance_advance, impedance_outputs,
     limit_command,
 )
-from arfic.declare import pack, slots
+from arfic.declare import slots
 from arfic.errors import ConfigError
 from arfic.fuzzy.engine import MamdaniSystem
 from arfic.fuzzy.kernel import H_NIN, H_NOUT, H_WORK, eval_packed_work
@@ -117,7 +117,7 @@ class ARFIC(CompiledController):
         Output after a fault, V.
     """
 
-    kernel = _arfic_step
+    kernel, layout = _arfic_step, ARFIC_P
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: ARCParams = ARCParams(),
                  impedance: ImpedanceParams = ImpedanceParams(), fuzzy_system: MamdaniSystem | None = None,
@@ -131,12 +131,11 @@ class ARFIC(CompiledController):
         if int(packed[H_NIN]) != 2 or int(packed[H_NOUT]) != 2:
             raise ConfigError("fuzzy_system", fuzzy_system, "",
                               "a Mamdani system with 2 inputs (V_c, F_c) and 2 outputs (M, B)")
-        self.model, self.arc_params, self.impedance = model, params, impedance
-        p = pack(ARFIC_P, {**common_values(dt, u_max, u_safe, model, plausibility), **arc_values(model, params, dt),
-                             **impedance.values()})
+        self.arc_params, self.impedance = params, impedance
         s = np.zeros(S_FZ_WORK + int(packed[H_WORK]))
         init_arc_state(s, params.initial_theta(model))
-        super().__init__(p, s, packed)
+        super().__init__(lambda: {**arc_values(model, params, dt), **impedance.values()}, s, packed, model=model,
+                         dt=dt, u_max=u_max, u_safe=u_safe, plausibility=plausibility)
 
 
 @register_controller("fixed_impedance")

@@ -23,7 +23,8 @@ Layouts (all SI):
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+import math
+from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 from numba.core.registry import CPUDispatcher
@@ -32,7 +33,11 @@ from arfic.layout import (  # noqa: F401  (the layouts every controller uses, re
     CTRL_P, CTRL_S, DIAG, DIAG_NAMES, MEAS, MEASUREMENT_NAMES, N_DIAG, N_MEAS, N_REF, REF,
 )
 
+from arfic.control.plausibility import Plausibility
 from arfic.control.shell import step_for
+from arfic.declare import pack
+from arfic.errors import ConfigError
+from arfic.plant.params import PlantParams
 from arfic.registry import CONTROLLERS
 
 
@@ -63,15 +68,52 @@ def _as_f64(a: Any, n: int, what: str) -> np.ndarray:
     return arr
 
 
+def common_values(dt: float, u_max: float, u_safe: float, model: PlantParams,
+                  plausibility: Plausibility) -> dict[str, float]:
+    """The validated entries of :data:`CTRL_P`, the plausibility limits derived from ``model``."""
+    for key, v, unit in (("dt", dt, "s"), ("u_max", u_max, "V")):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (math.isfinite(v) and v > 0):
+            raise ConfigError(key, v, unit, "a finite number > 0")
+    if not (math.isfinite(u_safe) and abs(u_safe) <= u_max):
+        raise ConfigError("u_safe", u_safe, "V", f"a finite voltage within ±u_max = ±{u_max} V")
+    if not isinstance(model, PlantParams):
+        raise ConfigError("controller.model", model, "", "an arfic.plant.PlantParams (the controller's nominal plant)")
+    if not isinstance(plausibility, Plausibility):
+        raise ConfigError("plausibility", plausibility, "", "an arfic.control.plausibility.Plausibility")
+    return {"dt": float(dt), "u_max": float(u_max), "u_safe": float(u_safe),
+            **plausibility.values(model, float(u_max))}
+
+
 class CompiledController:
     """Base of the compiled controllers: state in arrays, step in compiled code.
 
     A subclass sets ``kernel``, a numba ``njit`` function ``kernel(params, state, fuzzy, meas,
     ref, diag) -> u [V]`` (``meas``, ``ref`` as tuples in the :data:`MEAS`, :data:`REF` layouts),
-    registers itself with :func:`register_controller`, and builds ``params``, the initial
-    ``state`` and (ARFIC) the packed fuzzy system.  ``step`` then costs one compiled call: the
-    kernel inside the safety shell of :mod:`arfic.control.shell`, the very code the fast
-    simulation loop runs.
+    and ``layout``, its parameter slots (:func:`arfic.declare.slots`, starting with :data:`CTRL_P`),
+    registers itself with :func:`register_controller`, and calls this constructor with its own
+    parameter values, the initial ``state`` and (ARFIC) the packed fuzzy system.  The base owns
+    what every controller has: the nominal ``model``, ``dt``, ``u_max``, ``u_safe`` and the
+    measurement ``plausibility``, whose limits it always derives from ``model`` (no controller
+    can pack limits of another plant).  ``step`` then costs one compiled call: the kernel inside
+    the safety shell of :mod:`arfic.control.shell`, the very code the fast simulation loop runs.
+
+    Parameters
+    ----------
+    own : mapping, or a function of no argument that returns one
+        The values of the ``layout`` slots after :data:`CTRL_P` (each exactly once); a function is
+        called after the common values are validated (a gain derived from ``dt`` needs a valid ``dt``).
+    state0 : ndarray
+        The initial state (:data:`CTRL_S` first).
+    fuzzy : ndarray, optional
+        A packed fuzzy system (ARFIC).
+    model : PlantParams
+        The controller's nominal plant (SI).
+    dt, u_max, u_safe : float
+        Control period [s], valve-voltage limit [V], output after a fault [V].
+    plausibility : Plausibility
+        Ranges and rate limits of the measured channels; what it leaves out is derived from ``model``.
+    tail : ndarray, optional
+        Numbers appended after the ``layout`` slots (the open-loop schedule).
 
     Attributes
     ----------
@@ -84,13 +126,26 @@ class CompiledController:
 
     kind: str = ""
     kernel: Any = None
+    layout: Any = None
 
-    def __init__(self, params: np.ndarray, state0: np.ndarray, fuzzy: np.ndarray | None = None) -> None:
+    def __init__(self, own: Mapping[str, float] | Callable[[], Mapping[str, float]], state0: np.ndarray,
+                 fuzzy: np.ndarray | None = None, *,
+                 model: PlantParams, dt: float, u_max: float, u_safe: float,
+                 plausibility: Plausibility = Plausibility(), tail: np.ndarray | None = None) -> None:
+        common = common_values(dt, u_max, u_safe, model, plausibility)
+        own = own() if callable(own) else own
+        clash = sorted(set(own) & set(common))
+        if clash:
+            raise TypeError(f"{type(self).__qualname__}: {clash} belong to the base (CTRL_P), not to own values")
+        params = pack(type(self).layout, {**common, **own})
+        if tail is not None:
+            params = np.concatenate((params, np.asarray(tail, dtype=np.float64)))
+        self.model, self.plausibility = model, plausibility
+        self.u_max, self.u_safe = float(u_max), float(u_safe)
         self._params = np.ascontiguousarray(params, dtype=np.float64)
         self._state0 = np.ascontiguousarray(state0, dtype=np.float64).copy()
-        if self._params.shape[0] < len(CTRL_P) or self._state0.shape[0] < len(CTRL_S):
-            raise ValueError(f"params need at least the {len(CTRL_P)} CTRL_P slots and state the {len(CTRL_S)} "
-                             "CTRL_S slots (build them with arfic.declare.pack and common_values)")
+        if self._state0.shape[0] < len(CTRL_S):
+            raise ValueError(f"the state needs at least the {len(CTRL_S)} CTRL_S slots")
         self._fuzzy = np.zeros(1) if fuzzy is None else np.ascontiguousarray(fuzzy, dtype=np.float64)
         self.state = self._state0.copy()
         self.diag = np.full(N_DIAG, np.nan)
@@ -116,6 +171,16 @@ class CompiledController:
     def dt(self) -> float:
         """Control period, s."""
         return float(self._params[CTRL_P.dt])
+
+    def check_plant(self, plant: PlantParams) -> None:
+        """Refuse a plant whose stroke leaves the controller's plausible x_p range (its model's stroke):
+        a position the plant reaches would read as a sensor fault and latch the safe output."""
+        lo, hi = float(self._params[CTRL_P.lo_x_p]), float(self._params[CTRL_P.hi_x_p])
+        if plant.x_min < lo or plant.x_max > hi:
+            raise ConfigError("controller.model.stroke", self.model.stroke, "m",
+                              f"a stroke whose plausible x_p range [{lo:.6g}, {hi:.6g}] m covers the plant's "
+                              f"[{plant.x_min:.6g}, {plant.x_max:.6g}] m (stroke {plant.stroke:.6g} m); else a "
+                              "position the plant reaches latches the controller's fault")
 
     @property
     def fault(self) -> bool:
@@ -152,8 +217,9 @@ class CompiledController:
 def register_controller(name: str):
     """Class decorator: register a :class:`CompiledController` subclass as controller kind ``name``.
 
-    Checked here, at definition time: the class derives from :class:`CompiledController` and its
-    ``kernel`` is a numba ``njit`` function of six arguments.  The kind is then known to
+    Checked here, at definition time: the class derives from :class:`CompiledController`, its
+    ``kernel`` is a numba ``njit`` function of six arguments and its ``layout`` starts with
+    :data:`CTRL_P`.  The kind is then known to
     ``make_controller``, scenario files (``controller.kind = name``), the CLI and the tests, and
     gets its own compiled simulation loop per load kind on first use.
     """
@@ -168,6 +234,11 @@ def register_controller(name: str):
         if k.py_func.__code__.co_argcount != 6:
             raise TypeError(f"controller kind {name!r}: {cls.__qualname__}.kernel must take "
                             "(params, state, fuzzy, meas, ref, diag)")
+        lay = getattr(cls, "layout", None)
+        if not (hasattr(lay, "_fields") and lay._fields[:len(CTRL_P)] == CTRL_P._fields
+                and tuple(lay) == tuple(range(len(lay)))):
+            raise TypeError(f"controller kind {name!r}: {cls.__qualname__}.layout must be its parameter slots, "
+                            "slots(NAME, __name__, CTRL_P, ...) (the common prefix first)")
         CONTROLLERS.add(name, cls)
         cls.kind = name
         return cls

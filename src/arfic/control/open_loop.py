@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from arfic.control.arc import common_values
 from arfic.cache import njit
 from arfic.control.base import CTRL_P, CTRL_S, MEAS, CompiledController, register_controller
 from arfic.control.plausibility import Plausibility
-from arfic.declare import pack
 from arfic.errors import ConfigError
+from arfic.plant.params import PlantParams
 from arfic.schedule import Schedule, schedule_eval
 
 #: Where the packed valve-voltage schedule starts in the parameters.
@@ -31,6 +30,8 @@ class OpenLoop(CompiledController):
     ----------
     schedule : Schedule
         Valve voltage versus time, V.
+    model : PlantParams
+        The nominal plant (its stroke and pressures give the measurement plausibility limits).
     dt : float
         Control period, s.
     u_max : float
@@ -39,13 +40,12 @@ class OpenLoop(CompiledController):
         Output after a fault (non-finite measurement), V.
     """
 
-    kernel = _open_loop_step
+    kernel, layout = _open_loop_step, CTRL_P
 
-    def __init__(self, schedule: Schedule, *, dt: float = 1e-3, u_max: float = 10.0,
-                 u_safe: float = 0.0, plausibility: Plausibility = Plausibility()) -> None:
+    def __init__(self, schedule: Schedule, *, model: PlantParams = PlantParams(), dt: float = 1e-3,
+                 u_max: float = 10.0, u_safe: float = 0.0, plausibility: Plausibility = Plausibility()) -> None:
         if not isinstance(schedule, Schedule):
             raise ConfigError("schedule", schedule, "V", "an arfic.schedule.Schedule of valve voltages")
         self.schedule = schedule
-        packed = schedule.pack()
-        p = np.concatenate((pack(CTRL_P, common_values(dt, u_max, u_safe, None, plausibility)), packed))
-        super().__init__(p, np.zeros(len(CTRL_S)))
+        super().__init__({}, np.zeros(len(CTRL_S)), model=model, dt=dt, u_max=u_max, u_safe=u_safe,
+                         plausibility=plausibility, tail=schedule.pack())

@@ -35,10 +35,9 @@ from dataclasses import field
 import numpy as np
 from arfic.cache import njit
 
-from arfic.control.arc import common_values
 from arfic.control.base import CTRL_P, CTRL_S, DIAG, MEAS, REF, CompiledController, register_controller
 from arfic.control.plausibility import Plausibility
-from arfic.declare import declared, pack, param, slots
+from arfic.declare import declared, param, slots
 from arfic.plant.params import PlantParams
 from arfic.plant.physics import valve_drops
 
@@ -120,15 +119,15 @@ class PIVelocity(CompiledController):
         Output after a fault, V.
     """
 
-    kernel = _pi_step
+    kernel, layout = _pi_step, PI_P
 
     def __init__(self, *, model: PlantParams = PlantParams(), params: PIParams = PIParams(),
                  dt: float = 1e-3, u_max: float = 10.0, u_safe: float = 0.0,
                  plausibility: Plausibility = Plausibility()) -> None:
-        self.model, self.pi_params = model, params
+        self.pi_params = params
         kp, ki = params.gains(model)
-        p = pack(PI_P, {**common_values(dt, u_max, u_safe, model, plausibility), "kp": kp, "ki": ki, "A1": model.A1,
-                        "k_qx": model.k_qx, "P_s": model.P_s, "P_t": model.P_t,
-                        "feedforward": 1.0 if params.feedforward else 0.0,
-                        "dp_ff": params.dp_ff if params.dp_ff is not None else 0.0, "dp_min": params.dp_min})
-        super().__init__(p, np.zeros(N_PI_STATE))
+        own = {"kp": kp, "ki": ki, "A1": model.A1, "k_qx": model.k_qx, "P_s": model.P_s, "P_t": model.P_t,
+               "feedforward": 1.0 if params.feedforward else 0.0,
+               "dp_ff": params.dp_ff if params.dp_ff is not None else 0.0, "dp_min": params.dp_min}
+        super().__init__(own, np.zeros(N_PI_STATE), model=model, dt=dt, u_max=u_max, u_safe=u_safe,
+                         plausibility=plausibility)

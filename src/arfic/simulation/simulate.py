@@ -376,6 +376,8 @@ def simulate_chunks(
     if not math.isclose(c_dt, dt, rel_tol=1e-12):
         raise ConfigError("controller.dt", c_dt, "s", f"equal to the simulation's control period {dt} s")
 
+    if isinstance(controller, CompiledController):
+        controller.check_plant(actuator.plant)  # its plausible x_p range covers the stroke
     use_compiled = isinstance(controller, CompiledController) if compiled is None else compiled
     if use_compiled and not isinstance(controller, CompiledController):
         raise TypeError("compiled=True needs a built-in (CompiledController) controller")
