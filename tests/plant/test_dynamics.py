@@ -19,8 +19,8 @@ from arfic.simulation import Constant, simulate
 DT = 1e-3
 
 
-def open_loop(schedule: Schedule) -> OpenLoop:
-    return OpenLoop(schedule, dt=DT)
+def open_loop(schedule: Schedule, model: PlantParams = PlantParams()) -> OpenLoop:
+    return OpenLoop(schedule, model=model, dt=DT)
 
 
 def test_initial_state_is_static_equilibrium():
@@ -145,7 +145,7 @@ def test_stall_against_the_supply_settles(x_start):
     pl = PlantParams(x_start=x_start)
     act = Actuator(plant=pl.replace(P1_init=pl.P_s - 3e4, P2_init=0.0),
                    load=PrescribedForce(Schedule.constant(pl.A1 * pl.P_s + pl.G)))
-    res = simulate(open_loop(Schedule.constant(10.0)), Constant(0.0), actuator=act, duration=0.5)
+    res = simulate(open_loop(Schedule.constant(10.0), pl), Constant(0.0), actuator=act, duration=0.5)
     assert res.completed
     assert np.std(res.P1[-100:]) < 1.0 and abs(pl.P_s - res.P1[-1]) < 3e3  # Pa
     assert np.std(res.v[-100:]) < 1e-8 and np.max(np.abs(res.v[-100:])) < 1e-4  # m/s: a steady creep

@@ -213,7 +213,7 @@ def fastest_mode(plant: PlantParams, load: LoadModel) -> Mode:
     estimate errs fast where a chamber holds free air.  Left out: the valve orifices' slopes, which
     depend on the state and the command (zero for a closed valve, largest in the laminar band).
     """
-    k_L, c_L = load.linear_terms(plant) if hasattr(load, "linear_terms") else (0.0, 0.0)
+    k_L, c_L = load.linear_terms(plant)  # every registered kind has them (finite differences if not given)
     k_h = plant.beta_e * (plant.A1 ** 2 / plant.V01 + plant.A2 ** 2 / plant.V02)
     K, C, m = k_h + k_L, plant.b + plant.F_fc0 * plant.eta + c_L, plant.m
     w, zeta = math.sqrt(K / m), C / (2.0 * math.sqrt(m) * math.sqrt(K))  # rad/s, damping ratio (no overflow)

@@ -11,9 +11,11 @@ definition time that it brings its compiled parts (class attributes):
 * ``chamber``: whether the load has a pressurised chamber P_L (the throttling cylinder), whose
   pressure rate the plant integrates and whose pressure the sensors measure;
 * ``pack()`` (``[code, …]``, the code given by the registry) and ``to_dict()``;
-* optionally ``linear_terms(plant) -> (k [N/m], c [N·s/m])``: the largest slopes of F_L in x_p and
-  ẋ_p, which the check of the RK4 step adds to the plant's own (:func:`arfic.plant.dynamics.fastest_mode`);
-  a kind without it is taken to add neither.
+* ``linear_terms(plant) -> (k [N/m], c [N·s/m])``: the largest slopes of F_L in x_p and ẋ_p, which
+  the check of the RK4 step adds to the plant's own (:func:`arfic.plant.dynamics.fastest_mode`).  A
+  kind without a chamber may leave it out: it is then computed from its compiled ``force_kernel`` by
+  finite differences (:func:`finite_difference_terms`), so no kind switches the check off; a kind
+  with a chamber must give it (its oil column's stiffness is not a slope of F_L in x_p).
 
 The compiled plant is built per load kind from these (:func:`arfic.plant.dynamics.plant_kernels`),
 so the Python API and the fast path evaluate the same code, and a kind has no default branch.
@@ -68,6 +70,11 @@ def register_load(name: str, code: int | None = None):
         for attr in ("pack", "to_dict"):
             if not callable(getattr(cls, attr, None)):
                 raise TypeError(f"load kind {name!r}: {cls.__qualname__} must define {attr}()")
+        if not callable(getattr(cls, "linear_terms", None)):
+            if cls.chamber:
+                raise TypeError(f"load kind {name!r}: {cls.__qualname__} has a chamber and must define "
+                                "linear_terms(plant) -> (k [N/m], c [N*s/m]), its stiffness and damping")
+            cls.linear_terms = finite_difference_terms
         c = code
         for k, v in _CODES.items():
             if (v.__module__, v.__qualname__) == (cls.__module__, cls.__qualname__):
@@ -80,6 +87,33 @@ def register_load(name: str, code: int | None = None):
         return cls
 
     return wrap
+
+
+#: The grid on which :func:`finite_difference_terms` samples F_L: points over the stroke, speeds over
+#: ±FD_SPEED [m/s] (beyond any hydraulic actuator's; the paper's runs stay below 0.2 m/s).
+FD_POINTS_X, FD_POINTS_V, FD_SPEED = 129, 33, 1.0
+
+
+def finite_difference_terms(load, plant) -> tuple[float, float]:
+    """``(k [N/m], c [N·s/m])``: the largest slopes of the kind's compiled F_L in x_p and ẋ_p.
+
+    F_L is evaluated (``force_kernel``, the code the loops run, with the load input at t = 0) on a
+    grid of :data:`FD_POINTS_X` positions over the plant's stroke × :data:`FD_POINTS_V` speeds over
+    ±:data:`FD_SPEED`; each slope is the largest difference quotient between neighbours.  A slope
+    confined to less than one grid step (stroke/128) can be missed: such a kind gives linear_terms.
+    A non-finite F_L on the grid gives ``inf`` (refused by the step check).
+    """
+    cls = type(load)
+    packed = np.ascontiguousarray(load.pack(), dtype=np.float64)
+    lp, f_in = cls.params_kernel(packed), float(cls.input_kernel(packed, 0.0))
+    xs = np.linspace(plant.x_min, plant.x_max, FD_POINTS_X)
+    vs = np.linspace(-FD_SPEED, FD_SPEED, FD_POINTS_V)
+    F = np.array([[cls.force_kernel(float(x), float(v), plant.P_t, f_in, plant.A3, lp) for v in vs] for x in xs])
+    if not np.all(np.isfinite(F)):
+        return np.inf, np.inf
+    k = float(np.max(np.abs(np.diff(F, axis=0))) / (xs[1] - xs[0]))
+    c = float(np.max(np.abs(np.diff(F, axis=1))) / (vs[1] - vs[0]))
+    return k, c
 
 
 def load_class(code: float) -> type:
@@ -200,6 +234,9 @@ class PrescribedForce:
 
     def pack(self) -> np.ndarray:
         return np.concatenate(([float(LOAD_FORCE)], self.force.pack()))
+
+    def linear_terms(self, plant) -> tuple[float, float]:
+        return 0.0, 0.0  # F_L(t) does not depend on the state
 
     def to_dict(self) -> dict:
         return {"kind": "force", "force": self.force.to_dict()}
