@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from arfic.errors import message
-from arfic.options import OutFolder, ScenarioFile
+from arfic.options import OutFolder, ScenarioFile, import_option
 
 
 def _refuse(msg: str) -> None:
@@ -39,6 +39,7 @@ _INSECURE_HELP = "Allow an unauthenticated session with a non-loopback address (
 
 
 @rig.command("serve")
+@import_option
 @click.argument("scenario", type=ScenarioFile())
 @click.option("--listen", required=True, metavar="HOST:PORT", help="Address to listen on (UDP).")
 @click.option("--duration", type=float, default=None, help="Length of the session, s (default: the scenario's).")
@@ -65,6 +66,7 @@ def rig_serve(scenario: Path, listen: str, duration: float | None, no_rt: bool, 
 
 
 @click.command()
+@import_option
 @click.argument("scenario", type=ScenarioFile())
 @click.option("--rig", "rig_url", required=True, metavar="udp://HOST:PORT", help="The rig to control.")
 @click.option("--out", type=OutFolder(), required=True,
