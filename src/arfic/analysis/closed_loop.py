@@ -104,7 +104,10 @@ class PeriodMap:
             self.state0[ARC_S.FL_seeded] = 1.0
             if self.params[ARC_P.robust] != 0.0:  # the observers replace the paper's Ḟ_L filter
                 self.state0[ARC_S.obs_seeded] = 1.0
-                self.dyn = tuple(d for d in self.dyn if d[1] not in ("F_L_prev", "F_L_dot")) + _ARC_OBS
+                if self.params[ARC_P.obs_F_wT] != 0.0:  # the force filter, else the raw force and the [D6] filter
+                    self.dyn = tuple(d for d in self.dyn if d[1] not in ("F_L_prev", "F_L_dot")) + _ARC_OBS
+                else:
+                    self.dyn += tuple(d for d in _ARC_OBS if d[1] not in ("obs_F", "obs_Fd", "obs_Fdd"))
                 if self.params[ARC_P.obs_M_on] != 0.0:
                     self.dyn += _ARC_MOTION
                 if self.params[ARC_P.int_pos] != 0.0:

@@ -82,12 +82,19 @@ from arfic.errors import ConfigError
 from arfic.control.plausibility import Plausibility
 from arfic.plant.params import PLANT, PlantParams
 from arfic.plant.physics import chamber_volumes, friction, ssqrt, valve_drops
+from arfic.plant.sensors import SensorParams
 
 LAWS = ("robust", "paper")
 #: Pressure-loop gain of each law, 1/(Pa·s): Table 5's, and the robust law's (see ARCParams.k3s1).
 K3S1_DEFAULT = {"paper": 5.0e-7, "robust": 1.0e-7}
 #: Adaptation modifications of each law: (dead zone on |z2| [m/s], σ [1/s]).
 ADAPT_DEFAULTS = {"paper": (0.0, 0.0), "robust": (0.0, 1.0e-3)}
+#: The noise the robust law's bandwidths and k3s1 are given at: the realistic sensor profile's
+#: (σ_x [m] with the quantum, σ_p [Pa]; :meth:`arfic.plant.sensors.SensorParams.noise_sigmas`).
+NOISE_REFERENCE = SensorParams(profile="realistic").noise_sigmas()
+#: Fastest motion observer and force filter, as bandwidth × T: beyond ``F_WT_MAX`` (ω_F T) the
+#: α-β-γ filter is replaced by the raw force, the motion observer is held at ``M_FT_MAX`` (f_M T).
+F_WT_MAX, M_FT_MAX = 0.5, 0.25
 
 
 @declared()
@@ -129,15 +136,25 @@ class ARCParams:
     eps3: float = param(1.0e5, "Pa", "positive", eq="Eq 26", doc="Width of the u_s2 term")
     dp_min: float | None = param(None, "Pa", "positive", optional=True, packed=False,
                                  doc="Floor of the pressure drops under the valve square roots; omitted: 1e-3·(P_s − P_t) of the model")
+    sensor_noise: tuple[float, float] | None = param(None, ("m", "Pa"), "nonneg", size=2, optional=True, packed=False,
+                                                     doc=(
+        "Robust law: the sensor noise the observers are designed for, [σ_x (position, its quantum included), σ_p "
+        "(each pressure)]; omitted: the scenario's [sensors] (ideal: [0, 0]), or the realistic profile's "
+        "[5.77e-7, 2e4] for a controller built without a scenario. Each observer_* bandwidth is the one at the "
+        "realistic profile's noise and scales as the steady-state Kalman filter's of its model (observer_design)"))
     observer_pressure: float = param(1.0, "Hz", "nonneg", packed=False, doc=(
-        "Robust law: bandwidth of the chamber-pressure observer (0 = raw P1, P2). It integrates the nominal "
+        "Robust law: bandwidth of the chamber-pressure observer at the realistic profile's noise, × σ_p,ref/σ_p "
+        "(0 = raw P1, P2; so is σ_p = 0). It integrates the nominal "
         "chamber model (Eqs 2–3 with θ̂3 for β_e, the applied voltage, the measured position change) and "
         "corrects toward the measurement at this bandwidth: no sensor noise and no filter lag"))
     observer_force: float = param(3.0, "Hz", "nonneg", packed=False, doc=(
-        "Robust law: bandwidth of the critically damped α-β-γ tracking filter of the measured load force (0 = raw "
-        "F_L and the [D6] Ḟ_L filter); F̂_L, Ḟ̂_L feed the impedance layer, and α2, α̇2c when observer_motion = 0"))
+        "Robust law: bandwidth of the critically damped α-β-γ tracking filter of the measured load force at the "
+        "realistic profile's noise, × (σ_p,ref/σ_p)^(1/3) (0 = raw F_L and the [D6] Ḟ_L filter; so is a bandwidth "
+        "beyond 0.5/(2πT)); F̂_L, Ḟ̂_L feed the impedance layer, and α2, α̇2c when the motion observer is off"))
     observer_motion: float = param(25.0, "Hz", "nonneg", packed=False, doc=(
-        "Robust law: bandwidth of the motion observer (0 = off: the law takes F̂_L, Ḟ̂_L of observer_force). It "
+        "Robust law: bandwidth of the motion observer at the realistic profile's noise, × (σ_x,ref/σ_x)^(1/4), at "
+        "most 0.25/T (0 = off: the law takes F̂_L, Ḟ̂_L of observer_force; it is also off where the force filter "
+        "is the faster of the two, e.g. with a noiseless force). It "
         "integrates the motion equation (Eq 1 with θ̂1, θ̂2 and the observed pressures) for x̂_p, x̂̇_p and a lumped "
         "load force F̂_d with its rate (a constant-rate model), corrected by the measured position (four poles at "
         "this bandwidth); F̂_d and its rate replace F_L and Ḟ_L in α2 and α̇2c. The impedance layer keeps the "
@@ -163,8 +180,8 @@ class ARCParams:
 
     @property
     def k3s1_value(self) -> float:
-        """k3s1 in use, 1/(Pa·s): the given one or the law's default."""
-        return self.k3s1 if self.k3s1 is not None else K3S1_DEFAULT[self.law]
+        """k3s1 in use, 1/(Pa·s): the given one or the law's default (:func:`observer_design`)."""
+        return self.k3s1 if self.k3s1 is not None else observer_design(self, 1.0)[3]
 
     def _check(self) -> None:
         n = self.name
@@ -218,15 +235,50 @@ N_ARC_PARAMS = len(ARC_P)
 N_ARC_STATE = len(ARC_S)
 
 
+def observer_design(g: ARCParams, dt: float) -> tuple[float, float, float, float]:
+    """The robust law's bandwidths at its declared sensor noise: (f_P, f_F, f_M [Hz], default k3s1 [1/(Pa·s)]).
+
+    Each ``observer_*`` field is the bandwidth at :data:`NOISE_REFERENCE` (where the law was tuned,
+    docs/robustness.md); at other noise it scales as the steady-state Kalman filter of the observer's
+    model does: a chain of n integrators driven by white noise of intensity q, measured with white noise
+    of intensity r ∝ σ²T, has its optimal observer poles on a Butterworth pattern of radius (q/r)^(1/2n)
+    (Kwakernaak & Sivan, *Linear Optimal Control Systems*, 1972, Sec. 4.4.4, the dual of the
+    regulator's asymptotic poles), so the bandwidth ∝ σ^(−1/n).  Pressure observer: n = 1 (a random
+    walk of the model's error), so f_P ∝ 1/σ_p; force filter: n = 3 (constant F̈_L), ∝ σ_p^(−1/3) (the
+    load force is A3·(P_L + noise)); motion observer: n = 4 (x, v, F_d, Ḟ_d), ∝ σ_x^(−1/4).  A zero σ
+    gives the raw measurement (f = inf); the force filter beyond ω_F T = ``F_WT_MAX`` is the raw force
+    too, the motion observer stops at ``M_FT_MAX``/T and is off (f_M = 0) where the force filter is at
+    least as fast.  k3s1 (the law's default when omitted): the pressure loop's share of the valve noise
+    is k3s1 times the observed pressures' noise, σ_p·√(l/2) for the first-order observer with gain
+    l ∝ 1/σ_p, so ∝ k3s1·√σ_p; the robust default 1e-7 at the reference noise scales as √(σ_p,ref/σ_p)
+    and stops at Table 5's 5e-7.  The paper law: its Table 5 k3s1 and no observers (zeros).
+    """
+    if not g.robust:
+        return 0.0, 0.0, 0.0, K3S1_DEFAULT["paper"]
+    sx, sp = g.sensor_noise if g.sensor_noise is not None else NOISE_REFERENCE
+    rx, rp = sx / NOISE_REFERENCE[0], sp / NOISE_REFERENCE[1]
+    inf = math.inf
+    f_P = g.observer_pressure / rp if rp > 0.0 else (inf if g.observer_pressure > 0.0 else 0.0)
+    f_F = g.observer_force / rp ** (1.0 / 3.0) if rp > 0.0 else (inf if g.observer_force > 0.0 else 0.0)
+    if 2.0 * math.pi * f_F * dt > F_WT_MAX:
+        f_F = inf
+    f_M = min(g.observer_motion / rx ** 0.25 if rx > 0.0 else inf, M_FT_MAX / dt) if g.observer_motion > 0.0 else 0.0
+    if f_F == inf or f_F >= f_M:
+        f_M = 0.0
+    k3 = min(K3S1_DEFAULT["paper"], K3S1_DEFAULT["robust"] / math.sqrt(rp)) if rp > 0.0 else K3S1_DEFAULT["paper"]
+    return f_P, f_F, f_M, k3
+
+
 def arc_values(model: PlantParams, g: ARCParams, dt: float) -> dict[str, float]:
     """The nominal model's and the gains' entries of :data:`ARC_P` (all but the common prefix)."""
     plant = dict(zip(PLANT._fields, model.pack()))
+    f_P, f_F, _, _ = observer_design(g, dt)
     return {**{k: plant[k] for k in ARC_MODEL}, **field_values(g),
             "FL_a": math.exp(-dt / g.tau_FL_dot) if g.tau_FL_dot > 0 else 0.0,   # Ḟ_L filter pole
             "dp_min": g.dp_min if g.dp_min is not None else 1e-3 * (model.P_s - model.P_t),
             "k3s1": g.k3s1_value, "robust": 1.0 if g.robust else 0.0,
-            "obs_P_gain": 1.0 - math.exp(-2.0 * math.pi * g.observer_pressure * dt) if g.robust else 0.0,
-            "obs_F_wT": 2.0 * math.pi * g.observer_force * dt if g.robust else 0.0,
+            "obs_P_gain": 1.0 - math.exp(-2.0 * math.pi * f_P * dt) if f_P < math.inf else 0.0,
+            "obs_F_wT": 2.0 * math.pi * f_F * dt if f_F < math.inf else 0.0,
             "dc": 1.0 if (g.robust and g.desired_compensation) else 0.0,
             "int_pos": 1.0 if (g.robust and g.integral_position) else 0.0,
             "deadzone": g.adapt_deadzone if g.adapt_deadzone is not None else ADAPT_DEFAULTS[g.law][0],
@@ -241,9 +293,11 @@ def motion_observer_values(model: PlantParams, g: ARCParams, dt: float) -> dict[
     The error of the prediction in :func:`observe` (state x̂, x̂̇, F̂_d, Ḟ̂_d; the damping
     c = b/m discretised exactly over T) evolves as e⁺ = A e; the correction by the position
     residual r is e ← (I − l Hᵀ) e with H = [1, 0, 0, 0].  l puts the four poles of
-    A (I − l Hᵀ) at e^(−2π f_M T) (Ackermann's formula for the predictor gain A l).
+    A (I − l Hᵀ) at e^(−2π f_M T) (Ackermann's formula for the predictor gain A l), f_M the bandwidth
+    at the declared noise (:func:`observer_design`).
     """
-    on = g.robust and g.observer_motion > 0.0
+    f_M = observer_design(g, dt)[2]
+    on = f_M > 0.0
     out = {"obs_M_on": 1.0 if on else 0.0, "obs_M_l0": 0.0, "obs_M_l1": 0.0, "obs_M_l2": 0.0, "obs_M_l3": 0.0}
     if not on:
         return out
@@ -255,7 +309,7 @@ def motion_observer_values(model: PlantParams, g: ARCParams, dt: float) -> dict[
                   [0.0, 0.0, 1.0, T],
                   [0.0, 0.0, 0.0, 1.0]])
     H = np.array([[1.0, 0.0, 0.0, 0.0]])
-    z = math.exp(-2.0 * math.pi * g.observer_motion * T)
+    z = math.exp(-2.0 * math.pi * f_M * T)
     obs = np.vstack([H @ np.linalg.matrix_power(A, i) for i in range(4)])
     # Ackermann (dual): K = φ(A) O⁻¹ e4, φ(s) = (s − z)⁴
     phi = np.linalg.matrix_power(A - z * np.eye(4), 4)

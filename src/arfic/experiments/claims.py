@@ -146,8 +146,9 @@ def evaluate_claims(runs) -> list[Claim]:
             f"{ok}/{len(rs)} runs with RMS error within {100 * TRACK_RMS_FRAC:g} % of the RMS command"
             + (f" (beyond: {', '.join(fails)})" if fails else "")
             + f"; worst {100 * worst:.3g} % ({wr.experiment} {_variant(wr)}){extra}; max |error| {mx:.2e} m/s"
-            + ("; with realistic sensors the error is the noise floor of the velocity estimated from a 1 µm "
-               "position (ARFIC and ARC alike)" if real else "")))
+            + ("; with realistic sensors the error is the lag of the robust law's observers, whose bandwidths the "
+               "declared sensor noise sets (ARCParams.sensor_noise, docs/robustness.md; ARFIC and ARC alike)"
+               if real else "")))
 
     # Figs 9–12 d ------------------------------------------------------------------------------
     pairs = []

@@ -125,6 +125,17 @@ class SensorParams:
         rng = np.random.default_rng(seed)
         return lambda m: rng.standard_normal((m, N_NOISE))
 
+    def noise_sigmas(self) -> tuple[float, float]:
+        """What the profile declares a controller's observers must filter: (σ_x [m], σ_p [Pa]).
+
+        σ_x is the position's noise with its quantisation as uniform noise, √(σ² + q²/12) (Widrow);
+        σ_p each pressure's (the load force's is A3·σ_p).  The ideal profile: (0, 0).
+        """
+        if self.profile == "ideal":
+            return 0.0, 0.0
+        q = self.position_resolution
+        return math.sqrt(self.position_noise * self.position_noise + q * q / 12.0), self.pressure_noise
+
     def to_dict(self) -> dict:
         return {"profile": self.profile, "position_resolution": self.position_resolution,
                 "position_noise": self.position_noise, "pressure_noise": self.pressure_noise,

@@ -404,6 +404,10 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     fault_objs = tuple(build(Fault, f, f"faults[{i}]") for i, f in enumerate(faults))
     sensors = build(SensorParams, data.get("sensors"), "sensors", faults=fault_objs)
     sensors.pack(dt)  # validates the velocity filter against the control rate
+    params = args.get("params")
+    if isinstance(params, ARCParams) and "sensor_noise" not in _table("controller.params", ctrl.get("params", {})):
+        # the robust law's observers are designed for the declared sensors (ARCParams.sensor_noise)
+        args["params"] = dataclasses.replace(params, sensor_noise=sensors.noise_sigmas())
     cal = build(Calibration, data.get("calibration"), "calibration")
     if F_cal:
         whole_periods("calibration.duration", cal.duration, dt, " = 1/control_rate")
