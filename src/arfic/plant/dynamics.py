@@ -275,6 +275,10 @@ class Actuator:
     load: LoadModel = field(default_factory=ThrottlingCylinder)
     disturbance: Schedule = _ZERO
 
+    def __post_init__(self) -> None:
+        if self.load.chamber:    # only a load cylinder has a chamber that the stroke empties
+            self.plant.check_load_chamber()
+
     @cached_property
     def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(plant, load, disturbance)`` as float64 arrays for the kernels."""

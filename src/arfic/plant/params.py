@@ -97,12 +97,6 @@ class PlantParams:
             raise ConfigError("x_start", self.x_start, "m", f"in [0, stroke = {self.stroke}) m")
         if self.A2 >= self.A1:
             raise ConfigError("A2", self.A2, "m^2", f"smaller than A1 = {self.A1} m^2 (single-rod cylinder)")
-        if self.V_L0 - self.A3 * self.x_max <= 0:
-            raise ConfigError(
-                "V_L0", self.V_L0, "m^3",
-                f"larger than A3*(stroke - x_start) = {self.A3 * self.x_max:.4g} m^3 "
-                "so the load chamber keeps a volume over the whole stroke",
-            )
         for name in ("P1_init", "P2_init"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and self.P_t <= v <= self.P_s):
@@ -151,6 +145,16 @@ class PlantParams:
                             "air": 1.0 if self.bulk_model == "entrained_air" else 0.0,
                             "inv_beta_e": 1.0 / self.beta_e, "inv_n": 1.0 / self.polytropic_n,
                             "air_g0": self.air_fraction * pg0 ** (1.0 / self.polytropic_n), "p_off": pg0})
+
+    def check_load_chamber(self) -> None:
+        """Refuse a load-cylinder chamber that runs out of volume within the stroke (ConfigError on
+        ``plant.V_L0``); checked where the load is a cylinder (:class:`arfic.plant.dynamics.Actuator`)."""
+        if self.V_L0 - self.A3 * self.x_max <= 0:
+            raise ConfigError(
+                "plant.V_L0", self.V_L0, "m^3",
+                f"larger than A3*(stroke - x_start) = {self.A3 * self.x_max:.4g} m^3 "
+                "so the load chamber keeps a volume over the whole stroke",
+            )
 
     def replace(self, **changes: Any) -> "PlantParams":
         """A copy with ``changes`` applied (validated)."""
