@@ -147,15 +147,29 @@ def test_sealed_chambers_conserve_oil_mass():
     assert lo < PlantParams().p_vap + 5e3 and hi > 1.5e7  # really cavitating and really compressed
 
 
-def test_cavity_collapse_converges_at_fourth_order():
-    """A ±100 kN force step: the cavity in chamber 1 collapses at about 1 m/s, through the air's soft
-    zone, which two 0.5 ms sub-steps do not resolve (1.4 % of the chamber's mass, docs/decisions.md
-    [D21]); the error falls at RK4's order as the step shrinks (measured 1.9e-4 at 8, 5.4e-7 at 32)."""
-    force = Schedule([0.0, 0.3], [-1.0e5, 1.0e5], "previous")
-    e8, lo, _ = _sealed_mass_error(force, 0.6, substeps=8)
-    e32, _, _ = _sealed_mass_error(force, 0.6, substeps=32)
-    assert lo < PlantParams().p_vap + 5e3
-    assert e32 < 2e-6 and e8 / e32 > 100.0
+STEPS = {"±50 kN": (-5.0e4, 5.0e4), "±100 kN": (-1.0e5, 1.0e5), "+150/−100 kN": (1.5e5, -1.0e5)}
+
+
+@pytest.mark.parametrize("substeps", [1, 2, 4, 8])
+@pytest.mark.parametrize("step", list(STEPS))
+def test_sealed_cavity_keeps_its_oil_at_any_step(step, substeps):
+    """Force steps that pull a sealed chamber open at about 1 m/s and slam it shut again ([D23]): at
+    1–8 sub-steps every absolute pressure stays at or above p_vap after every sub-step and no chamber
+    gains or loses oil (relative 1e-9; measured at most 4.4e-14).  Before [D23] the pressure-form RK4
+    overshot the floor: ±100 kN at 4 sub-steps left chamber 1 at −129 kPa absolute with 23.5 % of its
+    oil gone, +150/−100 kN at 2 sub-steps −661 kPa and 22.7 %."""
+    a, b = STEPS[step]
+    force = Schedule([0.0, 0.3], [a, b], "previous")
+    pl = PlantParams()
+    err, lo, _ = _sealed_mass_error(force, 0.6, substeps=substeps)
+    assert err <= 1e-9
+    assert pl.p_vap <= lo < pl.p_vap + 5e3          # it does cavitate, and not below p_vap
+    # after every sub-step: the same sub-steps, one per period
+    act = Actuator(plant=pl, load=ThrottlingCylinder(Schedule.constant(0.0)), disturbance=force)
+    fine = simulate(OpenLoop(Schedule.constant(0.0), dt=1e-3 / substeps), Constant(0.0), actuator=act,
+                    duration=0.6, dt=1e-3 / substeps, substeps=1)
+    assert fine.completed
+    assert (np.stack([fine.P1, fine.P2, fine.P_L]) + pl.p_atm).min() >= pl.p_vap
 
 
 def _cases():
@@ -183,8 +197,9 @@ def test_no_pressure_below_vapour_at_any_substep(case):
     # whole milliseconds), so that the record holds the state after every sub-step of the default loop.
     fine = simulate(OpenLoop(sched, dt=5e-4), Constant(0.0), actuator=act, duration=duration, dt=5e-4, substeps=1)
     n = len(run.t)
-    for name in ("x_p", "v", "P1", "P2", "P_L"):
-        np.testing.assert_array_equal(run[name], fine[name][: 2 * n : 2])
+    for name in ("x_p", "v", "P1", "P2", "P_L"):   # the same up to the rounding of each period's P -> M -> P
+        np.testing.assert_allclose(run[name], fine[name][: 2 * n : 2], rtol=1e-9,
+                                   atol=1e-12 * np.max(np.abs(fine[name])))
     pabs = np.stack([fine.P1, fine.P2, fine.P_L]) + pl.p_atm
     assert pabs.min() >= pl.p_vap
     assert pabs.min() < pl.p_vap + 0.2 * pl.p_atm  # the case does cavitate

@@ -26,7 +26,7 @@ from arfic.plant.loads import (
 )
 from arfic.plant.params import PLANT, PlantParams
 from arfic.plant.physics import (  # noqa: F401 (ssqrt re-exported)
-    chamber_volumes, friction, mixture_bulk_modulus, ssqrt, valve_drops,
+    chamber_volumes, friction, mixture_bulk_modulus, mixture_pressure, mixture_volume, ssqrt, valve_drops,
 )
 from arfic.schedule import Schedule, schedule_eval
 
@@ -110,10 +110,14 @@ def plant_numbers(exo: np.ndarray | tuple, p: np.ndarray, load: np.ndarray) -> P
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def derivatives(s: tuple, u: float, c: PlantNumbers) -> tuple:
+def derivatives(s: tuple, u: float, c: PlantNumbers, content: bool = False, guess: tuple = (0.0, 0.0, 0.0)) -> tuple:
     """ẋ as a tuple for the state tuple ``s = (x_p, ẋ_p, P1, P2, P_L)`` with valve voltage ``u`` [V].
 
-    ``c`` holds the plant, load and exogenous inputs (:func:`plant_numbers`).
+    ``c`` holds the plant, load and exogenous inputs (:func:`plant_numbers`).  ``content`` (the
+    entrained-air model in :func:`rk4_advance`, [D23]): the chambers' entries of ``s`` are their oil
+    contents M = V/(e + g) [m³] instead of pressures, each pressure is solved from V/M
+    (:func:`~arfic.plant.physics.mixture_pressure`, Newton from ``guess``) and the rates returned for
+    them are Ṁ = (M/V)·(net inflow), the same Eqs 2–3 (d(V/(e+g))/dt = Q/(e+g) since β = (e+g)/−d(e+g)/dP).
     Only scalars, no arrays: an array in use across a branch costs numba two
     atomic reference-count updates per call, which were most of the fast
     loop's time.
@@ -121,14 +125,22 @@ def derivatives(s: tuple, u: float, c: PlantNumbers) -> tuple:
     xp, v, P1, P2, PL = s
     A1, A2, A3 = c.A1, c.A2, c.A3
     cylinder = LOAD_CHAMBER
+    V1, V2 = chamber_volumes(c.V01, c.V02, A1, A2, xp)
+    VL = c.VL0 - A3 * xp if cylinder else 1.0
+    M1, M2, ML = P1, P2, PL
+    if content:
+        P1 = mixture_pressure(V1 / M1, c.inv_beta, c.g0, c.inv_n, c.p_off, guess[0])
+        P2 = mixture_pressure(V2 / M2, c.inv_beta, c.g0, c.inv_n, c.p_off, guess[1])
+        if cylinder:
+            PL = mixture_pressure(VL / ML, c.inv_beta, c.g0, c.inv_n, c.p_off, guess[2])
     FL = LOAD_FORCE(xp, v, PL, c.u_L, A3, c.lp)
     Ffc = friction(c.F_fc0, c.eta, v)[0]
     # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
     acc = (A1 * P1 - A2 * P2 - c.b * v - FL + c.G - Ffc + c.f) * c.inv_m
     # Eqs 2–3: chamber pressures, dP/dt = β(P)/V · (net inflow).
-    V1, V2 = chamber_volumes(c.V01, c.V02, A1, A2, xp)
-    VL = c.VL0 - A3 * xp if cylinder else 1.0
-    if c.air:  # the mixture bulk modulus of each chamber's oil with entrained air ([D21])
+    if content:  # oil contents: Ṁ = (M/V)·(inflow); the volume change is in V
+        k1, k2, kL = M1 / V1, M2 / V2, ML / VL
+    elif c.air:  # the mixture bulk modulus of each chamber's oil with entrained air ([D21])
         k1 = k2 = kL = 0.0
         for i in range(3 if cylinder else 2):  # one call site: numba inlines it once
             P, V = (P1, V1) if i == 0 else ((P2, V2) if i == 1 else (PL, VL))
@@ -144,10 +156,11 @@ def derivatives(s: tuple, u: float, c: PlantNumbers) -> tuple:
         k1, k2, kL = r * V2 * VL, r * V1 * VL, r * V1 * V2
     Q1, Q2 = orifice_flows(u, P1, P2, c.k_qx, c.P_s, c.P_t, c.dp_tr)
     leak = c.C_t * (P1 - P2)
-    dP1 = k1 * (Q1 - A1 * v - leak)
-    dP2 = k2 * (-Q2 + A2 * v + leak)
+    w = 0.0 if content else v  # the displacement flows A·v: in the volumes when integrating contents
+    dP1 = k1 * (Q1 - A1 * w - leak)
+    dP2 = k2 * (-Q2 + A2 * w + leak)
     # Load chamber ([D18], the load cylinder); other loads hold P_L.
-    dPL = kL * (A3 * v - c.k_qxL * abs(c.u_L) * ssqrt(PL - c.P_t, c.dp_tr)) if cylinder else 0.0
+    dPL = kL * (A3 * w - c.k_qxL * abs(c.u_L) * ssqrt(PL - c.P_t, c.dp_tr)) if cylinder else 0.0
     return v, acc, dP1, dP2, dPL
 
 
@@ -177,6 +190,14 @@ def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: i
     s = (x[0], x[1], x[2], x[3], x[4])
     c = plant_numbers(exo, p, load)
     x_min, x_max = p[PLANT.x_min], p[PLANT.x_max]
+    content, cylinder = c.air, LOAD_CHAMBER
+    guess = (x[2], x[3], x[4])
+    if content:  # integrate the chambers' oil contents M = V/(e + g) ([D23]), pressures back at the end
+        V1, V2 = chamber_volumes(c.V01, c.V02, c.A1, c.A2, s[0])
+        VL = c.VL0 - c.A3 * s[0] if cylinder else 1.0
+        ML = VL / mixture_volume(s[4], c.inv_beta, c.g0, c.inv_n, c.p_off) if cylinder else s[4]
+        s = (s[0], s[1], V1 / mixture_volume(s[2], c.inv_beta, c.g0, c.inv_n, c.p_off),
+             V2 / mixture_volume(s[3], c.inv_beta, c.g0, c.inv_n, c.p_off), ML)
     event, step = 0, 0
     while event == 0 and step < n:
         step += 1
@@ -184,7 +205,7 @@ def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: i
         # the sum is accumulated as k1 + 2 k2 + 2 k3 + k4, left to right, as written out
         y, acc = s, s
         for j in range(4):
-            k = derivatives(y, u, c)
+            k = derivatives(y, u, c, content, guess)
             acc = k if j == 0 else _add(acc, 1.0 if j == 3 else 2.0, k)
             y = _add(s, h if j == 2 else 0.5 * h, k)
         s = _add(s, h / 6.0, acc)
@@ -193,6 +214,14 @@ def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: i
                 event = 2
         if event == 0 and (s[X_P] <= x_min or s[X_P] >= x_max):
             event = 1
+    if content:
+        V1, V2 = chamber_volumes(c.V01, c.V02, c.A1, c.A2, s[0])
+        VL = c.VL0 - c.A3 * s[0] if cylinder else 1.0
+        PL = mixture_pressure(VL / s[4], c.inv_beta, c.g0, c.inv_n, c.p_off, guess[2]) if cylinder else s[4]
+        s = (s[0], s[1], mixture_pressure(V1 / s[2], c.inv_beta, c.g0, c.inv_n, c.p_off, guess[0]),
+             mixture_pressure(V2 / s[3], c.inv_beta, c.g0, c.inv_n, c.p_off, guess[1]), PL)
+        if event == 0 and not (math.isfinite(s[2]) and math.isfinite(s[3]) and math.isfinite(s[4])):
+            event = 2
     x[0], x[1], x[2], x[3], x[4] = s
     return event
 

@@ -82,6 +82,43 @@ def mixture_bulk_modulus(P: float, inv_beta_L: float, g0: float, inv_n: float, p
     return (e + g) / (e * inv_beta_L + g * inv_n * q)
 
 
+@njit(cache=True, inline="always")
+def mixture_volume(P: float, inv_beta_L: float, g0: float, inv_n: float, p_off: float) -> float:
+    """e + g at gauge pressure ``P`` [Pa]: the mixture's volume per unit liquid volume at p_atm ([D21]),
+    the inverse of :func:`mixture_pressure` (at or below p_vap the air's volume is infinite)."""
+    pg = P + p_off
+    g = (g0 / pg if inv_n == 1.0 else g0 * pg ** (-inv_n)) if pg > 0.0 else (math.inf if g0 > 0.0 else 0.0)
+    return math.exp(-P * inv_beta_L) + g
+
+
+@njit(cache=True, inline="always")
+def mixture_pressure(S: float, inv_beta_L: float, g0: float, inv_n: float, p_off: float, P_guess: float) -> float:
+    """Gauge pressure [Pa] of the mixture of :func:`mixture_bulk_modulus` whose volume per unit liquid
+    volume at p_atm is ``S`` = e + g ([D23]: S = V/M of a chamber of volume V holding oil content M).
+
+    Solves h(p_g) = exp(−(p_g − p_off)/β_L) + g0·p_g^(−1/n) − S = 0 for the air pressure p_g > 0 by
+    Newton's method from ``P_guess``: h is convex and decreasing, so after the first step every iterate
+    lies at or below the root and rises to it (kept at or above p_g = (g0/S)^n, where h ≥ 0); the
+    result is always above p_vap (p_g > 0) for any S > 0.  S ≤ 0 or non-finite gives NaN.
+    """
+    if not S > 0.0 or not math.isfinite(S):
+        return math.nan
+    if g0 == 0.0:          # no air: the liquid alone, e = S
+        return -math.log(S) / inv_beta_L
+    lo = g0 / S if inv_n == 1.0 else (g0 / S) ** (1.0 / inv_n)
+    y = max(P_guess + p_off, lo)
+    for _ in range(100):
+        g = g0 / y if inv_n == 1.0 else g0 * y ** (-inv_n)
+        e = math.exp((p_off - y) * inv_beta_L)
+        yn = y + (e + g - S) / (inv_beta_L * e + inv_n * g / y)
+        yn = max(yn, lo)
+        done = abs(yn - y) <= 1e-15 * yn
+        y = yn
+        if done:
+            break
+    return y - p_off
+
+
 def mixture_density(P: float, beta_L: float, alpha: float, n: float, p_atm: float, p_vap: float) -> float:
     """Density of the mixture of :func:`mixture_bulk_modulus` over its density at p_atm (gauge 0) [-].
 
