@@ -118,6 +118,7 @@ def derivatives(s: tuple, u: float, c: PlantNumbers, content: bool = False, gues
     contents M = V/(e + g) [m³] instead of pressures, each pressure is solved from V/M
     (:func:`~arfic.plant.physics.mixture_pressure`, Newton from ``guess``) and the rates returned for
     them are Ṁ = (M/V)·(net inflow), the same Eqs 2–3 (d(V/(e+g))/dt = Q/(e+g) since β = (e+g)/−d(e+g)/dP).
+    Returns the five rates and the three pressures it used (the next solve's guesses).
     Only scalars, no arrays: an array in use across a branch costs numba two
     atomic reference-count updates per call, which were most of the fast
     loop's time.
@@ -129,10 +130,15 @@ def derivatives(s: tuple, u: float, c: PlantNumbers, content: bool = False, gues
     VL = c.VL0 - A3 * xp if cylinder else 1.0
     M1, M2, ML = P1, P2, PL
     if content:
-        P1 = mixture_pressure(V1 / M1, c.inv_beta, c.g0, c.inv_n, c.p_off, guess[0])
-        P2 = mixture_pressure(V2 / M2, c.inv_beta, c.g0, c.inv_n, c.p_off, guess[1])
-        if cylinder:
-            PL = mixture_pressure(VL / ML, c.inv_beta, c.g0, c.inv_n, c.p_off, guess[2])
+        for i in range(3 if cylinder else 2):  # one call site: numba inlines it once
+            M, V, G = (M1, V1, guess[0]) if i == 0 else ((M2, V2, guess[1]) if i == 1 else (ML, VL, guess[2]))
+            P = mixture_pressure(V / M, c.inv_beta, c.g0, c.inv_n, c.p_off, G)
+            if i == 0:
+                P1 = P
+            elif i == 1:
+                P2 = P
+            else:
+                PL = P
     FL = LOAD_FORCE(xp, v, PL, c.u_L, A3, c.lp)
     Ffc = friction(c.F_fc0, c.eta, v)[0]
     # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
@@ -161,14 +167,14 @@ def derivatives(s: tuple, u: float, c: PlantNumbers, content: bool = False, gues
     dP2 = k2 * (-Q2 + A2 * w + leak)
     # Load chamber ([D18], the load cylinder); other loads hold P_L.
     dPL = kL * (A3 * w - c.k_qxL * abs(c.u_L) * ssqrt(PL - c.P_t, c.dp_tr)) if cylinder else 0.0
-    return v, acc, dP1, dP2, dPL
+    return v, acc, dP1, dP2, dPL, P1, P2, PL
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.ndarray,
               dx: np.ndarray) -> None:
     """Write ẋ (:func:`derivatives`) into ``dx`` for the state array ``x``."""
-    dx[0], dx[1], dx[2], dx[3], dx[4] = derivatives((x[0], x[1], x[2], x[3], x[4]), u, plant_numbers(exo, p, load))
+    dx[0], dx[1], dx[2], dx[3], dx[4] = derivatives((x[0], x[1], x[2], x[3], x[4]), u, plant_numbers(exo, p, load))[:5]
 
 
 @njit(cache=True, inline="always")
@@ -205,7 +211,8 @@ def rk4_advance(x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: i
         # the sum is accumulated as k1 + 2 k2 + 2 k3 + k4, left to right, as written out
         y, acc = s, s
         for j in range(4):
-            k = derivatives(y, u, c, content, guess)
+            d = derivatives(y, u, c, content, guess)
+            k, guess = d[:5], d[5:]
             acc = k if j == 0 else _add(acc, 1.0 if j == 3 else 2.0, k)
             y = _add(s, h if j == 2 else 0.5 * h, k)
         s = _add(s, h / 6.0, acc)

@@ -107,12 +107,16 @@ def mixture_pressure(S: float, inv_beta_L: float, g0: float, inv_n: float, p_off
         return -math.log(S) / inv_beta_L
     lo = g0 / S if inv_n == 1.0 else (g0 / S) ** (1.0 / inv_n)
     y = max(P_guess + p_off, lo)
-    for _ in range(100):
+    for _ in range(60):
         g = g0 / y if inv_n == 1.0 else g0 * y ** (-inv_n)
         e = math.exp((p_off - y) * inv_beta_L)
-        yn = y + (e + g - S) / (inv_beta_L * e + inv_n * g / y)
-        yn = max(yn, lo)
-        done = abs(yn - y) <= 1e-15 * yn
+        slope = inv_beta_L * e + inv_n * g / y            # −h'(p_g)
+        yn = max(y + (e + g - S) / slope, lo)
+        # done once this step's own error, h''/(2|h'|)·Δ² (quadratic convergence), is within what the
+        # rounding of h allows, 2ε·(S/|h'| + p_g)
+        curv = inv_beta_L * inv_beta_L * e + inv_n * (inv_n + 1.0) * g / (y * y)
+        d = yn - y
+        done = curv * d * d <= 9.0e-16 * (S + slope * yn)
         y = yn
         if done:
             break
