@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from arfic.control import ARC, ARFIC, PIVelocity
+from arfic.control import ARC, ARCParams, ARFIC, PIVelocity
 from arfic.control.base import CTRL_S
 from arfic.control.plausibility import CHANNELS, Plausibility
 from arfic.errors import ConfigError
@@ -156,3 +156,29 @@ def test_faults_table_and_kind_scoping_in_a_scenario():
         parse_scenario({"load": {"kind": "cylinder", "u_L": 1.0}, "controller": {"kind": "arc"}})
     with pytest.raises(ConfigError, match="faults"):
         parse_scenario({"faults": [{"channel": "w", "kind": "spike"}]})
+
+
+@pytest.mark.parametrize("make, profile", [(lambda: ARC(), "realistic"), (lambda: ARFIC(), "realistic"),
+                                           (lambda: ARC(params=ARCParams(sensor_noise=(0.0, 0.0))), "ideal")],
+                         ids=["arc-realistic", "arfic-realistic", "arc-noiseless-design-ideal"])
+@pytest.mark.parametrize("dv", [0.5, -0.5])
+def test_one_plausible_velocity_sample_moves_the_valve_by_at_most_1_V(make, profile, dv):
+    """Issue 23 item 4: a velocity sample 0.5 m/s off (inside the ±1.07 m/s limits) moved the robust law's
+    valve by 3–4.4 V for a period (measured before ARCParams.velocity_gate); now by at most 1 V in every
+    period (measured ≤ 0.40 V), and 50 ms later it is forgotten (within 0.02 V of the unglitched run)."""
+    base = simulate(make(), Sine(), duration=0.7, sensors=SensorParams(profile=profile), seed=3)
+    for t in (0.25, 0.35, 0.55):
+        i = int(round(t / 1e-3))
+        fault = Fault(channel="v", kind="spike", time=t, value=base["meas_v"][i] + dv)
+        assert LIMITS["v"][0] <= fault.value <= LIMITS["v"][1]
+        res = simulate(make(), Sine(), duration=0.7, sensors=SensorParams(profile=profile, faults=(fault,)), seed=3)
+        assert res.completed and res["fault"][i] == 0.0
+        du = np.abs(res["u"] - base["u"])
+        assert du.max() <= 1.0, (t, du.max())
+        assert du[i + 50] <= 0.02
+    # off, the same sample kicks the valve by volts
+    off = lambda: ARC(params=ARCParams(velocity_gate=0.0))
+    b0 = simulate(off(), Sine(), duration=0.7, sensors=SensorParams(profile="realistic"), seed=3)
+    f = Fault(channel="v", kind="spike", time=0.35, value=b0["meas_v"][350] + dv)
+    r0 = simulate(off(), Sine(), duration=0.7, sensors=SensorParams(profile="realistic", faults=(f,)), seed=3)
+    assert np.abs(r0["u"] - b0["u"]).max() > 2.0

@@ -57,6 +57,8 @@ _ARC_MOTION = ((ARC_S.obs_Mx, "obs_Mdx", 1e-5), (ARC_S.obs_Mv, "obs_Mv", 1e-2), 
 #: ∫z1 from the position (``integral_position``): ``int_dx`` is x_p minus the position of its last step,
 #: ``int_xs`` the ẋ_s of that step.
 _ARC_INT = ((ARC_S.int_x_prev, "int_dx", 1e-5), (ARC_S.int_xs_prev, "int_xs", 1e-2))
+#: The velocity gate (``velocity_gate`` > 0): the law's last velocity and model acceleration.
+_ARC_GATE = ((ARC_S.gate_v, "gate_v", 1e-2), (ARC_S.gate_a, "gate_a", 1.0))
 _DX = ("obs_dx", "obs_Mdx", "int_dx")
 _IMP = _ARC_DYN + ((ARFIC_S.w, "w", 1e-3),)
 DYNAMIC_STATE = {"arc": _ARC_DYN, "drc": _ARC_DYN, "arfic": _IMP, "fixed_impedance": _IMP,
@@ -113,6 +115,8 @@ class PeriodMap:
                 if self.params[ARC_P.int_pos] != 0.0:
                     self.state0[ARC_S.int_seeded] = 1.0
                     self.dyn += _ARC_INT
+                if self.params[ARC_P.v_gate] != 0.0:
+                    self.dyn += _ARC_GATE
         load = sc.load
         if isinstance(load, ThrottlingCylinder):
             load = ThrottlingCylinder(Schedule.constant(self.load_input, name="load.u_L"))
@@ -197,7 +201,8 @@ class PeriodMap:
         start = {"int_z1": 0.0, "F_L_prev": FL, "F_L_dot": 0.0, "w": 0.0, "pi_int": float(op.u[0]),
                  "obs_P1": x[2], "obs_P2": x[3], "obs_F": FL, "obs_Fd": 0.0, "obs_Fdd": 0.0,
                  "obs_dx": x[1] * sc.dt, "obs_u_prev": float(op.u[0]),
-                 "obs_Mdx": x[1] * sc.dt, "obs_Mv": x[1], "obs_MF": FL, "obs_MFd": 0.0, "int_dx": x[1] * sc.dt, "int_xs": self.v_ref}
+                 "obs_Mdx": x[1] * sc.dt, "obs_Mv": x[1], "obs_MF": FL, "obs_MFd": 0.0, "int_dx": x[1] * sc.dt, "int_xs": self.v_ref,
+                 "gate_v": x[1], "gate_a": 0.0}
         z += [start[nm] for _, nm, _ in self.dyn]
         return np.array(z)
 

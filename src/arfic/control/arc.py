@@ -166,6 +166,10 @@ class ARCParams:
     desired_compensation: bool = param(True, "", "bool", packed=False, doc=(
         "Robust law: the flow compensation f1·x2 of Eq 26 uses ẋ_s instead of the measured velocity "
         "(desired-compensation ARC, Yao 1997); the feedback terms keep the measurement"))
+    velocity_gate: float = param(0.05, "m/s", "nonneg", packed=False, doc=(
+        "Robust law: the most a velocity sample may differ from the law's prediction of it, the last velocity "
+        "it used plus T times its model acceleration x̂̇2 (Eq 25); beyond, the law takes the prediction ± the "
+        "gate, so one wild but plausible sample moves the valve by at most the gate times ∂u/∂v; 0 = off"))
     adapt_deadzone: float | None = param(None, "m/s", "nonneg", optional=True, packed=False, doc=(
         "Dead zone of the adaptation: θ̂ moves only while |z2| exceeds it; omitted: the law's default, "
         "0 for 'paper', 0 for 'robust' (docs/robustness.md, section 5)"))
@@ -222,15 +226,16 @@ ARC_MODEL = ("A1", "A2", "b", "F_fc0", "eta", "G", "P_s", "P_t", "C_t", "k_qx", 
 #: correction gains ``obs_M_l0..3`` (:func:`motion_observer_values`).
 ARC_P = slots("ARC_P", __name__, CTRL_P, ARC_MODEL, slot_names(ARCParams),
               "FL_a dp_min k3s1 robust obs_P_gain obs_F_wT dc deadzone sigma theta0_0 theta0_1 theta0_2",
-              "int_pos obs_M_on obs_M_l0 obs_M_l1 obs_M_l2 obs_M_l3")
+              "int_pos obs_M_on obs_M_l0 obs_M_l1 obs_M_l2 obs_M_l3 v_gate")
 #: State slots of ARC: ∫z1 [m], θ̂ (1/kg, N/kg, Pa), the Ḟ_L filter (previous F_L [N], Ḟ_L [N/s], seeded
 #: flag), and the robust law's observers: P̂1, P̂2 [Pa], F̂_L [N], its rate [N/s] and acceleration [N/s²],
 #: the previous position [m] and applied voltage [V], and their seeded flag; the motion observer's
 #: x̂_p [m], x̂̇_p [m/s], F̂_d [N] and Ḟ̂_d [N/s]; the position [m] and ẋ_s [m/s] at the last ∫z1 step
-#: (``integral_position``) and their seeded flag.
+#: (``integral_position``) and their seeded flag; the velocity gate's last velocity [m/s] and model
+#: acceleration [m/s²] (``velocity_gate``).
 ARC_S = slots("ARC_S", __name__, CTRL_S, "integ theta1 theta2 theta3 FL_prev FL_dot FL_seeded",
               "obs_P1 obs_P2 obs_F obs_Fd obs_Fdd obs_x_prev obs_u_prev obs_seeded",
-              "obs_Mx obs_Mv obs_MF obs_MFd int_x_prev int_xs_prev int_seeded")
+              "obs_Mx obs_Mv obs_MF obs_MFd int_x_prev int_xs_prev int_seeded gate_v gate_a")
 N_ARC_PARAMS = len(ARC_P)
 N_ARC_STATE = len(ARC_S)
 
@@ -281,6 +286,7 @@ def arc_values(model: PlantParams, g: ARCParams, dt: float) -> dict[str, float]:
             "obs_F_wT": 2.0 * math.pi * f_F * dt if f_F < math.inf else 0.0,
             "dc": 1.0 if (g.robust and g.desired_compensation) else 0.0,
             "int_pos": 1.0 if (g.robust and g.integral_position) else 0.0,
+            "v_gate": g.velocity_gate if g.robust else 0.0,
             "deadzone": g.adapt_deadzone if g.adapt_deadzone is not None else ADAPT_DEFAULTS[g.law][0],
             "sigma": g.sigma if g.sigma is not None else ADAPT_DEFAULTS[g.law][1],
             **dict(zip(("theta0_0", "theta0_1", "theta0_2"), g.initial_theta(model))),
@@ -435,7 +441,10 @@ def observe(params, state, meas):
       F̂_d advanced at Ḟ̂_d; then all four states corrected by the position residual
       x_meas − x̂_p with the gains of :func:`motion_observer_values`.  F̂_d is whatever
       force the nominal model misses (the load and any model error), so the law's α2
-      cancels that, and it never reads the load-pressure sensor.
+      cancels that, and it never reads the load-pressure sensor;
+    * velocity (``velocity_gate`` δ > 0): the law's velocity is the sample, or, where it differs from
+      the prediction v̂ = v_{k−1} + T·x̂̇2,{k−1} (the last velocity the law used and its Eq 25
+      acceleration) by more than δ, v̂ ± δ.
 
     The first sample seeds every observer with the measurement (the motion observer with
     F̂_d balancing the measured state at zero acceleration).  Arrays are read
@@ -452,6 +461,7 @@ def observe(params, state, meas):
     x_prev, u_prev, seeded, th3 = state[ARC_S.obs_x_prev], state[ARC_S.obs_u_prev], state[ARC_S.obs_seeded], state[ARC_S.theta3]
     xm, P1m, P2m, Fm = meas[MEAS.x_p], meas[MEAS.P1], meas[MEAS.P2], meas[MEAS.F_L]
     mx, mv, mF, mFd = state[ARC_S.obs_Mx], state[ARC_S.obs_Mv], state[ARC_S.obs_MF], state[ARC_S.obs_MFd]
+    v_pred = state[ARC_S.gate_v] + T * state[ARC_S.gate_a]
     fh_prev = A1 * p1 - A2 * p2
     if seeded == 0.0:
         p1, p2, f, fd, fdd, x_prev = P1m, P2m, Fm, 0.0, 0.0, xm
@@ -501,8 +511,12 @@ def observe(params, state, meas):
         law_F, law_Fd = mF, mFd
     state[ARC_S.obs_P1], state[ARC_S.obs_P2], state[ARC_S.obs_F], state[ARC_S.obs_Fd], state[ARC_S.obs_Fdd] = p1, p2, f, fd, fdd
     state[ARC_S.obs_Mx], state[ARC_S.obs_Mv], state[ARC_S.obs_MF], state[ARC_S.obs_MFd] = mx, mv, mF, mFd
-    state[ARC_S.obs_x_prev], state[ARC_S.obs_seeded] = xm, 1.0
-    return (meas[MEAS.t], xm, meas[MEAS.v], p1, p2, law_F), law_Fd, f, fd
+    vm = meas[MEAS.v]
+    gate = p[ARC_P.v_gate]
+    if gate > 0.0 and seeded != 0.0:
+        vm = min(max(vm, v_pred - gate), v_pred + gate)
+    state[ARC_S.obs_x_prev], state[ARC_S.obs_seeded], state[ARC_S.gate_v] = xm, 1.0, vm
+    return (meas[MEAS.t], xm, vm, p1, p2, law_F), law_Fd, f, fd
 
 
 @njit(cache=True, inline="always")
@@ -559,6 +573,7 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
         xa = state[ARC_S.obs_Mv]
         x2hat_dot = th1 * (A1 * x3b - p[ARC_P.b] * xa - F_L + p[ARC_P.G] - friction(p[ARC_P.F_fc0], p[ARC_P.eta], xa)[0]) + th2
     a2c_dot = d_x2 * x2hat_dot + d_fl * fl_dot + d_xs * xs_d1 + d_xs1 * xs_d2 + d_int * z1  # [D5]
+    state[ARC_S.gate_a] = x2hat_dot     # the velocity gate's prediction of the next sample (observe)
 
     V1, V2 = chamber_volumes(p[ARC_P.V01], p[ARC_P.V02], A1, A2, x1)
     h1 = 1.0 / V1
