@@ -14,7 +14,22 @@ SIGNAL_UNITS: dict[str, str] = {
     "meas_F_L": "N", "xd_dot": "m/s", "xd_ddot": "m/s^2", "xd_dddot": "m/s^3",
     "xs_dot": "m/s", "xs_ddot": "m/s^2", "xs_dddot": "m/s^3", "theta1": "1/kg",
     "theta2": "N/kg", "theta3": "Pa", "fault": "", "u_raw": "V", "FL_dot": "N/s",
-    "m_c": "kg", "b_c": "N*s/m", "z1": "m/s",
+    "m_c": "kg", "b_c": "N*s/m", "z1": "m/s", "F_load": "N", "f_d": "N",
+}
+
+#: What each signal is (the exported units' variable descriptions, arfic.export); ``meas_NAME`` is NAME measured.
+SIGNAL_DOCS: dict[str, str] = {
+    "t": "Time", "x_p": "Piston position from the start position", "v": "Piston velocity",
+    "P1": "Cap-side chamber pressure (gauge)", "P2": "Rod-side chamber pressure (gauge)",
+    "P_L": "Load-chamber pressure (gauge)", "F_L": "Load force on the mass (positive opposes +x motion, Eq 1)",
+    "u": "Drive-valve voltage", "u_L": "Load-valve command (the load cylinder's opening is proportional to -u_L)",
+    "F_load": "Prescribed load force (positive opposes +x motion)", "f_d": "Lumped disturbance force of Eq 1",
+    "xd_dot": "Desired velocity", "xd_ddot": "Desired acceleration", "xd_dddot": "Desired jerk",
+    "xs_dot": "Regulated velocity command", "xs_ddot": "Its derivative", "xs_dddot": "Its second derivative",
+    "theta1": "Estimate of 1/m", "theta2": "Estimate of the lumped force per mass", "theta3": "Estimate of beta_e",
+    "fault": "Latched fault (1: faulted, safe output until reset)", "u_raw": "Valve voltage before saturation",
+    "FL_dot": "Estimated rate of the load force", "m_c": "Impedance mass in use", "b_c": "Impedance damping in use",
+    "z1": "Velocity error v - xs_dot",
 }
 
 
