@@ -461,6 +461,40 @@ def identify_design(scenario: Path | None, duration: float, seed: int, out: Path
     click.echo(f"{data['description']}; written to {out / 'scenario.toml'}")
 
 
+@main.group()
+def export() -> None:
+    """The controller (and plant) as code for other tools: C libraries and FMI units (docs/export.md)."""
+
+
+@export.command("c")
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "out", type=OutFolder(), required=True,
+              help="Folder for the C library (arfic_ctrl.h, .c, the generated parameters) and manifest.json.")
+@click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
+def export_c(scenario: Path, out: Path, force: bool) -> None:
+    """Write SCENARIO's controller as a self-contained C99 library: init, reset, step, safety shell."""
+    from arfic.io import ResultFolder, digest
+    from arfic.io.bounded import read_toml
+    from arfic.simulation.scenario import parse_scenario
+
+    data = read_toml(scenario)
+    try:
+        sc = parse_scenario(data, name=scenario.stem)
+    except ConfigError as e:
+        _fail(f"{scenario}: {e}")
+    from arfic.export.c import kernel_of, write_c
+
+    folder = ResultFolder(out, command="export c", args=sys.argv[3:], identity={"scenario": str(scenario.absolute())},
+                          force=force, scenario_digest=digest(sc.source))
+    _imported()
+    ctrl = sc.resolve().make_controller()  # F_Ln calibrated where the scenario asks, as `arfic run` does
+    kernel_of(ctrl)
+    with folder:
+        folder.extra["controller"] = write_c(ctrl, folder.path, source=scenario.name)
+    click.echo(f"{sc.name}: {ctrl.kind} controller, {len(ctrl.params)} parameters, {len(ctrl.initial_state)} states")
+    _wrote(folder.out, folder.written + ["manifest.json"])
+
+
 @main.command("tune")
 @click.argument("scenarios", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--gains", "gains", default="k1,k2s1,k3s1", show_default=True, metavar="NAME,NAME,...",

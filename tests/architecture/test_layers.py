@@ -22,6 +22,7 @@ LAYERS: dict[str, int] = {
     "arfic.simulation": 4,
     "arfic.io": 0,
     "arfic.sweep": 6, "arfic.rt": 6, "arfic.experiments": 6, "arfic.analysis": 6, "arfic.gym": 6,
+    "arfic.export": 6,
     "arfic.report": 7,
     "arfic.cli": 8, "arfic.bench": 8,
 }
