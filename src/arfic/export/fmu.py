@@ -123,7 +123,7 @@ def plant_unit(sc) -> Unit:
     if len(names) == 3:
         cfg.insert(0, f"#define ARFIC_VR_LOAD_IN {vr_in[names[1]]}")
     files = plant_sources(act, sc.dt, sc.substeps, sc.name)
-    files["arfic_plant_unit.c"] = (resources.files("arfic.export") / "c" / "plant" / "arfic_plant_unit.c").read_text()
+    files["arfic_plant_unit.c"] = (resources.files("arfic.export") / "csrc" / "arfic_plant_unit.c").read_text()
     unit = Unit("plant", _identifier(sc.name, "plant"),
                 f"The true plant of arfic scenario {sc.name} ({act.load.load_kind} load), stepped by "
                 f"{sc.substeps} RK4 steps per control period of {sc.dt:g} s; outputs are the true states "
@@ -142,7 +142,7 @@ def _config(unit: Unit, lines: list[str]) -> str:
 def _fmi_sources(unit: Unit, fmi: int) -> dict[str, str]:
     """Every file of ``sources/``: the unit's, the wrapper, the FMI headers; the token filled in."""
     token = unit.token
-    c = resources.files("arfic.export") / "c" / "fmi"
+    c = resources.files("arfic.export") / "csrc"
     out = {k: t.replace("@TOKEN@", token) for k, t in unit.sources.items()}
     for name in ("arfic_unit.h", f"arfic_fmi{fmi}.c"):
         out[name] = (c / name).read_text(encoding="utf-8")

@@ -1,6 +1,6 @@
 """The scenario's true plant as C99 sources: ``arfic_plant.{h,c}`` and the generated numbers.
 
-The C (``c/plant/``) is a copy of :mod:`arfic.plant.dynamics` held equal to the compiled step bit for
+The C (``csrc/``) is a copy of :mod:`arfic.plant.dynamics` held equal to the compiled step bit for
 bit by an equivalence test ([D29]); what is generated here is only data: the packed arrays the
 simulator's kernels read (``PlantParams.pack()``, the load's and the disturbance's ``pack()``), their
 slot numbers from the declarations (:data:`arfic.plant.params.PLANT`), the initial state and the RK4
@@ -51,7 +51,7 @@ def plant_sources(actuator: Actuator, dt: float, substeps: int, scenario: str = 
     check_load(actuator)
     p, load, dist = actuator.packed
     x0 = actuator.initial_state()
-    src = resources.files("arfic.export") / "c" / "plant"
+    src = resources.files("arfic.export") / "csrc"
     out = {name: (src / name).read_text(encoding="utf-8") for name in STATIC_FILES}
     slots = "\n".join(f"#define ARFIC_PLANT_P_{name} {i}" for i, name in enumerate(PLANT._fields))
     kinds = "\n".join(f"#define ARFIC_PLANT_LOAD_{name} {code}" for code, name in BUILT_IN_LOADS.items())
