@@ -20,7 +20,6 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-import shutil
 import tempfile
 import uuid
 import xml.etree.ElementTree as ET
@@ -35,12 +34,15 @@ import numpy as np
 from arfic.declare import declared_fields, slot_names
 from arfic.errors import ConfigError
 from arfic.export.build import compile_c
-from arfic.export.plant_c import c_double, plant_sources
+from arfic.export.c import c_double, write_c
+from arfic.export.plant_c import plant_sources
 from arfic.export.units import base_exponents
 from arfic.io.provenance import now_utc, versions
-from arfic.plant.dynamics import N_EXO, STATE_NAMES, exogenous
+from arfic.layout import CHANNELS, DIAG_NAMES, N_REF, REF
+from arfic.plant.dynamics import N_EXO, STATE_NAMES, plant_kernels
 from arfic.plant.iosys import input_names
 from arfic.plant.params import PlantParams
+from arfic.simulation.references import reference_eval
 from arfic.simulation.result import SIGNAL_DOCS, SIGNAL_UNITS
 
 #: The FMI versions a unit can be written for, and each one's platform folder for Linux x86-64.
@@ -101,7 +103,7 @@ def plant_unit(sc) -> Unit:
     act = sc.actuator()
     p, load, dist = act.packed
     exo = np.empty(N_EXO)
-    exogenous(0.0, load, dist, exo)
+    plant_kernels(type(act.load)).exogenous(0.0, load, dist, exo)
     names = input_names(act)
     x0 = act.initial_state()
     v = [Variable("time", 0, "independent", None, "s", "Simulation time")]
@@ -128,6 +130,44 @@ def plant_unit(sc) -> Unit:
                 f"The true plant of arfic scenario {sc.name} ({act.load.load_kind} load), stepped by "
                 f"{sc.substeps} RK4 steps per control period of {sc.dt:g} s; outputs are the true states "
                 "(no sensor model)", v, files, sc.dt, sc.duration, sc.resolved())
+    unit.sources["arfic_unit_config.h"] = _config(unit, cfg)
+    return unit
+
+
+def controller_unit(sc) -> Unit:
+    """The controller unit of the resolved scenario ``sc``: inputs the measurements ``x_p v P1 P2 F_L`` (the
+    plant unit's outputs) and the reference ``xd_dot xd_ddot xd_dddot``; outputs ``u`` and the diagnostics,
+    each a direct function of all the inputs at the same point."""
+    ctrl = sc.make_controller()
+    with tempfile.TemporaryDirectory(prefix="arfic-ctrl-") as tmp:
+        write_c(ctrl, Path(tmp), source=f"scenario {sc.name}")
+        files = {p.name: p.read_text(encoding="utf-8") for p in sorted(Path(tmp).iterdir()) if p.suffix in (".c", ".h")}
+    files["arfic_ctrl_unit.c"] = (resources.files("arfic.export") / "csrc" / "arfic_ctrl_unit.c").read_text()
+    act = sc.actuator()
+    x0 = act.initial_state()
+    p, load, dist = act.packed
+    kernels = plant_kernels(type(act.load))
+    exo = np.empty(N_EXO)
+    kernels.exogenous(0.0, load, dist, exo)
+    F0 = float(kernels.load_force(x0, exo, p, load))
+    ref0 = np.empty(N_REF)
+    reference_eval(sc.reference.pack(), 0.0, ref0)
+    meas = dict(zip(STATE_NAMES, x0), F_L=F0)
+    n_in = len(CHANNELS) + N_REF
+    v = [Variable("time", 0, "independent", None, "s", "Simulation time")]
+    v += [_signal(n, 1 + i, "input", float(meas[n])) for i, n in enumerate(CHANNELS)]
+    v += [_signal(n, 1 + len(CHANNELS) + i, "input", float(ref0[i])) for i, n in enumerate(REF._fields)]
+    inputs = tuple(range(1, 1 + n_in))
+    v.append(_signal("u", 20, "output", None, inputs))
+    v += [_signal(n, 21 + i, "output", None, inputs) for i, n in enumerate(DIAG_NAMES)]
+    cfg = [f"#define ARFIC_VR_MEAS 1", f"#define ARFIC_VR_REF {1 + len(CHANNELS)}", "#define ARFIC_VR_U 20",
+           "#define ARFIC_VR_DIAG 21",
+           "#define ARFIC_START_MEAS {" + ", ".join(c_double(x) for x in [0.0, *(meas[n] for n in CHANNELS)]) + "}",
+           "#define ARFIC_START_REF {" + ", ".join(c_double(x) for x in ref0) + "}"]
+    unit = Unit("controller", _identifier(sc.name, "controller"),
+                f"The {sc.controller_kind} controller of arfic scenario {sc.name} with its safety shell, at "
+                f"{1.0 / sc.dt:g} Hz; u and the diagnostics follow the inputs at the same point", v, files, sc.dt,
+                sc.duration, sc.resolved())
     unit.sources["arfic_unit_config.h"] = _config(unit, cfg)
     return unit
 
@@ -288,13 +328,7 @@ def export_fmu(sc, part: str, folder: Path, fmi: int = 3, cc: str | None = None)
     if part == "plant":
         unit = plant_unit(sc)
     else:
-        from arfic.export.controller_unit import controller_unit
-
         unit = controller_unit(sc)
     return write_fmu(unit, folder / f"{unit.model_identifier}.fmu", fmi, cc)
 
 
-def copy_headers(dest: Path, fmi: int = 3) -> None:
-    """Copy the FMI headers of version ``fmi`` into ``dest`` (for building the examples)."""
-    for name in HEADERS[fmi]:
-        shutil.copy(fmi_headers() / name, dest / name)

@@ -10,12 +10,12 @@ step, every number written as a C99 hexadecimal literal (exact).
 from __future__ import annotations
 
 import ctypes
-import math
 from importlib import resources
 
 import numpy as np
 
 from arfic.errors import ConfigError
+from arfic.export.c import c_double
 from arfic.plant.dynamics import Actuator
 from arfic.plant.loads import LOAD_CYLINDER, LOAD_FORCE, LOAD_SPRING_DAMPER, load_class
 from arfic.plant.params import PLANT
@@ -27,14 +27,6 @@ BUILT_IN_LOADS = {LOAD_CYLINDER: "CYLINDER", LOAD_SPRING_DAMPER: "SPRING_DAMPER"
 
 #: The plant's fixed sources, copied as they are.
 STATIC_FILES = ("arfic_plant.h", "arfic_plant.c")
-
-
-def c_double(x: float) -> str:
-    """``x`` as an exact C99 literal (hexadecimal floating constant)."""
-    x = float(x)
-    if not math.isfinite(x):
-        raise ValueError(f"{x} has no C literal")
-    return x.hex()
 
 
 def check_load(actuator: Actuator) -> None:
