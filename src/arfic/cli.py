@@ -495,6 +495,51 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
     _wrote(folder.out, folder.written + ["manifest.json"])
 
 
+@export.command("fmu")
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--part", type=click.Choice(["controller", "plant"]), required=True,
+              help="The controller (inputs: measurements, reference; outputs: u, diagnostics) or the true plant "
+                   "(inputs: u, the load input, f_d; outputs: the states, F_L).")
+@click.option("--out", "out", type=OutFolder(), required=True,
+              help="Folder for the unit (NAME.fmu), scenario.toml (resolved) and manifest.json.")
+@click.option("--fmi", type=click.Choice(["3", "2"]), default="3", show_default=True, help="FMI version.")
+@click.option("--cc", default=None, metavar="COMPILER", help="C compiler for the Linux x86-64 binary (default: $CC, gcc).")
+@click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
+def export_fmu_cmd(scenario: Path, part: str, out: Path, fmi: str, cc: str | None, force: bool) -> None:
+    """Write SCENARIO's controller or plant as an FMI co-simulation unit: C sources, build description, binary."""
+    from arfic.io import ResultFolder, digest
+    from arfic.io.bounded import read_toml
+    from arfic.simulation.scenario import parse_scenario
+
+    data = read_toml(scenario)
+    try:
+        sc = parse_scenario(data, name=scenario.stem)
+    except ConfigError as e:
+        _fail(f"{scenario}: {e}")
+    from arfic.export.build import compiler
+    from arfic.export.fmu import export_fmu, fmi_headers
+    from arfic.export.plant_c import check_load
+
+    check_load(sc.actuator())
+    fmi_headers()
+    compiler(cc)
+    folder = ResultFolder(out, command="export fmu", args=sys.argv[3:],
+                          identity={"scenario": str(scenario.absolute()), "part": part}, force=force,
+                          scenario_digest=digest(sc.source))
+    _imported()
+    resolved = sc.resolve()  # F_Ln calibrated and the start state set where the scenario asks, as `arfic run` does
+    if sc.sensors.profile != "ideal":
+        click.echo(f"arfic: note: the {sc.sensors.profile} sensors of {scenario.name} are not part of the units: "
+                   "the plant's outputs are its true states", err=True)
+    with folder:
+        path, info = export_fmu(resolved, part, folder.path, int(fmi), cc)
+        (folder.path / "scenario.toml").write_text(tomli_w.dumps(resolved.resolved()), encoding="utf-8")
+        folder.extra["unit"] = info
+    click.echo(f"{sc.name}: the {part} as FMI {fmi}.0 co-simulation unit {path.name} "
+               f"({info['inputs']} inputs, {info['outputs']} outputs)")
+    _wrote(folder.out, folder.written + ["manifest.json"])
+
+
 @main.command("tune")
 @click.argument("scenarios", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--gains", "gains", default="k1,k2s1,k3s1", show_default=True, metavar="NAME,NAME,...",

@@ -323,12 +323,19 @@ def write_fmu(unit: Unit, path: Path, fmi: int = 3, cc: str | None = None) -> Pa
     return path
 
 
-def export_fmu(sc, part: str, folder: Path, fmi: int = 3, cc: str | None = None) -> Path:
-    """Write the ``part`` ("plant" or "controller") of the resolved scenario ``sc`` into ``folder``."""
+def export_fmu(sc, part: str, folder: Path, fmi: int = 3, cc: str | None = None) -> tuple[Path, dict]:
+    """Write the ``part`` ("plant" or "controller") of the resolved scenario ``sc`` into ``folder``:
+    ``(the .fmu, what the manifest records)``."""
     if part == "plant":
         unit = plant_unit(sc)
     else:
         unit = controller_unit(sc)
-    return write_fmu(unit, folder / f"{unit.model_identifier}.fmu", fmi, cc)
+    path = write_fmu(unit, folder / f"{unit.model_identifier}.fmu", fmi, cc)
+    count = {c: sum(v.causality == c for v in unit.variables) for c in ("input", "output", "local")}
+    return path, {"file": path.name, "fmi_version": f"{fmi}.0", "model_identifier": unit.model_identifier,
+                  "instantiation_token": unit.token, "platform": PLATFORM[fmi], "control_period_s": unit.dt,
+                  "inputs": count["input"], "outputs": count["output"], "parameters": count["local"],
+                  "sensors": "none: the plant's outputs are its true states" if part == "plant" else
+                  "none: the inputs are the measurements"}
 
 
