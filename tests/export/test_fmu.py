@@ -1,0 +1,136 @@
+"""FMI units of a scenario's plant and controller, stepped by fmpy, against arfic's simulator.
+
+* Fig 9 (ARFIC, ideal sensors, the full 20 s): the plant unit and the controller unit in a closed loop at
+  1 kHz reproduce ``arfic run`` in every recorded signal they have to 1e-12 of each signal's largest
+  magnitude (in practice the same doubles: the units are the C held bit for bit to the simulator, [D29]);
+  the same with the FMI 2.0 units (1 s);
+* the plant unit alone, driven by the open-loop scenario's recorded valve voltage, reproduces its states;
+* every built-in controller kind and load kind exports a unit that fmpy's checker accepts.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from fmpy.validation import validate_fmu
+
+from arfic.cli import main
+from arfic.export.fmu import export_fmu
+from arfic.export.master import closed_loop, open_loop
+from arfic.simulation import simulate
+from arfic.simulation.scenario import load_scenario, parse_scenario
+
+FIG9 = "scenarios/paper/fig09_arfic.toml"
+OPEN_LOOP = "scenarios/open_loop_valve_steps.toml"
+RTOL = 1e-12
+
+
+def close(rec: dict, res, names) -> dict[str, float]:
+    """Largest |unit - simulator| of each signal over its largest |simulator|; NaN where both are NaN."""
+    out = {}
+    for n in names:
+        a, b = rec[n], res[n]
+        assert np.array_equal(np.isnan(a), np.isnan(b)), n
+        ok = ~np.isnan(b)
+        scale = max(float(np.max(np.abs(b[ok]), initial=0.0)), 1e-300)
+        out[n] = float(np.max(np.abs(a[ok] - b[ok]), initial=0.0)) / scale
+    return out
+
+
+@pytest.fixture(scope="module")
+def fig9():
+    sc = load_scenario(FIG9).resolve()
+    res, _ = sc.run(resolved=sc)  # what `arfic run` records
+    assert res.completed and sc.sensors.profile == "ideal"
+    return sc, res
+
+
+def test_fig09_closed_loop_fmi3(fig9, tmp_path):
+    sc, res = fig9
+    plant, _ = export_fmu(sc, "plant", tmp_path)
+    ctrl, info = export_fmu(sc, "controller", tmp_path)
+    assert validate_fmu(str(plant)) == [] and validate_fmu(str(ctrl)) == []
+    rec = closed_loop(str(plant), str(ctrl), sc, len(res["t"]))
+    names = [n for n in rec if n != "t"]
+    assert {"x_p", "v", "P1", "P2", "P_L", "F_L", "u", "xs_dot", "theta1", "fault", "m_c", "b_c"} <= set(names)
+    err = close(rec, res, names)
+    assert max(err.values()) <= RTOL, err
+    assert np.ptp(res["F_L"]) > 1000.0 and np.ptp(res["xs_dot"]) > 1e-3  # the load steps, the impedance at work
+
+
+def test_fig09_closed_loop_fmi2(fig9, tmp_path):
+    sc, res = fig9
+    plant, _ = export_fmu(sc, "plant", tmp_path, fmi=2)
+    ctrl, _ = export_fmu(sc, "controller", tmp_path, fmi=2)
+    assert validate_fmu(str(plant)) == [] and validate_fmu(str(ctrl)) == []
+    n = 1000  # 1 s
+    rec = closed_loop(str(plant), str(ctrl), sc, n)
+    err = close(rec, {k: res[k][:n] for k in rec}, [k for k in rec if k != "t"])
+    assert max(err.values()) <= RTOL, err
+
+
+def test_plant_open_loop(tmp_path):
+    """open_loop_valve_steps (prescribed 5 kN, a -500 N disturbance step, 4 substeps, 3 s)."""
+    sc = load_scenario(OPEN_LOOP).resolve()
+    res = simulate(sc.make_controller(), sc.reference, actuator=sc.actuator(), duration=sc.duration, dt=sc.dt,
+                   substeps=sc.substeps)
+    plant, _ = export_fmu(sc, "plant", tmp_path)
+    rec = open_loop(str(plant), sc, res["u"])
+    err = close(rec, res, ["x_p", "v", "P1", "P2", "P_L", "F_L"])
+    assert max(err.values()) <= RTOL, err
+    assert np.ptp(res["v"]) > 1e-3
+
+
+BASE = {"duration": 2.0, "reference": {"kind": "constant", "value": 0.02}, "load": {"kind": "cylinder", "u_L": -1.0}}
+KINDS = {
+    "open_loop": {"kind": "open_loop", "schedule": {"times": [0.0, 0.5], "values": [0.5, -0.5]}},
+    "pi": {"kind": "pi"}, "arc": {"kind": "arc"}, "drc": {"kind": "drc"},
+    "arfic": {"kind": "arfic", "impedance": {"F_Ln": 4000.0}},
+    "fixed_impedance": {"kind": "fixed_impedance", "impedance": {"F_Ln": 4000.0}},
+}
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_every_controller_kind_validates(kind, tmp_path):
+    sc = parse_scenario({**BASE, "controller": KINDS[kind]}, name=f"k_{kind}").resolve()
+    path, info = export_fmu(sc, "controller", tmp_path)
+    assert validate_fmu(str(path)) == []
+    with zipfile.ZipFile(path) as z:
+        names = set(z.namelist())
+    assert {"modelDescription.xml", "sources/buildDescription.xml", "sources/arfic_ctrl.c",
+            f"binaries/x86_64-linux/{info['model_identifier']}.so"} <= names
+
+
+@pytest.mark.parametrize("load", [{"kind": "spring_damper"}, {"kind": "force", "force": 1000.0},
+                                  {"kind": "cylinder", "u_L": -2.0}])
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_every_load_kind_validates(load, fmi, tmp_path):
+    sc = parse_scenario({**BASE, "load": load, "controller": {"kind": "arc"}}, name="loads").resolve()
+    path, info = export_fmu(sc, "plant", tmp_path, fmi=fmi)
+    assert validate_fmu(str(path)) == []
+    from fmpy import read_model_description
+
+    md = read_model_description(str(path))
+    ins = [v.name for v in md.modelVariables if v.causality == "input"]
+    assert ins == {"spring_damper": ["u", "f_d"], "force": ["u", "F_load", "f_d"], "cylinder": ["u", "u_L", "f_d"]}[
+        load["kind"]]
+    units = {v.name: v.unit for v in md.modelVariables}
+    assert units["P1"] == "Pa" and units["F_L"] == "N" and units["plant.k_qx"] == "m^3/(s*V*sqrt(Pa))"
+    assert info["platform"] == {3: "x86_64-linux", 2: "linux64"}[fmi]
+
+
+def test_cli(tmp_path):
+    out = tmp_path / "fmu"
+    r = CliRunner().invoke(main, ["export", "fmu", OPEN_LOOP, "--part", "plant", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    man = json.loads((out / "manifest.json").read_text())
+    files = {f["path"] for f in man["files"]}
+    assert files == {"open_loop_valve_steps_plant.fmu", "scenario.toml"}
+    assert man["command"] == "export fmu" and man["unit"]["fmi_version"] == "3.0"
+    assert validate_fmu(str(out / "open_loop_valve_steps_plant.fmu")) == []
+    bad = CliRunner().invoke(main, ["export", "fmu", OPEN_LOOP, "--part", "plant", "--out", str(out), "--cc", "nocc"])
+    assert bad.exit_code == 2 and bad.output.startswith("arfic: error: cc = 'nocc'"), bad.output
