@@ -136,7 +136,7 @@ _MAKEFILE = """\
 # arithmetic equal to arfic's simulator bit for bit: no fused multiply-add.
 CC ?= cc
 CFLAGS ?= -std=c99 -O2 -Wall -Wextra -pedantic
-CFLAGS += -ffp-contract=off
+override CFLAGS += -ffp-contract=off
 libarfic_ctrl.a: arfic_ctrl.o arfic_ctrl_params.o
 \t$(AR) rcs $@ $^
 %.o: %.c arfic_ctrl.h arfic_ctrl_config.h arfic_ctrl_layout.h

@@ -1,0 +1,110 @@
+"""Every built-in kind exports, compiles warning-free under gcc and clang (-std=c99 -Wall -Wextra
+-pedantic -Werror), uses nothing beyond <math.h>, keeps no state outside the caller's struct, and runs
+clean under -fsanitize=address,undefined with the same output as the plain build."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from arfic.control import make_controller
+from arfic.control.base import CompiledController
+from arfic.errors import ConfigError
+from arfic.export.c import FIXED, GENERATED, STRICT, kernel_of, source_dir, write_c
+from arfic.export.harness import CLib, fuzz_inputs
+from arfic.schedule import Schedule
+
+KINDS = {"open_loop": dict(schedule=Schedule.steps((0.0, 0.5), (1.0, -1.0))), "pi": {}, "arc": {}, "drc": {},
+         "arfic": {}, "fixed_impedance": {}}
+
+
+def _compiler(cc):
+    if shutil.which(cc) is None:
+        if os.environ.get("CI"):
+            pytest.fail(f"{cc} is not installed (CI installs gcc and clang)")
+        pytest.skip(f"{cc} is not installed")
+    return cc
+
+
+@pytest.mark.parametrize("cc", ["gcc", "clang"])
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_compiles_strict(kind, cc, tmp_path):
+    _compiler(cc)
+    write_c(make_controller(kind, **KINDS[kind]), tmp_path)
+    for src in ("arfic_ctrl.c", "arfic_ctrl_params.c"):
+        res = subprocess.run([cc, *STRICT, "-O2", "-c", str(tmp_path / src), "-o", str(tmp_path / (src + ".o"))],
+                             capture_output=True, text=True)
+        assert res.returncode == 0 and res.stderr == "", res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".o")) == sorted(FIXED + GENERATED)
+
+
+def test_self_contained():
+    """Only <math.h>; no object outside a function (so no globals); no allocation."""
+    src = (source_dir() / "arfic_ctrl.c").read_text() + (source_dir() / "arfic_ctrl.h").read_text()
+    assert set(re.findall(r"#include\s*<([^>]+)>", src)) == {"math.h"}
+    assert not re.search(r"\b(malloc|calloc|realloc|free|alloca)\s*\(", src)
+    assert _file_scope_objects(src) == []
+    assert _file_scope_objects("static double x = 1.0;\nint n;\nstatic int f(void)\n{\n    int k = 0;\n") == [
+        "static double x = 1.0;", "int n;"]
+
+
+def _file_scope_objects(src):
+    """Declarations at column 0 ending in ';' or '=' before any '(': objects, not functions."""
+    return [ln for ln in src.splitlines() if re.match(r"^(static\s+)?(const\s+)?(double|int|long)\b[^(]*[;=]", ln)]
+
+
+@pytest.mark.parametrize("kind", ["arc", "arfic", "pi", "open_loop"])
+def test_sanitizers(kind, tmp_path):
+    """The harness program under ASan and UBSan (any report aborts) gives the plain library's output."""
+    cc = _compiler("gcc")
+    ctrl = make_controller(kind, **KINDS[kind])
+    write_c(ctrl, tmp_path)
+    exe = tmp_path / "harness"
+    cmd = [cc, *STRICT, "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+           "-DARFIC_HARNESS_MAIN", "-I", str(tmp_path), "-o", str(exe), str(tmp_path / "arfic_ctrl.c"),
+           str(tmp_path / "arfic_ctrl_params.c"), str(source_dir() / "arfic_ctrl_harness.c"), "-lm"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    n, episode = 20_000, 1000
+    meas, ref = fuzz_inputs(ctrl, n, seed=7)
+    (tmp_path / "in.bin").write_bytes(meas.tobytes() + ref.tobytes())
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=1", UBSAN_OPTIONS="print_stacktrace=1")
+    res = subprocess.run([str(exe), str(tmp_path / "in.bin"), str(tmp_path / "out.bin"), str(n), str(episode)],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0 and "runtime error" not in res.stderr, res.stderr
+    out = np.frombuffer((tmp_path / "out.bin").read_bytes(), dtype=np.float64)
+    lib = CLib(ctrl)
+    try:
+        u, diag, s_end = lib.run(meas, ref, episode)
+    finally:
+        lib.close()
+    expect = np.concatenate([u, diag.ravel(), s_end.ravel()])
+    assert out.shape == expect.shape
+    assert np.array_equal(out.view(np.uint64), expect.view(np.uint64))
+
+
+def test_unknown_kernel_refused():
+    class Custom(CompiledController):
+        kind = "custom"
+        kernel = object()
+
+    c = Custom.__new__(Custom)
+    with pytest.raises(ConfigError, match="controller.kind"):
+        kernel_of(c)
+
+
+def test_parameters_exact(tmp_path):
+    """The parameter file's literals are the controller's doubles exactly (hexadecimal, inf as INFINITY)."""
+    ctrl = make_controller("arfic")
+    write_c(ctrl, tmp_path)
+    text = (tmp_path / "arfic_ctrl_params.c").read_text()
+    body = text.split(".p = {", 1)[1].split("},", 1)[0]
+    lits = re.findall(r"^\s*(\S+), /\*", body, flags=re.M)
+    vals = [float("inf") if v == "INFINITY" else float.fromhex(v) for v in lits]
+    assert np.array_equal(np.array(vals), ctrl.params)
+    assert "INFINITY" in body   # a_max omitted: the rate limit is inf

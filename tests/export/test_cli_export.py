@@ -1,0 +1,63 @@
+"""`arfic export c`: a complete result folder whose library builds with its own Makefile; bad input
+exits 2 with one line before anything is written."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from arfic.cli import main
+from arfic.export.c import FIXED, GENERATED
+from arfic.io import verify_manifest
+
+ROOT = Path(__file__).resolve().parents[2]
+FIG5 = ROOT / "scenarios" / "paper" / "fig05_arc_sine.toml"
+
+
+def test_export_c_writes_a_complete_folder(tmp_path):
+    out = tmp_path / "c"
+    r = CliRunner().invoke(main, ["export", "c", str(FIG5), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "arc controller" in r.output
+    assert sorted(p.name for p in out.iterdir()) == sorted(FIXED + GENERATED + ("manifest.json",))
+    assert verify_manifest(out) == []
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["command"] == "export c" and man["controller"]["kind"] == "arc"
+    assert man["controller"]["n_state"] == len(
+        [ln for ln in (out / "arfic_ctrl_params.c").read_text().split(".s0 = {")[1].splitlines() if "/*" in ln])
+    if shutil.which("make") and shutil.which("cc"):
+        res = subprocess.run(["make", "-C", str(out), "CFLAGS=-std=c99 -O2 -Wall -Wextra -pedantic -Werror"],
+                             capture_output=True, text=True)
+        assert res.returncode == 0, res.stderr
+        assert (out / "libarfic_ctrl.a").is_file()
+    again = CliRunner().invoke(main, ["export", "c", str(FIG5), "--out", str(out)])  # its own folder: replaced
+    assert again.exit_code == 0
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("[controller]\nkind = 'nope'\n", "controller.kind"),
+    ("[controller]\nkind = 'arc'\n[controller.params]\nlaw = 'fast'\n", "controller.params.law"),
+])
+def test_bad_scenario_exits_2_with_one_line(tmp_path, text, needle):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "arfic.cli", "export", "c", str(bad), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and err[0].startswith("arfic: error:"), proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_foreign_folder_refused(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep")
+    r = CliRunner().invoke(main, ["export", "c", str(FIG5), "--out", str(out)])
+    assert r.exit_code == 2 and (out / "notes.txt").read_text() == "keep"
