@@ -232,7 +232,8 @@ def reproduce(out: Path, quick: bool, force: bool) -> None:
               help="Also write the figures as JSON.")
 @click.option("--size", type=click.Choice(["full", "tiny"]), default="full", show_default=True,
               help="'tiny' only checks that every benchmark runs.")
-@click.option("--only", type=click.Choice(["sweep", "realtime", "soak", "analysis", "outputs"]), default=None,
+@click.option("--only", type=click.Choice(["sweep", "realtime", "soak", "analysis", "outputs", "export"]),
+              default=None,
               help="Run one section of the benchmark.")
 @click.option("--check", is_flag=True, help="Exit 1 when a target is missed.")
 def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> None:

@@ -21,6 +21,8 @@ KEYS = [
     *[f"controller_step_us.{c}.{p}" for c in ("pid", "arc", "arfic") for p in ("p50", "p99", "p999")],
     "fuzzy.arfic_us", "fuzzy.skfuzzy_us", "fuzzy.speedup_vs_skfuzzy", "fuzzy.arfic_max_error",
     "fuzzy.skfuzzy_max_error", "fuzzy.arfic_njit_us", "fuzzy.arfic_batch_10k_ms", "sweep.runs_per_s",
+    *[f"export_c.{c}.{k}_{p}_ns" for c in ("pid", "arc", "arfic") for k in ("c", "numba_loop", "numba_python")
+      for p in ("p50", "p99")],
 ]
 
 

@@ -31,7 +31,10 @@ noisy: compare ratios across machines, not absolute times).
 4. **Sweeps** (``sweep``): Monte Carlo sweeps of the Fig 9 scenario on all
    cores against ``--jobs 1``, first-result latencies, a cold numba cache, Dask
    (:mod:`arfic.sweep.bench`).
-5. **Soak** (``soak``): the hour-long acceptance runs of ``scenarios/soak_1h_arc.toml`` and
+5. **Exported C step** (``export_c``, :mod:`arfic.bench.export_c`): the C library of ``arfic export c``
+   for PI, ARC and ARFIC on the Fig 9 record, p50/p99 in ns beside the numba step from Python and
+   inside a compiled loop.
+6. **Soak** (``soak``): the hour-long acceptance runs of ``scenarios/soak_1h_arc.toml`` and
    ``scenarios/soak_1h_arfic.toml`` (:mod:`arfic.experiments.soak`): no estimate touches a
    projection bound, the RMS error of the last five minutes is at most 1.2× that of the first
    five after settling, |u| < u_max, no fault, no stroke end ("tiny": 70 s of each).
@@ -54,7 +57,7 @@ __all__ = ["SIZES", "TARGETS", "exact_centroid", "format_table", "machine_info",
 
 
 def run_benchmarks(size: str = "full", progress: bool = True, only: str | None = None) -> dict[str, Any]:
-    """Run every benchmark (``only="sweep"`` or ``"realtime"``: that one alone); returns the nested figures.
+    """Run every benchmark (``only="sweep"``, ``"export"``, ``"realtime"``, …: that one alone); returns the nested figures.
 
     The real-time acceptance runs (:mod:`arfic.rt.bench`) take about 2 minutes and run at ``size="full"``.
     """
@@ -78,6 +81,16 @@ def run_benchmarks(size: str = "full", progress: bool = True, only: str | None =
         out["closed_loop"] = cl
         out["controller_step_us"] = bench_controller_step(cfg, res, sc, say)
         out["fuzzy"] = bench_fuzzy(cfg, say)
+    if only in (None, "export"):
+        from arfic.bench.export_c import bench_export_c
+
+        if only is not None:  # alone: the Fig 9 record from a short run
+            from arfic.bench.closed_loop import _fig09
+            from arfic.simulation.scenario import parse_scenario
+
+            sc = parse_scenario(_fig09(cfg["duration"]), name="fig09_arfic").resolve()
+            res, _ = sc.run(resolved=sc)
+        out["export_c"] = bench_export_c(cfg, res, sc, say)
     if only in (None, "sweep"):
         from arfic.sweep.bench import bench_sweeps
 

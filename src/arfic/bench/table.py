@@ -60,6 +60,7 @@ def _g(v: Any, spec: str = ".3g") -> str:
 
 def format_table(results: dict[str, Any]) -> str:
     """A readable table of the figures, with a target / met column."""
+    from arfic.bench.export_c import rows as export_rows
     from arfic.sweep.bench import rows as sweep_rows
 
     r = results
@@ -80,6 +81,8 @@ def format_table(results: dict[str, Any]) -> str:
             from arfic.analysis.acceptance import format_rows as analysis_rows
 
             return _render(r, "the issue 14 acceptance runs alone", analysis_rows(r["analysis"]))
+        if "export_c" in r:
+            return _render(r, "the exported C step alone", export_rows(r["export_c"], _g))
         return _render(r, "the real-time benchmark alone", realtime_rows(r["realtime"]))
     cl, cs, fz, sw = r["closed_loop"], r["controller_step_us"], r["fuzzy"], r["sweep"]
 
@@ -117,6 +120,8 @@ def format_table(results: dict[str, Any]) -> str:
                 f"p50 {'yes' if tg['arfic_step_p50_us']['met'] else 'NO'}, "
                 f"p99 {'yes' if tg['arfic_step_p99_us']['met'] else 'NO'}")
         add(f"  {label}", f"{_g(s['p50'])} / {_g(s['p99'])} / {_g(s['p999'])} us", tgt, ok)
+    if "export_c" in r:
+        rows.extend(export_rows(r["export_c"], _g))
     add("fuzzy, one point inside compiled code: arfic", f"{_g(fz['arfic_njit_us'])} us", *met("fuzzy_njit_us"))
     add("fuzzy, 10 000-point batch from Python: arfic", f"{_g(fz['arfic_batch_10k_ms'])} ms",
         *met("fuzzy_batch_10k_ms"))

@@ -55,6 +55,7 @@ class CLib:
         L.arfic_harness_time.argtypes = [ctypes.c_void_p, ctypes.c_long, _D, _D, _D,
                                          ctypes.POINTER(ctypes.c_longlong)]
         L.arfic_harness_now_ns.restype = ctypes.c_longlong
+        L.arfic_harness_clock_pairs.argtypes = [ctypes.c_long, ctypes.POINTER(ctypes.c_longlong)]
         self.n_state = self.info["n_state"]
         self.state = ctypes.create_string_buffer(L.arfic_harness_state_size())
         L.arfic_ctrl_init(self.state, None)
@@ -82,6 +83,12 @@ class CLib:
         self.lib.arfic_ctrl_reset(self.state)
         self.lib.arfic_harness_time(self.state, len(meas), _ptr(meas), _ptr(ref), _ptr(diag),
                                     ns.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)))
+        return ns
+
+    def clock_pairs(self, n: int = 2000) -> np.ndarray:
+        """The harness clock's own cost [ns]: ``n`` pairs of reads back to back, in C."""
+        ns = np.empty(n, np.int64)
+        self.lib.arfic_harness_clock_pairs(n, ns.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)))
         return ns
 
     def close(self) -> None:

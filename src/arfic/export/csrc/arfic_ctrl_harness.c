@@ -33,6 +33,16 @@ long long arfic_harness_now_ns(void)
     return (long long)ts.tv_sec * 1000000000LL + (long long)ts.tv_nsec;
 }
 
+/* The cost of the clock itself: n pairs of reads back to back [ns]. */
+void arfic_harness_clock_pairs(long n, long long *ns)
+{
+    long k;
+    for (k = 0; k < n; k++) {
+        const long long t0 = arfic_harness_now_ns();
+        ns[k] = arfic_harness_now_ns() - t0;
+    }
+}
+
 /* The time of each of n steps [ns] (one clock read before and after each). */
 void arfic_harness_time(arfic_ctrl_state *st, long n, const double *meas, const double *ref, double *diag,
                         long long *ns)
