@@ -136,7 +136,7 @@ _MAKEFILE = """\
 # arithmetic equal to arfic's simulator bit for bit: no fused multiply-add.
 CC ?= cc
 CFLAGS ?= -std=c99 -O2 -Wall -Wextra -pedantic
-CFLAGS += -ffp-contract=off
+override CFLAGS += -ffp-contract=off
 libarfic_ctrl.a: arfic_ctrl.o arfic_ctrl_params.o
 \t$(AR) rcs $@ $^
 %.o: %.c arfic_ctrl.h arfic_ctrl_config.h arfic_ctrl_layout.h
@@ -170,7 +170,7 @@ def build_shared(folder: Path, lib: Path, *, cc: str = "gcc", extra: Sequence[st
                  sources: Sequence[str] = ("arfic_ctrl.c", "arfic_ctrl_params.c")) -> Path:
     """Compile an export into the shared library ``lib`` with :data:`STRICT` flags (tests, bench)."""
     folder = Path(folder)
-    cmd = [cc, *STRICT, *extra, "-shared", "-fPIC", "-o", str(lib), *(str(folder / s) for s in sources), "-lm"]
+    cmd = [cc, *STRICT, *extra, "-I", str(folder), "-shared", "-fPIC", "-o", str(lib), *(str(folder / s) for s in sources), "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stderr}")
