@@ -2,7 +2,7 @@
 
 * Fig 9 (ARFIC, ideal sensors, the full 20 s): the plant unit and the controller unit in a closed loop at
   1 kHz reproduce ``arfic run`` in every recorded signal they have to 1e-12 of each signal's largest
-  magnitude (in practice the same doubles: the units are the C held bit for bit to the simulator, [D29]);
+  magnitude (in practice the same doubles: the units are the C held bit for bit to the simulator, [D27]);
   the same with the FMI 2.0 units (1 s);
 * the plant unit alone, driven by the open-loop scenario's recorded valve voltage, reproduces its states;
 * every built-in controller kind and load kind exports a unit that fmpy's checker accepts.

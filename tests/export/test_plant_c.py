@@ -1,4 +1,4 @@
-"""The exported C plant equals the simulator's compiled plant bit for bit ([D29]).
+"""The exported C plant equals the simulator's compiled plant bit for bit ([D27]).
 
 The C (``arfic export``'s ``arfic_plant.c``, built as the export builds it: -O2 -ffp-contract=off, no
 -march) and numba's step are driven with the same valve schedule and inputs; every state of every period,

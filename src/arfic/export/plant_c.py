@@ -1,7 +1,7 @@
 """The scenario's true plant as C99 sources: ``arfic_plant.{h,c}`` and the generated numbers.
 
 The C (``csrc/``) is a copy of :mod:`arfic.plant.dynamics` held equal to the compiled step bit for
-bit by an equivalence test ([D29]); what is generated here is only data: the packed arrays the
+bit by an equivalence test ([D27]); what is generated here is only data: the packed arrays the
 simulator's kernels read (``PlantParams.pack()``, the load's and the disturbance's ``pack()``), their
 slot numbers from the declarations (:data:`arfic.plant.params.PLANT`), the initial state and the RK4
 step, every number written as a C99 hexadecimal literal (exact).

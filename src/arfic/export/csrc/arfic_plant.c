@@ -1,5 +1,5 @@
 /* The actuator in C99: a copy of arfic.plant (dynamics.py, physics.py, loads.py, schedule.py), held equal to
- * the simulator's compiled step bit for bit by tests/export/test_plant_c.py ([D29]).  Each function names
+ * the simulator's compiled step bit for bit by tests/export/test_plant_c.py ([D27]).  Each function names
  * the Python function it copies; the equations are edited there first, then here, in the same order of
  * operations (floating-point arithmetic is not associative).
  */
