@@ -134,3 +134,13 @@ def test_cli(tmp_path):
     assert validate_fmu(str(out / "open_loop_valve_steps_plant.fmu")) == []
     bad = CliRunner().invoke(main, ["export", "fmu", OPEN_LOOP, "--part", "plant", "--out", str(out), "--cc", "nocc"])
     assert bad.exit_code == 2 and bad.output.startswith("arfic: error: cc = 'nocc'"), bad.output
+
+
+def test_cli_realistic_sensors_note(tmp_path):
+    """A scenario with realistic sensors exports; a note says the sensor model is not in the units."""
+    r = CliRunner().invoke(main, ["export", "fmu", "scenarios/pi_trapezoid_realistic.toml", "--part", "controller",
+                                  "--out", str(tmp_path / "u"), "--fmi", "2"])
+    assert r.exit_code == 0, r.output
+    assert "arfic: note: the realistic sensors of pi_trapezoid_realistic.toml are not part of the units" in r.output
+    man = json.loads((tmp_path / "u" / "manifest.json").read_text())
+    assert man["unit"]["fmi_version"] == "2.0" and man["unit"]["platform"] == "linux64"

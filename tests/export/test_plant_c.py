@@ -14,14 +14,13 @@ import subprocess
 import numpy as np
 import pytest
 
-from arfic.control import OpenLoop
-from arfic.export.build import EXACT, STRICT, compile_c
+from arfic.export.build import STRICT, compile_c
 from arfic.export.plant_c import CPlant, plant_sources
 from arfic.plant.dynamics import N_EXO, Actuator, plant_kernels
 from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
 from arfic.plant.params import PlantParams
 from arfic.schedule import Schedule
-from arfic.simulation import Constant, simulate
+from arfic.simulation import simulate
 from arfic.simulation.scenario import load_scenario
 from arfic.simulation.simulate import load_parts
 
@@ -167,4 +166,4 @@ int main(void)
             k, ev = map(int, out.stdout.split()[:2])
             # +8 V drives the piston into the rod-end stop, or into the contact spring, where it stays
             assert (ev == 1) != (name.startswith("spring") and k == 20000 and ev == 0), (name, cc, out.stdout)
-    assert {"-std=c99", "-Werror", "-pedantic"} <= set(STRICT) and "-ffp-contract=off" in EXACT
+    assert {"-std=c99", "-Werror", "-pedantic", "-ffp-contract=off"} <= set(STRICT)

@@ -14,11 +14,7 @@ from pathlib import Path
 from typing import Sequence
 
 from arfic.errors import ConfigError
-
-#: Warnings as errors, ISO C99 (what the sources promise).
-STRICT = ("-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror")
-#: The arithmetic the simulator's step is held to.
-EXACT = ("-O2", "-ffp-contract=off")
+from arfic.export.c import STRICT  # ISO C99, warnings as errors, -ffp-contract=off
 
 
 def compiler(cc: str | None = None) -> str:
@@ -32,7 +28,7 @@ def compiler(cc: str | None = None) -> str:
 def compile_c(sources: Sequence[Path | str], out: Path | str, *, includes: Sequence[Path | str] = (),
               shared: bool = True, cc: str | None = None, extra: Sequence[str] = ()) -> Path:
     """Compile ``sources`` into ``out`` (a shared library, or an executable with ``shared=False``)."""
-    cmd = [compiler(cc), *STRICT, *EXACT, *(f"-I{i}" for i in includes)]
+    cmd = [compiler(cc), *STRICT, "-O2", *(f"-I{i}" for i in includes)]
     cmd += ["-shared", "-fPIC"] if shared else []
     cmd += [*extra, *map(str, sources), "-o", str(out), "-lm"]
     done = subprocess.run(cmd, capture_output=True, text=True)

@@ -24,7 +24,7 @@ import tempfile
 import uuid
 import xml.etree.ElementTree as ET
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import NamedTuple
@@ -50,8 +50,9 @@ PLATFORM = {3: "x86_64-linux", 2: "linux64"}
 #: The FMI headers (from fmpy's copy of the standard's, BSD-2-Clause) each version's sources need.
 HEADERS = {3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
            2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")}
-#: First value reference of the plant's parameters (read-only constants of the unit).
-VR_PARAM = 100
+#: Value references: the plant's state (then F_L), the controller's u (then its diagnostics), the plant's
+#: parameters (read-only constants); the inputs count from 1, the time is 0.
+VR_STATE, VR_U, VR_PARAM = 10, 20, 100
 
 
 class Variable(NamedTuple):
@@ -78,7 +79,6 @@ class Unit:
     sources: dict[str, str]
     dt: float
     stop_time: float
-    scenario: dict = field(default_factory=dict)
 
     @property
     def token(self) -> str:
@@ -110,8 +110,8 @@ def plant_unit(sc) -> Unit:
     v += [_signal(n, 1 + i, "input", 0.0 if n == "u" else float(exo[0] if n != "f_d" else exo[1]))
           for i, n in enumerate(names)]
     vr_in = {n: 1 + i for i, n in enumerate(names)}
-    v += [_signal(n, 10 + i, "output", float(x0[i])) for i, n in enumerate(STATE_NAMES)]
-    v.append(_signal("F_L", 10 + len(STATE_NAMES), "output", None,
+    v += [_signal(n, VR_STATE + i, "output", float(x0[i])) for i, n in enumerate(STATE_NAMES)]
+    v.append(_signal("F_L", VR_STATE + len(STATE_NAMES), "output", None,
                      (vr_in["F_load"],) if "F_load" in vr_in else ()))
     decl = {f.name: prm for f, prm in declared_fields(PlantParams)}
     packed = slot_names(PlantParams)
@@ -120,7 +120,7 @@ def plant_unit(sc) -> Unit:
     cfg = [f"#define ARFIC_VR_U {vr_in['u']}", f"#define ARFIC_VR_F_D {vr_in['f_d']}",
            f"#define ARFIC_START_U {c_double(0.0)}", f"#define ARFIC_START_F_D {c_double(exo[1])}",
            f"#define ARFIC_START_LOAD_IN {c_double(exo[0] if len(names) == 3 else 0.0)}",
-           f"#define ARFIC_VR_STATE 10", f"#define ARFIC_VR_F_L {10 + len(STATE_NAMES)}",
+           f"#define ARFIC_VR_STATE {VR_STATE}", f"#define ARFIC_VR_F_L {VR_STATE + len(STATE_NAMES)}",
            f"#define ARFIC_VR_PARAM {VR_PARAM}", f"#define ARFIC_N_PARAM {len(packed)}"]
     if len(names) == 3:
         cfg.insert(0, f"#define ARFIC_VR_LOAD_IN {vr_in[names[1]]}")
@@ -129,7 +129,7 @@ def plant_unit(sc) -> Unit:
     unit = Unit("plant", _identifier(sc.name, "plant"),
                 f"The true plant of arfic scenario {sc.name} ({act.load.load_kind} load), stepped by "
                 f"{sc.substeps} RK4 steps per control period of {sc.dt:g} s; outputs are the true states "
-                "(no sensor model)", v, files, sc.dt, sc.duration, sc.resolved())
+                "(no sensor model)", v, files, sc.dt, sc.duration)
     unit.sources["arfic_unit_config.h"] = _config(unit, cfg)
     return unit
 
@@ -158,16 +158,16 @@ def controller_unit(sc) -> Unit:
     v += [_signal(n, 1 + i, "input", float(meas[n])) for i, n in enumerate(CHANNELS)]
     v += [_signal(n, 1 + len(CHANNELS) + i, "input", float(ref0[i])) for i, n in enumerate(REF._fields)]
     inputs = tuple(range(1, 1 + n_in))
-    v.append(_signal("u", 20, "output", None, inputs))
-    v += [_signal(n, 21 + i, "output", None, inputs) for i, n in enumerate(DIAG_NAMES)]
-    cfg = [f"#define ARFIC_VR_MEAS 1", f"#define ARFIC_VR_REF {1 + len(CHANNELS)}", "#define ARFIC_VR_U 20",
-           "#define ARFIC_VR_DIAG 21",
+    v.append(_signal("u", VR_U, "output", None, inputs))
+    v += [_signal(n, VR_U + 1 + i, "output", None, inputs) for i, n in enumerate(DIAG_NAMES)]
+    cfg = ["#define ARFIC_VR_MEAS 1", f"#define ARFIC_VR_REF {1 + len(CHANNELS)}", f"#define ARFIC_VR_U {VR_U}",
+           f"#define ARFIC_VR_DIAG {VR_U + 1}",
            "#define ARFIC_START_MEAS {" + ", ".join(c_double(x) for x in [0.0, *(meas[n] for n in CHANNELS)]) + "}",
            "#define ARFIC_START_REF {" + ", ".join(c_double(x) for x in ref0) + "}"]
     unit = Unit("controller", _identifier(sc.name, "controller"),
                 f"The {sc.controller_kind} controller of arfic scenario {sc.name} with its safety shell, at "
                 f"{1.0 / sc.dt:g} Hz; u and the diagnostics follow the inputs at the same point", v, files, sc.dt,
-                sc.duration, sc.resolved())
+                sc.duration)
     unit.sources["arfic_unit_config.h"] = _config(unit, cfg)
     return unit
 
@@ -197,7 +197,8 @@ def fmi_headers() -> Path:
     try:
         import fmpy
     except ImportError:
-        raise ConfigError("fmi", "fmpy", "", "fmpy installed for the FMI headers: pip install 'arfic[export]'") from None
+        raise ConfigError("fmi", "fmpy", "", "fmpy installed for the FMI headers: pip install 'arfic[export]'"
+                          ) from None
     return Path(fmpy.__file__).parent / "c-code"
 
 
@@ -214,7 +215,7 @@ def _unit_definitions(variables: list[Variable]) -> ET.Element:
     return defs
 
 
-def _attrs(v: Variable, fmi: int) -> dict[str, str]:
+def _attrs(v: Variable) -> dict[str, str]:
     a = {"name": v.name, "valueReference": str(v.vr), "causality": v.causality, "variability": v.variability}
     if v.description:
         a["description"] = v.description
@@ -248,10 +249,10 @@ def model_description(unit: Unit, fmi: int = 3) -> bytes:
     ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime=_value(unit.stop_time), stepSize=_value(unit.dt))
     mv = ET.SubElement(root, "ModelVariables")
     index = {}
-    for i, v in enumerate(unit.variables):
+    for v in unit.variables:
         if fmi == 2 and v.causality == "independent":
             continue  # FMI 2 has the time implicitly
-        a = _attrs(v, fmi)
+        a = _attrs(v)
         index[v.vr] = len(index) + 1
         extra = {}
         if v.unit:
