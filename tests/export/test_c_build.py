@@ -108,3 +108,15 @@ def test_parameters_exact(tmp_path):
     vals = [float("inf") if v == "INFINITY" else float.fromhex(v) for v in lits]
     assert np.array_equal(np.array(vals), ctrl.params)
     assert "INFINITY" in body   # a_max omitted: the rate limit is inf
+
+
+@pytest.mark.parametrize("cc", ["gcc", "clang"])
+def test_no_fused_multiply_add_in_iso_c(cc, tmp_path):
+    """Built as ISO C99 for a target with FMA and without -ffp-contract=off, the law has no fused
+    multiply-add (clang: the source's FP_CONTRACT pragma; gcc: its ISO mode), so its rounding is numba's."""
+    _compiler(cc)
+    write_c(make_controller("arfic"), tmp_path)
+    res = subprocess.run([cc, "-std=c99", "-O2", "-march=haswell", "-S", "-o", "-", str(tmp_path / "arfic_ctrl.c")],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert "mulsd" in res.stdout and "vfmadd" not in res.stdout and "vfmsub" not in res.stdout

@@ -1,4 +1,4 @@
-"""The exported C controller computes what the simulator's compiled kernel computes, bit for bit ([D28]).
+"""The exported C controller computes what the simulator's compiled kernel computes, bit for bit ([D26]).
 
 On the records of the paper's Fig 5 and Fig 9 runs (ideal and realistic sensors: the C replays the
 recorded measurements and references; its output and diagnostics equal the recorded ones) and on
@@ -9,6 +9,8 @@ Compared as raw 64-bit patterns, so a NaN must be the same NaN and -0.0 is not 0
 
 from __future__ import annotations
 
+import os
+import shutil
 import zlib
 from pathlib import Path
 
@@ -117,3 +119,23 @@ def test_fuzzed(name, kind, kwargs, n):
     assert np.all(np.isfinite(c[0]))
     assert (c[2][:, CTRL_S.n_replaced] > 0).mean() > 0.5   # implausible samples replaced in most episodes
 
+
+
+@pytest.mark.parametrize("cc,opt", [("clang", "-O2"), ("gcc", "-O3"), ("gcc", "-O0")])
+@pytest.mark.parametrize("kind", ["open_loop", "pi", "arc", "arfic"])
+def test_fuzzed_other_builds(kind, cc, opt):
+    """The same bits from clang and from other optimisation levels (no build-dependent rounding)."""
+    if shutil.which(cc) is None:
+        if os.environ.get("CI"):
+            pytest.fail(f"{cc} is not installed (CI installs gcc and clang)")
+        pytest.skip(f"{cc} is not installed")
+    ctrl = make_controller(kind, **({"schedule": Schedule((0.0, 1.0), (-5.0, 5.0), "linear")}
+                                    if kind == "open_loop" else {}))
+    meas, ref = fuzz_inputs(ctrl, 30_000, seed=11)
+    lib = CLib(ctrl, cc=cc, extra=(opt,))
+    try:
+        c = lib.run(meas, ref, 1000)
+    finally:
+        lib.close()
+    for what, a, b in zip(("u", "diag", "state at each reset"), c, run_kernel(ctrl, meas, ref, 1000)):
+        assert_bits_equal(a, b, f"{kind} ({cc} {opt}): {what}")

@@ -1,4 +1,4 @@
-"""A built-in controller as a self-contained C99 library: ``arfic export c`` (docs/export.md, [D28]).
+"""A built-in controller as a self-contained C99 library: ``arfic export c`` (docs/export.md, [D26]).
 
 The C sources (``csrc/arfic_ctrl.h``, ``csrc/arfic_ctrl.c``) are a port of the compiled kernels
 (:mod:`arfic.control.shell`, ``arc``, ``arfic``, ``impedance``, ``pi``, ``open_loop``,

@@ -12,6 +12,13 @@
 #include "arfic_ctrl.h"
 #include "arfic_ctrl_layout.h"
 
+/* No fused multiply-add (numba's kernels have none): clang contracts a*b + c by default where the
+ * target has FMA, and honours the standard pragma; gcc contracts only in its GNU modes (-std=gnu99)
+ * and ignores the pragma, so build with -ffp-contract=off there. */
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#endif
+
 #if !defined(ARFIC_CTRL_KERNEL) || ARFIC_CTRL_KERNEL < ARFIC_CTRL_KERNEL_OPEN_LOOP \
     || ARFIC_CTRL_KERNEL > ARFIC_CTRL_KERNEL_ARFIC
 #error "arfic_ctrl_config.h must define ARFIC_CTRL_KERNEL as one of the ARFIC_CTRL_KERNEL_* of arfic_ctrl.h"
