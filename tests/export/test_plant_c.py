@@ -25,6 +25,7 @@ from arfic.simulation.scenario import load_scenario
 from arfic.simulation.simulate import load_parts
 
 COMPILERS = [cc for cc in ("gcc", "clang") if shutil.which(cc)]
+FMA = shutil.which("clang") is not None and " fma " in open("/proc/cpuinfo").read()
 
 ACTUATORS = {
     "cylinder-air": Actuator(load=ThrottlingCylinder(Schedule.steps((0.0, 0.4, 0.9), (-1.0, -0.7, -2.5)))),
@@ -43,7 +44,13 @@ def build(tmp_path, actuator, dt=1e-3, substeps=2, cc="gcc"):
     files = plant_sources(actuator, dt, substeps)
     for name, text in files.items():
         (tmp_path / name).write_text(text)
-    lib = compile_c([tmp_path / n for n in files if n.endswith(".c")], tmp_path / f"plant-{cc}.so", cc=cc)
+    srcs = [tmp_path / n for n in files if n.endswith(".c")]
+    if cc == "clang-fma":  # an importer's build: FMA in the target, no -ffp-contract=off (the pragma holds)
+        lib = tmp_path / "plant-fma.so"
+        subprocess.run(["clang", "-std=c99", "-O2", "-march=haswell", "-shared", "-fPIC", *map(str, srcs), "-o",
+                        str(lib), "-lm"], check=True)
+    else:
+        lib = compile_c(srcs, tmp_path / f"plant-{cc}.so", cc=cc)
     return CPlant(str(lib), actuator)
 
 
@@ -62,7 +69,7 @@ def same(a, b) -> bool:
     return np.array_equal(np.asarray(a, float).view(np.int64), np.asarray(b, float).view(np.int64))
 
 
-@pytest.mark.parametrize("cc", COMPILERS)
+@pytest.mark.parametrize("cc", COMPILERS + (["clang-fma"] if FMA else []))
 @pytest.mark.parametrize("name", sorted(ACTUATORS))
 def test_periods_bit_for_bit(tmp_path, name, cc):
     """1.5 s of random valve steps at 1 kHz: every period's state, F_L and event as numba's."""

@@ -7,6 +7,12 @@
 
 #include "arfic_plant.h"
 
+/* No fused multiply-add (as in arfic_ctrl.c): clang honours the standard pragma, gcc contracts only in its
+ * GNU modes and needs -ffp-contract=off there. */
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#endif
+
 #define P(name) prm->p[ARFIC_PLANT_P_##name]
 
 /* schedule.schedule_eval: the value of a packed schedule [n, interp, t..., y...] at t. */
