@@ -144,3 +144,27 @@ def test_cli_realistic_sensors_note(tmp_path):
     assert "arfic: note: the realistic sensors of pi_trapezoid_realistic.toml are not part of the units" in r.output
     man = json.loads((tmp_path / "u" / "manifest.json").read_text())
     assert man["unit"]["fmi_version"] == "2.0" and man["unit"]["platform"] == "linux64"
+
+
+def test_importer_builds_from_sources(tmp_path):
+    """An importer's build: fmpy compiles the unit's sources/ with CMake from buildDescription.xml alone (the
+    shipped binary removed); the unit so built gives the open-loop scenario's states exactly."""
+    import shutil
+
+    from fmpy import extract
+    from fmpy.build import build_platform_binary
+
+    if not shutil.which("cmake"):
+        pytest.skip("no cmake")
+    sc = load_scenario(OPEN_LOOP).resolve()
+    res = simulate(sc.make_controller(), sc.reference, actuator=sc.actuator(), duration=1.0, dt=sc.dt,
+                   substeps=sc.substeps)
+    plant, _ = export_fmu(sc, "plant", tmp_path)
+    unzipped = tmp_path / "unzipped"
+    extract(str(plant), str(unzipped))
+    shutil.rmtree(unzipped / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(unzipped, build_dir=tmp_path / "build")
+    assert list((unzipped / "binaries").rglob("*.so"))
+    rec = open_loop(str(unzipped), sc, res["u"])
+    assert all(np.array_equal(rec[n], res[n]) for n in ("x_p", "v", "P1", "P2", "P_L", "F_L"))

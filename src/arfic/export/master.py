@@ -9,6 +9,9 @@ it and the scenario's load input and disturbance on the plant, then steps both u
 
 from __future__ import annotations
 
+import os
+import shutil
+
 import numpy as np
 
 from arfic.layout import N_REF, REF
@@ -17,13 +20,15 @@ from arfic.simulation.references import reference_eval
 
 
 class FMU:
-    """One co-simulation instance of the FMU file ``path`` (FMI 3 or 2), instantiated and initialised."""
+    """One co-simulation instance of the FMU ``path`` (FMI 3 or 2; a file or an extracted folder), instantiated
+    and initialised."""
 
-    def __init__(self, path: str, name: str) -> None:
+    def __init__(self, path: str) -> None:
         from fmpy import extract, instantiate_fmu, read_model_description
 
         self.md = read_model_description(path)
-        self.dir = extract(path)
+        self.dir = path if os.path.isdir(path) else extract(path)
+        self._extracted = self.dir != path
         self.fmu = instantiate_fmu(self.dir, self.md, fmi_type="CoSimulation")
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.causality = {v.name: v.causality for v in self.md.modelVariables}
@@ -57,11 +62,10 @@ class FMU:
         return not (self.fmi3 and r[1])
 
     def close(self) -> None:
-        import shutil
-
         self.fmu.terminate()
         self.fmu.freeInstance()
-        shutil.rmtree(self.dir, ignore_errors=True)
+        if self._extracted:
+            shutil.rmtree(self.dir, ignore_errors=True)
 
 
 def _inputs(sc, n: int):
@@ -85,7 +89,7 @@ def _set_exogenous(plant: FMU, exo) -> None:
 
 def closed_loop(plant_path: str, controller_path: str, sc, periods: int) -> dict[str, np.ndarray]:
     """``periods`` control periods of the scenario ``sc`` (resolved) by the two units, by name."""
-    plant, ctrl = FMU(plant_path, "plant"), FMU(controller_path, "controller")
+    plant, ctrl = FMU(plant_path), FMU(controller_path)
     try:
         R, E = _inputs(sc, periods)
         meas = [n for n in ctrl.names("input") if n in plant.vr]
@@ -116,7 +120,7 @@ def closed_loop(plant_path: str, controller_path: str, sc, periods: int) -> dict
 
 def open_loop(plant_path: str, sc, u) -> dict[str, np.ndarray]:
     """The plant unit driven by the valve voltages ``u[k]`` [V] and the scenario's load and disturbance."""
-    plant = FMU(plant_path, "plant")
+    plant = FMU(plant_path)
     try:
         R, E = _inputs(sc, len(u))
         p_out = plant.names("output")
