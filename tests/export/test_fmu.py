@@ -11,16 +11,20 @@
 from __future__ import annotations
 
 import json
+import shutil
 import zipfile
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from arfic.cli import main
+from arfic.control import OpenLoop
 from arfic.export.fmu import export_fmu
-from arfic.export.master import closed_loop, open_loop
+from arfic.export.master import FMU, closed_loop, open_loop
+from arfic.schedule import Schedule
 from arfic.simulation import simulate
 from arfic.simulation.scenario import load_scenario, parse_scenario
 
@@ -112,8 +116,6 @@ def test_every_load_kind_validates(load, fmi, tmp_path):
     sc = parse_scenario({**BASE, "load": load, "controller": {"kind": "arc"}}, name="loads").resolve()
     path, info = export_fmu(sc, "plant", tmp_path, fmi=fmi)
     assert validate_fmu(str(path)) == []
-    from fmpy import read_model_description
-
     md = read_model_description(str(path))
     ins = [v.name for v in md.modelVariables if v.causality == "input"]
     assert ins == {"spring_damper": ["u", "f_d"], "force": ["u", "F_load", "f_d"], "cylinder": ["u", "u_L", "f_d"]}[
@@ -149,8 +151,6 @@ def test_cli_realistic_sensors_note(tmp_path):
 def test_importer_builds_from_sources(tmp_path):
     """An importer's build: fmpy compiles the unit's sources/ with CMake from buildDescription.xml alone (the
     shipped binary removed); the unit so built gives the open-loop scenario's states exactly."""
-    import shutil
-
     from fmpy import extract
     from fmpy.build import build_platform_binary
 
@@ -168,3 +168,35 @@ def test_importer_builds_from_sources(tmp_path):
     assert list((unzipped / "binaries").rglob("*.so"))
     rec = open_loop(str(unzipped), sc, res["u"])
     assert all(np.array_equal(rec[n], res[n]) for n in ("x_p", "v", "P1", "P2", "P_L", "F_L"))
+
+
+def test_stroke_end_stops_the_plant_unit(tmp_path):
+    """+8 V drives the piston into the rod-end stop: the unit asks the master to stop, as the simulator ends."""
+    sc = load_scenario(OPEN_LOOP).resolve()
+    plant, _ = export_fmu(sc, "plant", tmp_path)
+    u = np.full(10_000, 8.0)
+    rec = open_loop(str(plant), sc, u)
+    res = simulate(OpenLoop(Schedule.constant(8.0), dt=sc.dt), sc.reference, actuator=sc.actuator(), duration=10.0,
+                   dt=sc.dt, substeps=sc.substeps)
+    assert res.event == "stroke_end"
+    n = len(res["t"])
+    assert np.isnan(rec["x_p"][n:]).all() and np.array_equal(rec["x_p"][:n], res["x_p"])
+
+
+def test_nonfinite_measurement_latches_the_controller_unit(fig9, tmp_path):
+    """A NaN measurement into the controller unit latches its fault on that sample: u = u_safe, fault = 1."""
+    sc, res = fig9
+    path, _ = export_fmu(sc, "controller", tmp_path)
+    c = FMU(str(path))
+    try:
+        names = ["x_p", "v", "P1", "P2", "F_L", "xd_dot", "xd_ddot", "xd_dddot"]
+        for k in range(3):
+            row = [res[n][k] for n in names[:5]] + [res[n][k] for n in names[5:]]
+            if k == 2:
+                row[2] = float("nan")
+            c.set(names, row)
+            u, fault = c.get(["u", "fault"])
+            assert (u, fault) == ((sc.controller_args.get("u_safe", 0.0), 1.0) if k == 2 else (res["u"][k], 0.0))
+            assert c.step(k * sc.dt, sc.dt)
+    finally:
+        c.close()
