@@ -15,7 +15,7 @@ import pytest
 from arfic.control import make_controller
 from arfic.control.base import CompiledController
 from arfic.errors import ConfigError
-from arfic.export.c import FIXED, GENERATED, STRICT, kernel_of, source_dir, write_c
+from arfic.export.c import FIXED, GENERATED, STRICT, c_source, kernel_of, source_dir, write_c
 from arfic.export.harness import CLib, fuzz_inputs
 from arfic.schedule import Schedule
 
@@ -43,9 +43,10 @@ def test_compiles_strict(kind, cc, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".o")) == sorted(FIXED + GENERATED)
 
 
-def test_self_contained():
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_self_contained(kind):
     """Only <math.h>; no object outside a function (so no globals); no allocation."""
-    src = (source_dir() / "arfic_ctrl.c").read_text() + (source_dir() / "arfic_ctrl.h").read_text()
+    src = c_source(make_controller(kind, **KINDS[kind])) + (source_dir() / "arfic_ctrl.h").read_text()
     assert set(re.findall(r"#include\s*<([^>]+)>", src)) == {"math.h"}
     assert not re.search(r"\b(malloc|calloc|realloc|free|alloca)\s*\(", src)
     assert _file_scope_objects(src) == []

@@ -1,11 +1,12 @@
 """A built-in controller as a self-contained C99 library: ``arfic export c`` (docs/export.md, [D26]).
 
-The C sources (``csrc/arfic_ctrl.h``, ``csrc/arfic_ctrl.c``) are a port of the compiled kernels
-(:mod:`arfic.control.shell`, ``arc``, ``arfic``, ``impedance``, ``pi``, ``open_loop``,
-:mod:`arfic.fuzzy.kernel`, :func:`arfic.schedule.schedule_eval`) held to them bit for bit by
-``tests/export/test_c_equivalence.py``; the slot numbers and constants they index with are generated
-here from the Python layouts (``arfic_ctrl_layout.h``), and the scenario's numbers (parameters,
-initial state, packed fuzzy system) are written as exact hexadecimal literals (``arfic_ctrl_params.c``).
+``arfic_ctrl.c`` is generated from the compiled kernels' own source (:mod:`arfic.export.translate`:
+:func:`arfic.control.shell.controller_step` with the kind's kernel and everything they call), so each
+equation stays written once, in Python; ``csrc/arfic_ctrl.c.in`` adds the interface of
+``csrc/arfic_ctrl.h``.  The slot numbers and constants are generated from the Python layouts
+(``arfic_ctrl_layout.h``), the scenario's numbers (parameters, initial state, packed fuzzy system) are
+written as exact hexadecimal literals (``arfic_ctrl_params.c``).  ``tests/export`` holds the result to
+the numba kernels bit for bit.
 """
 
 from __future__ import annotations
@@ -26,15 +27,17 @@ from arfic.control.base import CompiledController
 from arfic.control.impedance import IMP_FUZZY, _EPS
 from arfic.control.open_loop import SCHEDULE_AT, _open_loop_step
 from arfic.control.pi import PI_P, PI_S, _pi_step
+from arfic.control.shell import controller_step
 from arfic.errors import ConfigError
+from arfic.export.translate import A as ARR, Translator
 from arfic.fuzzy import kernel as fk
 from arfic.schedule import INTERP_LINEAR
 
 #: The C kernel of each compiled kernel (``ARFIC_CTRL_KERNEL_*`` of arfic_ctrl.h).
 KERNELS = {_open_loop_step: "OPEN_LOOP", _pi_step: "PI", _arc_step: "ARC", _arfic_step: "ARFIC"}
 #: The files of an export: the fixed ones (copied) and the generated ones.
-FIXED = ("arfic_ctrl.h", "arfic_ctrl.c")
-GENERATED = ("arfic_ctrl_config.h", "arfic_ctrl_layout.h", "arfic_ctrl_params.c", "Makefile")
+FIXED = ("arfic_ctrl.h",)
+GENERATED = ("arfic_ctrl.c", "arfic_ctrl_config.h", "arfic_ctrl_layout.h", "arfic_ctrl_params.c", "Makefile")
 #: The flags the library is built and checked with (tests, bench): ISO C99, every warning an error,
 #: no contraction into fused multiply-adds (numba's kernels have none).
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-ffp-contract=off")
@@ -147,6 +150,14 @@ clean:
 """
 
 
+def c_source(ctrl: CompiledController) -> str:
+    """``arfic_ctrl.c`` of ``ctrl``'s kind: the shell and its kernel translated, then the interface."""
+    kernel_of(ctrl)
+    t = Translator(_LAYOUTS, {"KERNEL": type(ctrl).kernel})
+    t.function(controller_step, (ARR,) * 6)
+    return (source_dir() / "arfic_ctrl.c.in").read_text(encoding="utf-8").replace("/* @TRANSLATED@ */", t.emit())
+
+
 def write_c(ctrl: CompiledController, out: Path, *, source: str = "arfic") -> dict[str, Any]:
     """Write the C library of ``ctrl`` into the folder ``out``; returns what the manifest records.
 
@@ -160,6 +171,7 @@ def write_c(ctrl: CompiledController, out: Path, *, source: str = "arfic") -> di
     src = source.replace("*/", "* /")
     (out / "arfic_ctrl_config.h").write_text(_config_header(ctrl, kernel, len(fuzzy), src), encoding="utf-8")
     (out / "arfic_ctrl_layout.h").write_text(_layout_header(), encoding="utf-8")
+    (out / "arfic_ctrl.c").write_text(c_source(ctrl), encoding="utf-8")
     (out / "arfic_ctrl_params.c").write_text(_params_file(ctrl, kernel, fuzzy, src), encoding="utf-8")
     (out / "Makefile").write_text(_MAKEFILE, encoding="utf-8")
     return {"kind": ctrl.kind, "kernel": kernel.lower(), "n_params": len(ctrl.params),

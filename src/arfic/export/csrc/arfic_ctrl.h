@@ -5,7 +5,8 @@
  *   arfic_ctrl.h          this interface (the same for every scenario and kind)
  *   arfic_ctrl_config.h   generated: the kind, the array sizes and the slot numbers of meas/ref/diag
  *   arfic_ctrl_params.c   generated: the scenario's parameters, initial state and fuzzy system
- *   arfic_ctrl.c          the control law and the safety shell (plausibility, fault latch, limits)
+ *   arfic_ctrl.c          generated: the safety shell (plausibility, fault latch, limits) and the
+ *                         control law, translated from arfic's compiled kernels
  * No allocation, no global or static variables, nothing beyond <math.h>.  Build with
  *   cc -std=c99 -O2 -ffp-contract=off -c arfic_ctrl.c arfic_ctrl_params.c     (link with -lm)
  * (-ffp-contract=off: no fused multiply-add, so the output equals arfic's simulator bit for bit).
@@ -49,7 +50,6 @@ typedef struct arfic_ctrl_params {
 /* The controller's whole state; the caller owns it (stack, static or heap), one per controller. */
 typedef struct arfic_ctrl_state {
     double s[ARFIC_CTRL_N_STATE];      /* state slots (arfic's CTRL_S, then the kind's) */
-    double held[ARFIC_CTRL_N_STATE];   /* scratch: the state kept through a period with a replaced sample */
     const arfic_ctrl_params *par;      /* set by arfic_ctrl_init */
 } arfic_ctrl_state;
 
