@@ -266,6 +266,10 @@ class Translator:
             return Tup(tuple(self.type_of(f, x) for x in e.elts))
         if isinstance(e, ast.BinOp):
             a, b = self.type_of(f, e.left), self.type_of(f, e.right)
+            if not isinstance(e.op, (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.FloorDiv, ast.Mod, ast.BitOr, ast.BitAnd)):
+                raise self._err(f, e, f"operator {type(e.op).__name__} is not translated")
+            if isinstance(e.op, (ast.FloorDiv, ast.Mod)) and D in (a, b):
+                raise self._err(f, e, f"{type(e.op).__name__} of floats is not translated (integers only)")
             if isinstance(e.op, ast.Div):
                 return D
             if isinstance(e.op, (ast.BitOr, ast.BitAnd)):
@@ -469,7 +473,7 @@ class Translator:
                 base = self._expr(st.target.value)
                 idx = self._expr(st.target.slice)
                 tmp = self._new_tmp(I)
-                ref = f"{base}.p[{tmp}]"
+                ref = f"{base}.{'p' if self.type_of(f, st.target.value) == A else 'a'}[{tmp}]"
                 return [f"{ind}{tmp} = {idx};",
                         f"{ind}{ref} = {self._binop_expr(st.op, ref, self._expr(st.value), D, self.type_of(f, st.value))};"]
             raise self._err(f, st, f"augmented assignment {op}")
@@ -564,6 +568,8 @@ class Translator:
     def _binop_expr(self, op, a: str, b: str, ta, tb) -> str:
         if isinstance(op, ast.FloorDiv):
             return f"ax_floordiv({a}, {b})"
+        if isinstance(op, ast.Mod):
+            return f"ax_mod({a}, {b})"
         c = self._binop_c(op)
         if c == "/" and ta != D and tb != D:
             return f"((double)({a}) / (double)({b}))"
@@ -778,6 +784,9 @@ static double ax_np_minimum(double a, double b) { return (isnan(a) || isnan(b)) 
 
 /* Python's a // b for integers. */
 static long ax_floordiv(long a, long b) { long q = a / b; return (q * b != a && ((a < 0) != (b < 0))) ? q - 1 : q; }
+
+/* Python's a % b for integers (the sign of b). */
+static long ax_mod(long a, long b) { long r = a % b; return (r != 0 && ((r < 0) != (b < 0))) ? r + b : r; }
 
 /* a[lo:hi] with Python's clamping (lo, hi >= 0). */
 static ax_arr ax_slice(ax_arr a, long lo, long hi)

@@ -1,0 +1,122 @@
+"""The Python-to-C translator on its own: a function using every construct it takes gives numba's bits;
+what it does not take is refused with the file and line."""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import subprocess
+
+import numpy as np
+import pytest
+
+from arfic.cache import njit
+from arfic.export.c import STRICT
+from arfic.export.translate import PRELUDE, A, D, I, TranslateError, Translator
+
+K = 3          # a module-level number: inlined
+HALF = 0.5
+
+
+@njit(inline="always")
+def _pair(x, y):
+    return min(x, y), max(x, y)
+
+
+@njit
+def _bump(arr, i, v):
+    arr[i] += v
+    return arr[i]
+
+
+@njit
+def toy(a, x, n):
+    """Tuples, swaps, loops, integer and float arithmetic, NaN-aware helpers, slices, stores."""
+    lo, hi = _pair(x, a[0])
+    lo, hi = hi, lo                         # a swap: both values before either store
+    acc = 0.0
+    k = 0
+    for i in range(1, n):
+        if lo < a[i] <= hi or a[i] != a[i]:
+            acc += a[i] * HALF - 1e-3 / (i + 1)
+            continue
+        k += i // K
+    while k > 2:
+        k -= 2
+        if k == 7:
+            break
+    t = (acc, float(k), np.minimum(np.maximum(x, 0.0), 1.0))
+    b = a[2:]
+    m = 0.0
+    for j in range(len(b)):
+        m = max(m, abs(b[j]))
+    y = _bump(a, 1, -x if x > 0.0 else math.sqrt(abs(x)))
+    w = [0.0, 1.0]
+    w[k % 2] += y
+    return t[0] + t[1] * t[2] + m + w[0] + w[1] + len(t) + (1.0 if k % 2 == 0 else 0.0) * 0.0 + math.exp(-abs(x)) * math.tanh(x)
+
+
+def _build(tmp_path, root, args, entry):
+    t = Translator({})
+    f = t.function(root, args)
+    code = "#include <math.h>\n" + t.emit() + "\n" + entry.replace("@F@", f.cname)
+    (tmp_path / "t.c").write_text(code)
+    lib = tmp_path / "t.so"
+    res = subprocess.run(["gcc", *STRICT, "-O2", "-shared", "-fPIC", "-o", str(lib), str(tmp_path / "t.c"), "-lm"],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr + code
+    return ctypes.CDLL(str(lib))
+
+
+def test_toy_bit_for_bit(tmp_path):
+    entry = ("double toy_entry(double *p, long n, double x, long m)\n{\n    ax_arr a;\n    a.p = p;\n    a.n = n;\n"
+             "    return @F@(a, x, m);\n}\n")
+    lib = _build(tmp_path, toy, (A, D, I), entry)
+    lib.toy_entry.restype = ctypes.c_double
+    lib.toy_entry.argtypes = [ctypes.POINTER(ctypes.c_double), ctypes.c_long, ctypes.c_double, ctypes.c_long]
+    rng = np.random.default_rng(3)
+    for trial in range(3000):
+        a = rng.normal(0.0, 2.0, 8)
+        a[rng.random(8) < 0.1] = np.nan
+        x = float(rng.choice([rng.normal(), 0.0, -0.0, np.nan, 7.5]))
+        n = int(rng.integers(0, 9))
+        a_py, a_c = a.copy(), a.copy()
+        want = toy(a_py, x, n)
+        got = lib.toy_entry(a_c.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), 8, x, n)
+        assert np.float64(got).view(np.uint64) == np.float64(want).view(np.uint64), (trial, got, want)
+        assert np.array_equal(a_py.view(np.uint64), a_c.view(np.uint64))   # the store through the slice
+
+
+@njit
+def _power(x):
+    return x ** 2
+
+
+@njit
+def _impure_inside(a):
+    return 1.0 + _bump(a, 0, 1.0)
+
+
+@pytest.mark.parametrize("fn,needle", [(_power, "Pow"), (_impure_inside, "writes to an array")])
+def test_refused_with_file_and_line(fn, needle, tmp_path):
+    with pytest.raises(TranslateError, match=needle) as e:
+        t = Translator({})
+        t.function(fn, (A,) if fn is _impure_inside else (D,))
+        t.emit()
+    assert "test_translate.py:" in str(e.value)
+
+
+def test_prelude_helpers_are_numbas():
+    """The helpers' semantics, checked against numba on the cases where they differ from C's fmin/fmax."""
+    assert "b > a ? b : a" in PRELUDE and "b < a ? b : a" in PRELUDE
+    nan = float("nan")
+
+    @njit
+    def mm(a, b):
+        return max(a, b), min(a, b), np.maximum(a, b), np.minimum(a, b)
+
+    r = mm(nan, 1.0)
+    assert math.isnan(r[0]) and math.isnan(r[1]) and math.isnan(r[2]) and math.isnan(r[3])
+    r = mm(1.0, nan)
+    assert r[0] == 1.0 and r[1] == 1.0 and math.isnan(r[2]) and math.isnan(r[3])
+    assert math.copysign(1.0, mm(0.0, -0.0)[0]) == 1.0 and math.copysign(1.0, mm(-0.0, 0.0)[0]) == -1.0
