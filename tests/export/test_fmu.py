@@ -122,6 +122,8 @@ def test_every_load_kind_validates(load, fmi, tmp_path):
         load["kind"]]
     units = {v.name: v.unit for v in md.modelVariables}
     assert units["P1"] == "Pa" and units["F_L"] == "N" and units["plant.k_qx"] == "m^3/(s*V*sqrt(Pa))"
+    base = {u.name: u.baseUnit for u in md.unitDefinitions}
+    assert (base["m/s"].m, base["m/s"].s) == (1, -1) and base["m^3/(s*V*sqrt(Pa))"] is None  # FMI: whole exponents
     assert info["platform"] == {3: "x86_64-linux", 2: "linux64"}[fmi]
 
 

@@ -60,7 +60,8 @@ def base_exponents(unit: str) -> dict[str, Fraction]:
     def expr():
         e = factor()
         while peek() in ("*", "/"):
-            e = combine(e, factor(), 1 if take() == "*" else -1)
+            sign = 1 if take() == "*" else -1
+            e = combine(e, factor(), sign)
         return e
 
     return expr() if tokens else {}
