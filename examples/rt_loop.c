@@ -5,8 +5,9 @@
  *   ./rt_loop SECONDS [LOG.csv]
  *
  * Replace read_measurements(), reference() and write_valve() below with your DAQ.  Built with
- * -DARFIC_SIMULATED_RIG they talk to the scenario's plant exported as C (arfic.export.plant_c: add
- * -Iplant plant/arfic_plant.c plant/arfic_plant_params.c), so the program runs on a desk.
+ * -DARFIC_SIMULATED_RIG they talk to the scenario's plant exported as C (arfic export plant SCENARIO
+ * --out plant; add -DARFIC_SIMULATED_RIG -Iplant plant/arfic_plant.c plant/arfic_plant_params.c and, for a
+ * constant velocity command, -DARFIC_REF_VELOCITY=0.02), so the program runs on a desk.
  *
  * Each period starts at an absolute deadline start + k T on CLOCK_MONOTONIC (clock_nanosleep with
  * TIMER_ABSTIME), so lateness does not accumulate.  The controller's time base is k T (its own sample

@@ -496,6 +496,39 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
     _wrote(folder.out, folder.written + ["manifest.json"])
 
 
+@export.command("plant")
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "out", type=OutFolder(), required=True,
+              help="Folder for the plant's C (arfic_plant.h, .c, the generated numbers) and manifest.json.")
+@click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
+def export_plant(scenario: Path, out: Path, force: bool) -> None:
+    """Write SCENARIO's true plant as C99 (no allocation, no globals): the simulator's step bit for bit."""
+    from arfic.io import ResultFolder, digest
+    from arfic.io.bounded import read_toml
+    from arfic.simulation.scenario import parse_scenario
+
+    data = read_toml(scenario)
+    try:
+        sc = parse_scenario(data, name=scenario.stem)
+    except ConfigError as e:
+        _fail(f"{scenario}: {e}")
+    from arfic.export.plant_c import check_load, plant_sources
+
+    check_load(sc.actuator())
+    folder = ResultFolder(out, command="export plant", args=sys.argv[3:],
+                          identity={"scenario": str(scenario.absolute())}, force=force,
+                          scenario_digest=digest(sc.source))
+    _imported()
+    resolved = sc.resolve()  # the start state set where the scenario asks, as `arfic run` does
+    with folder:
+        for name, text in plant_sources(resolved.actuator(), resolved.dt, resolved.substeps, scenario.name).items():
+            (folder.path / name).write_text(text, encoding="utf-8")
+        folder.extra["plant"] = {"load": resolved.load.load_kind, "dt_s": resolved.dt, "substeps": resolved.substeps}
+    click.echo(f"{sc.name}: the true plant ({resolved.load.load_kind} load), {resolved.substeps} RK4 steps per "
+               f"period of {resolved.dt:g} s")
+    _wrote(folder.out, folder.written + ["manifest.json"])
+
+
 @export.command("fmu")
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--part", type=click.Choice(["controller", "plant"]), required=True,
@@ -504,7 +537,8 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
 @click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for the unit (NAME.fmu), scenario.toml (resolved) and manifest.json.")
 @click.option("--fmi", type=click.Choice(["3", "2"]), default="3", show_default=True, help="FMI version.")
-@click.option("--cc", default=None, metavar="COMPILER", help="C compiler for the Linux x86-64 binary (default: $CC, gcc).")
+@click.option("--cc", default=None, metavar="COMPILER",
+              help="C compiler for the Linux x86-64 binary (default: $CC, gcc).")
 @click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
 def export_fmu_cmd(scenario: Path, part: str, out: Path, fmi: str, cc: str | None, force: bool) -> None:
     """Write SCENARIO's controller or plant as an FMI co-simulation unit: C sources, build description, binary."""

@@ -202,3 +202,13 @@ def test_nonfinite_measurement_latches_the_controller_unit(fig9, tmp_path):
             assert c.step(k * sc.dt, sc.dt)
     finally:
         c.close()
+
+
+def test_cli_export_plant(tmp_path):
+    out = tmp_path / "plant"
+    r = CliRunner().invoke(main, ["export", "plant", OPEN_LOOP, "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    man = json.loads((out / "manifest.json").read_text())
+    assert {f["path"] for f in man["files"]} == {"arfic_plant.h", "arfic_plant.c", "arfic_plant_config.h",
+                                                 "arfic_plant_params.c"}
+    assert man["plant"] == {"load": "force", "dt_s": 0.001, "substeps": 4}
