@@ -533,13 +533,14 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
 
 
 @export.command("plant")
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@import_option
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for the plant's C (arfic_plant.h, .c, the generated numbers) and manifest.json.")
 @click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
 def export_plant(scenario: Path, out: Path, force: bool) -> None:
     """Write SCENARIO's true plant as C99 (no allocation, no globals): the simulator's step bit for bit."""
-    from arfic.io import ResultFolder, digest
+    from arfic.io import ResultFolder, digest, input_identity
     from arfic.io.bounded import read_toml
     from arfic.simulation.scenario import parse_scenario
 
@@ -552,7 +553,7 @@ def export_plant(scenario: Path, out: Path, force: bool) -> None:
 
     check_load(sc.actuator())
     folder = ResultFolder(out, command="export plant", args=sys.argv[3:],
-                          identity={"scenario": str(scenario.absolute())}, force=force,
+                          identity={"scenario": input_identity(scenario)}, force=force,
                           scenario_digest=digest(sc.source))
     _imported()
     resolved = sc.resolve()  # the start state set where the scenario asks, as `arfic run` does
@@ -566,7 +567,8 @@ def export_plant(scenario: Path, out: Path, force: bool) -> None:
 
 
 @export.command("fmu")
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@import_option
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--part", type=click.Choice(["controller", "plant"]), required=True,
               help="The controller (inputs: measurements, reference; outputs: u, diagnostics) or the true plant "
                    "(inputs: u, the load input, f_d; outputs: the states, F_L).")
@@ -578,7 +580,7 @@ def export_plant(scenario: Path, out: Path, force: bool) -> None:
 @click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
 def export_fmu_cmd(scenario: Path, part: str, out: Path, fmi: str, cc: str | None, force: bool) -> None:
     """Write SCENARIO's controller or plant as an FMI co-simulation unit: C sources, build description, binary."""
-    from arfic.io import ResultFolder, digest
+    from arfic.io import ResultFolder, digest, input_identity
     from arfic.io.bounded import read_toml
     from arfic.simulation.scenario import parse_scenario
 
@@ -595,7 +597,7 @@ def export_fmu_cmd(scenario: Path, part: str, out: Path, fmi: str, cc: str | Non
     fmi_headers()
     compiler(cc)
     folder = ResultFolder(out, command="export fmu", args=sys.argv[3:],
-                          identity={"scenario": str(scenario.absolute()), "part": part}, force=force,
+                          identity={"scenario": input_identity(scenario), "part": part}, force=force,
                           scenario_digest=digest(sc.source))
     _imported()
     resolved = sc.resolve()  # F_Ln calibrated and the start state set where the scenario asks, as `arfic run` does
