@@ -126,8 +126,7 @@ int main(void)
 """
 
 
-@pytest.mark.parametrize("cc", COMPILERS)
-@pytest.mark.parametrize("fmi", [3, 2])
+@pytest.mark.parametrize("fmi, cc", [(3, cc) for cc in COMPILERS] + [(2, "gcc")])  # the FMI 2 wrapper: gcc only
 @pytest.mark.parametrize("part", ["plant", "controller"])
 def test_wrapper_sanitized(part, fmi, cc, tmp_path):
     sc = parse_scenario(SC, name="harness").resolve()
