@@ -174,3 +174,24 @@ int main(void)
             # +8 V drives the piston into the rod-end stop, or into the contact spring, where it stays
             assert (ev == 1) != (name.startswith("spring") and k == 20000 and ev == 0), (name, cc, out.stdout)
     assert {"-std=c99", "-Werror", "-pedantic", "-ffp-contract=off"} <= set(STRICT)
+
+
+def test_self_contained(tmp_path):
+    """Nothing but <math.h>: the plant's objects define functions only (no data, no bss: no globals) and need
+    nothing from outside but libm."""
+    if not shutil.which("nm"):
+        pytest.skip("no nm")
+    files = plant_sources(ACTUATORS["cylinder-air"], 1e-3, 2)
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+        if name.endswith(".c"):
+            includes = [line for line in text.splitlines() if line.startswith("#include")]
+            assert set(includes) <= {"#include <math.h>", '#include "arfic_plant.h"'}, (name, includes)
+    for name in ("arfic_plant.c", "arfic_plant_params.c"):
+        obj = tmp_path / (name[:-2] + ".o")
+        compile_c([tmp_path / name], obj, shared=False, extra=["-c"])
+        syms = [line.split()[-2:] for line in subprocess.run(["nm", str(obj)], capture_output=True, text=True,
+                                                               check=True).stdout.splitlines()]
+        kinds = {k for k, s in syms if not (k == "r" and s.startswith(".LC"))}  # the compiler's literal pool
+        assert kinds <= {"T", "t", "U"}, (name, syms)
+        assert {s for k, s in syms if k == "U"} <= {"sqrt", "exp", "pow", "tanh"}, (name, syms)
