@@ -1,8 +1,9 @@
 """The FMI wrappers in C under AddressSanitizer and UBSan, strict flags, gcc and clang.
 
 A harness calls each unit's FMI 3 (and FMI 2) functions the way a master does, and the ways it must
-refuse: a wrong instantiation token, a step that is not whole control periods, an unknown value
-reference, setting an output, a function the unit does not support, calls out of order.
+refuse: a wrong instantiation token, a step that is not whole control periods or does not start where
+the unit is, an unknown value reference, setting an output, a function the unit does not support,
+calls out of order.
 """
 
 from __future__ import annotations
@@ -61,11 +62,13 @@ int main(void)
     n_err = errors;
     if (fmi3DoStep(c, t, 1.5e-3, 1, &ev, &term, &early, &last) != fmi3Error)
         return 16;
+    if (fmi3DoStep(c, t + 1e-3, 1e-3, 1, &ev, &term, &early, &last) != fmi3Error)  /* a point it is not at */
+        return 21;
     if (fmi3GetFloat64(c, &bad, 1, v, 1) != fmi3Error || fmi3SetFloat64(c, &vr[1], 1, v, 1) != fmi3Error)
         return 17;
     if (fmi3GetFloat64(c, vr, 2, v, 1) != fmi3Error || fmi3GetClock(c, vr, 1, &ev) != fmi3Error)
         return 18;
-    if (errors != n_err + 5)
+    if (errors != n_err + 6)
         return 19;
     if (fmi3Terminate(c) != fmi3OK || fmi3Reset(c) != fmi3OK)
         return 20;

@@ -88,7 +88,10 @@ int arfic_unit_step(arfic_unit *unit, double t, double h, char *msg, size_t len)
 {
     double n = floor(h / ARFIC_CTRL_DT + 0.5);
     long long i;
-    (void)t;
+    if (!(fabs(t - now(unit)) <= 1e-9 * (fabs(now(unit)) + ARFIC_CTRL_DT))) {
+        snprintf(msg, len, "currentCommunicationPoint = %.17g s, but the unit is at %.17g s", t, now(unit));
+        return -1;
+    }
     if (!(n >= 1.0 && fabs(h - n * ARFIC_CTRL_DT) <= 1e-9 * h)) {
         snprintf(msg, len, "communicationStepSize = %.17g s: must be a whole number of control periods of %.17g s",
                  h, ARFIC_CTRL_DT);

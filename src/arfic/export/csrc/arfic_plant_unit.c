@@ -74,9 +74,12 @@ int arfic_unit_set(arfic_unit *unit, unsigned vr, double value, int initializing
 
 int arfic_unit_step(arfic_unit *unit, double t, double h, char *msg, size_t len)
 {
-    double dt = unit->prm.dt, n = floor(h / dt + 0.5);
+    double dt = unit->prm.dt, n = floor(h / dt + 0.5), now = unit->t0 + (double)unit->k * dt;
     long long i;
-    (void)t;
+    if (!(fabs(t - now) <= 1e-9 * (fabs(now) + dt))) {
+        snprintf(msg, len, "currentCommunicationPoint = %.17g s, but the unit is at %.17g s", t, now);
+        return -1;
+    }
     if (!(n >= 1.0 && fabs(h - n * dt) <= 1e-9 * h)) {
         snprintf(msg, len, "communicationStepSize = %.17g s: must be a whole number of control periods of %.17g s",
                  h, dt);
