@@ -53,7 +53,8 @@ def toy(a, x, n):
     y = _bump(a, 1, -x if x > 0.0 else math.sqrt(abs(x)))
     w = [0.0, 1.0]
     w[k % 2] += y
-    return t[0] + t[1] * t[2] + m + w[0] + w[1] + len(t) + (1.0 if k % 2 == 0 else 0.0) * 0.0 + math.exp(-abs(x)) * math.tanh(x)
+    return (t[0] + t[1] * t[2] + m + w[0] + w[1] + len(t) + (1.0 if k % 2 == 0 else 0.0) * 0.0
+            + math.exp(-abs(x)) * math.tanh(x))
 
 
 def _build(tmp_path, root, args, entry):

@@ -57,7 +57,7 @@ __all__ = ["SIZES", "TARGETS", "exact_centroid", "format_table", "machine_info",
 
 
 def run_benchmarks(size: str = "full", progress: bool = True, only: str | None = None) -> dict[str, Any]:
-    """Run every benchmark (``only="sweep"``, ``"export"``, ``"realtime"``, …: that one alone); returns the nested figures.
+    """Run every benchmark (``only``: one section alone, e.g. "sweep", "export"); returns the nested figures.
 
     The real-time acceptance runs (:mod:`arfic.rt.bench`) take about 2 minutes and run at ``size="full"``.
     """

@@ -182,7 +182,8 @@ def build_shared(folder: Path, lib: Path, *, cc: str = "gcc", extra: Sequence[st
                  sources: Sequence[str] = ("arfic_ctrl.c", "arfic_ctrl_params.c")) -> Path:
     """Compile an export into the shared library ``lib`` with :data:`STRICT` flags (tests, bench)."""
     folder = Path(folder)
-    cmd = [cc, *STRICT, *extra, "-I", str(folder), "-shared", "-fPIC", "-o", str(lib), *(str(folder / s) for s in sources), "-lm"]
+    cmd = [cc, *STRICT, *extra, "-I", str(folder), "-shared", "-fPIC", "-o", str(lib),
+           *(str(folder / s) for s in sources), "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stderr}")

@@ -134,7 +134,8 @@ class Translator:
                 break
         f.reads = {n.id for n in ast.walk(f.tree) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
         f.impure = any(isinstance(n, (ast.Assign, ast.AugAssign)) and any(
-            isinstance(t, ast.Subscript) or (isinstance(t, ast.Tuple) and any(isinstance(e, ast.Subscript) for e in t.elts))
+            isinstance(t, ast.Subscript)
+            or (isinstance(t, ast.Tuple) and any(isinstance(e, ast.Subscript) for e in t.elts))
             for t in (n.targets if isinstance(n, ast.Assign) else [n.target])) for n in ast.walk(f.tree))
         f.impure = f.impure or any(self._callee(f, c) is not None and self._callee(f, c).impure
                                    for c in ast.walk(f.tree) if isinstance(c, ast.Call))
@@ -215,7 +216,8 @@ class Translator:
                 self._type_body(f, st.body)
                 self._type_body(f, st.orelse)
             elif isinstance(st, ast.For):
-                if not (isinstance(st.iter, ast.Call) and isinstance(st.iter.func, ast.Name) and st.iter.func.id == "range"
+                it = st.iter
+                if not (isinstance(it, ast.Call) and isinstance(it.func, ast.Name) and it.func.id == "range"
                         and isinstance(st.target, ast.Name) and not st.orelse):
                     raise self._err(f, st, "only `for NAME in range(...)`")
                 for a in st.iter.args:
@@ -266,7 +268,8 @@ class Translator:
             return Tup(tuple(self.type_of(f, x) for x in e.elts))
         if isinstance(e, ast.BinOp):
             a, b = self.type_of(f, e.left), self.type_of(f, e.right)
-            if not isinstance(e.op, (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.FloorDiv, ast.Mod, ast.BitOr, ast.BitAnd)):
+            if not isinstance(e.op, (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.FloorDiv, ast.Mod, ast.BitOr,
+                                     ast.BitAnd)):
                 raise self._err(f, e, f"operator {type(e.op).__name__} is not translated")
             if isinstance(e.op, (ast.FloorDiv, ast.Mod)) and D in (a, b):
                 raise self._err(f, e, f"{type(e.op).__name__} of floats is not translated (integers only)")
@@ -468,14 +471,17 @@ class Translator:
             op = self._binop_c(st.op)
             if isinstance(st.target, ast.Name):
                 n = self._name(st.target.id)
-                return [f"{ind}{n} = {self._binop_expr(st.op, n, self._expr(st.value), self.type_of(f, st.target), self.type_of(f, st.value))};"]
+                v = self._binop_expr(st.op, n, self._expr(st.value), self.type_of(f, st.target),
+                                     self.type_of(f, st.value))
+                return [f"{ind}{n} = {_bare(v)};"]
             if isinstance(st.target, ast.Subscript):
                 base = self._expr(st.target.value)
                 idx = self._expr(st.target.slice)
                 tmp = self._new_tmp(I)
                 ref = f"{base}.{'p' if self.type_of(f, st.target.value) == A else 'a'}[{tmp}]"
+                tv = self.type_of(f, st.value)
                 return [f"{ind}{tmp} = {idx};",
-                        f"{ind}{ref} = {self._binop_expr(st.op, ref, self._expr(st.value), D, self.type_of(f, st.value))};"]
+                        f"{ind}{ref} = {_bare(self._binop_expr(st.op, ref, self._expr(st.value), D, tv))};"]
             raise self._err(f, st, f"augmented assignment {op}")
         if isinstance(st, ast.If):
             out = [f"{ind}if ({_bare(self._expr(st.test))}) {{"]
@@ -777,10 +783,16 @@ static long ax_max_l(long a, long b) { return b > a ? b : a; }
 static long ax_min_l(long a, long b) { return b < a ? b : a; }
 
 /* numpy's maximum of two floats: a NaN wins. */
-static double ax_np_maximum(double a, double b) { return (isnan(a) || isnan(b)) ? (isnan(a) ? a : b) : (a >= b ? a : b); }
+static double ax_np_maximum(double a, double b)
+{
+    return (isnan(a) || isnan(b)) ? (isnan(a) ? a : b) : (a >= b ? a : b);
+}
 
 /* numpy's minimum of two floats: a NaN wins. */
-static double ax_np_minimum(double a, double b) { return (isnan(a) || isnan(b)) ? (isnan(a) ? a : b) : (a <= b ? a : b); }
+static double ax_np_minimum(double a, double b)
+{
+    return (isnan(a) || isnan(b)) ? (isnan(a) ? a : b) : (a <= b ? a : b);
+}
 
 /* Python's a // b for integers. */
 static long ax_floordiv(long a, long b) { long q = a / b; return (q * b != a && ((a < 0) != (b < 0))) ? q - 1 : q; }
