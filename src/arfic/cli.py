@@ -483,13 +483,12 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
         sc = parse_scenario(data, name=scenario.stem)
     except ConfigError as e:
         _fail(f"{scenario}: {e}")
-    from arfic.export.c import kernel_of, write_c
+    from arfic.export.c import write_c
 
     folder = ResultFolder(out, command="export c", args=sys.argv[3:], identity={"scenario": str(scenario.absolute())},
                           force=force, scenario_digest=digest(sc.source))
     _imported()
     ctrl = sc.resolve().make_controller()  # F_Ln calibrated where the scenario asks, as `arfic run` does
-    kernel_of(ctrl)
     with folder:
         folder.extra["controller"] = write_c(ctrl, folder.path, source=scenario.name)
     click.echo(f"{sc.name}: {ctrl.kind} controller, {len(ctrl.params)} parameters, {len(ctrl.initial_state)} states")

@@ -16,7 +16,11 @@ from arfic.control import make_controller
 from arfic.control.base import CompiledController
 from arfic.errors import ConfigError
 from arfic.export.c import FIXED, GENERATED, STRICT, c_source, kernel_of, source_dir, write_c
-from arfic.export.harness import CLib, fuzz_inputs
+from arfic.cache import njit
+from arfic.control.arc import common_values
+from arfic.declare import pack
+from arfic.export.harness import CLib, fuzz_inputs, run_kernel
+from arfic.layout import CTRL_P, CTRL_S, DIAG, MEAS, REF
 from arfic.schedule import Schedule
 
 KINDS = {"open_loop": dict(schedule=Schedule.steps((0.0, 0.5), (1.0, -1.0))), "pi": {}, "arc": {}, "drc": {},
@@ -89,14 +93,47 @@ def test_sanitizers(kind, tmp_path):
     assert np.array_equal(out.view(np.uint64), expect.view(np.uint64))
 
 
-def test_unknown_kernel_refused():
-    class Custom(CompiledController):
-        kind = "custom"
-        kernel = object()
+@njit(cache=False)
+def _custom_step(params, state, fuzzy, meas, ref, diag):
+    """A kind registered outside arfic: P control with a leaky integral in its own state slot."""
+    e = ref[REF.xd_dot] - meas[MEAS.v]
+    state[len(CTRL_S)] = 0.99 * state[len(CTRL_S)] + params[CTRL_P.dt] * e
+    diag[DIAG.z1] = -e
+    return params[len(CTRL_P)] * e + params[len(CTRL_P) + 1] * state[len(CTRL_S)]
 
-    c = Custom.__new__(Custom)
-    with pytest.raises(ConfigError, match="controller.kind"):
-        kernel_of(c)
+
+@njit(cache=False)
+def _untranslatable_step(params, state, fuzzy, meas, ref, diag):
+    return params[0] ** 2
+
+
+class _Custom(CompiledController):
+    kind = "custom"
+    kernel = _custom_step
+
+    def __init__(self):
+        p = np.concatenate((pack(CTRL_P, common_values(1e-3, 10.0, 0.0)), [40.0, 400.0]))
+        super().__init__(p, np.zeros(len(CTRL_S) + 1))
+
+
+def test_custom_kind_exports_bit_for_bit(tmp_path):
+    ctrl = _Custom()
+    assert kernel_of(ctrl) == "CUSTOM"
+    meas, ref = fuzz_inputs(ctrl, 20_000, seed=5)
+    lib = CLib(ctrl, tmp_path)
+    c = lib.run(meas, ref, 1000)
+    for a, b in zip(c, run_kernel(ctrl, meas, ref, 1000)):
+        assert np.array_equal(np.asarray(a).view(np.uint64), np.asarray(b).view(np.uint64))
+
+
+def test_untranslatable_kernel_refused(tmp_path):
+    class Bad(_Custom):
+        kind = "bad"
+        kernel = _untranslatable_step
+
+    with pytest.raises(ConfigError, match=r"controller.kind.*test_c_build.py:\d+: operator Pow"):
+        write_c(Bad(), tmp_path)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_parameters_exact(tmp_path):

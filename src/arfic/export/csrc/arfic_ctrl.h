@@ -35,6 +35,7 @@ extern "C" {
 #endif
 
 /* The compiled law of each built-in kind (ARFIC_CTRL_KERNEL in arfic_ctrl_config.h). */
+#define ARFIC_CTRL_KERNEL_CUSTOM 0     /* a kind registered outside arfic (its kernel translated the same way) */
 #define ARFIC_CTRL_KERNEL_OPEN_LOOP 1  /* open_loop: a valve-voltage schedule */
 #define ARFIC_CTRL_KERNEL_PI 2         /* pi: PI with flow feed-forward */
 #define ARFIC_CTRL_KERNEL_ARC 3        /* arc, drc: adaptive robust control (law "robust" or "paper") */
