@@ -31,12 +31,12 @@ def _imported() -> None:
 import click  # noqa: E402
 import tomli_w  # noqa: E402
 
-from arfic.errors import ConfigError, ConfigNote  # noqa: E402
-from arfic.options import OutFolder  # noqa: E402
+from arfic.errors import ConfigError, ConfigNote, message  # noqa: E402
+from arfic.options import OutFolder, ScenarioFile, import_option  # noqa: E402
 
 
 def _fail(msg: str) -> None:
-    click.echo(f"arfic: error: {msg}", err=True)
+    click.echo(message("error", msg), err=True)
     sys.exit(2)
 
 
@@ -47,11 +47,11 @@ def _terminate(signum, frame) -> None:
 
 def _note_or(show):
     """A ``warnings.showwarning`` that prints a :class:`ConfigNote` as one ``arfic: note:`` line, others with ``show``."""
-    def showwarning(message, category, filename, lineno, file=None, line=None):
+    def showwarning(msg, category, filename, lineno, file=None, line=None):
         if issubclass(category, ConfigNote):
-            click.echo(f"arfic: note: {message}", err=True)
+            click.echo(message("note", msg), err=True)
         else:
-            show(message, category, filename, lineno, file, line)
+            show(msg, category, filename, lineno, file, line)
     return showwarning
 
 
@@ -72,10 +72,10 @@ class _Group(click.Group):
         except click.exceptions.Exit as e:
             sys.exit(e.exit_code)
         except click.ClickException as e:
-            click.echo(f"arfic: error: {e.format_message()}", err=True)
+            click.echo(message("error", e.format_message()), err=True)
             sys.exit(e.exit_code)
         except click.exceptions.Abort:
-            click.echo("arfic: error: aborted", err=True)
+            click.echo(message("error", "aborted"), err=True)
             sys.exit(1)
         sys.exit(0)
 
@@ -87,24 +87,36 @@ class _Group(click.Group):
                 warnings.showwarning = _note_or(warnings.showwarning)
                 return super().invoke(ctx)
         except (ConfigError, FolderError) as e:
-            click.echo(f"arfic: error: {e}", err=True)
+            click.echo(message("error", e), err=True)
             sys.exit(2)
         except KeyboardInterrupt:
-            click.echo("arfic: error: interrupted (SIGINT); finished results kept, unfinished ones removed",
+            click.echo(message("error", "interrupted (SIGINT); finished results kept, unfinished ones removed"),
                        err=True)
             sys.exit(130)
         except SystemExit as e:
             if e.code == 128 + signal.SIGTERM:
-                click.echo("arfic: error: terminated (SIGTERM); finished results kept, unfinished ones removed",
+                click.echo(message("error", "terminated (SIGTERM); finished results kept, unfinished ones removed"),
                            err=True)
             raise
         except OSError as e:
-            click.echo(f"arfic: error: {describe_error(e)}", err=True)
+            click.echo(message("error", describe_error(e)), err=True)
             sys.exit(1)
 
 
+def _version(ctx, param, value) -> None:
+    if not value or ctx.resilient_parsing:
+        return
+    from arfic import __version__
+    from arfic.io.provenance import git_commit
+
+    commit, dirty = git_commit()
+    click.echo(f"arfic {__version__} (commit {commit or 'unknown'}{', modified' if dirty else ''})")
+    ctx.exit()
+
+
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="arfic")
+@click.option("--version", is_flag=True, expose_value=False, is_eager=True, callback=_version,
+              help="Show the version and the git commit it was built from, and exit.")
 def main() -> None:
     """Adaptive robust fuzzy impedance control of an electro-hydraulic actuator."""
     signal.signal(signal.SIGTERM, _terminate)
@@ -126,7 +138,8 @@ def _wrote(out: Path, files: list[str]) -> None:
 
 
 @main.command()
-@click.argument("scenario", type=click.Path(path_type=Path))
+@import_option
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for timeseries.parquet, metrics.json, scenario.toml and manifest.json.")
 @click.option("--record", "record", default=None, metavar="NAMES",
@@ -143,7 +156,7 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
 
     t0 = time.perf_counter()
     clock = {"startup_s": _process_age()}
-    from arfic.io import ResultFolder, provenance
+    from arfic.io import ResultFolder, input_identity, provenance
     from arfic.io.bounded import read_toml
 
     data = read_toml(scenario)  # bounded, before the simulator is imported
@@ -157,7 +170,7 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
     _imported()
     names = record_names(record)
     every = record_stride(record_every, sc.dt)
-    folder = ResultFolder(out, command="run", args=sys.argv[2:], identity={"scenario": str(scenario.absolute())},
+    folder = ResultFolder(out, command="run", args=sys.argv[2:], identity={"scenario": input_identity(scenario)},
                           force=force)
     t1 = time.perf_counter()
     clock["load_s"] = t1 - t0
@@ -198,7 +211,7 @@ def run(scenario: Path, out: Path, record: str | None, record_every: float | Non
     if sat > 0.1 * metrics["simulated_time"]:
         warnings.append(f"the valve was saturated for {sat:.3g} s of {metrics['simulated_time']:.3g} s")
     for w in warnings:
-        click.echo(f"arfic: warning: {w}", err=True)
+        click.echo(message("warning", w), err=True)
     _wrote(folder.out, folder.written + ["manifest.json"])
     if not res.completed or metrics["fault"]:
         sys.exit(1)
@@ -236,23 +249,30 @@ def reproduce(out: Path, quick: bool, force: bool) -> None:
               default=None,
               help="Run one section of the benchmark.")
 @click.option("--check", is_flag=True, help="Exit 1 when a target is missed.")
-def bench(json_path: Path | None, size: str, only: str | None, check: bool) -> None:
+@click.option("--markdown", "md_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write the table as a Markdown page naming the command, date and commit.")
+def bench(json_path: Path | None, size: str, only: str | None, check: bool, md_path: Path | None) -> None:
     """Measure arfic against the tools a user would pick instead (scipy, scikit-fuzzy, simpful)."""
     from arfic.bench import format_table, run_benchmarks
-    from arfic.io.files import write_json
+    from arfic.io.files import atomic_write_text, write_json
 
     results = run_benchmarks(size=size, progress=True, only=only)
     click.echo(format_table(results))
     if json_path is not None:
         write_json(json_path, results)
+    if md_path is not None:
+        from arfic.bench.table import format_markdown
+
+        atomic_write_text(md_path, format_markdown(results, " ".join(["arfic", *sys.argv[1:]])))
     missed = [k for k, t in results["targets"].items() if not t["met"]]
     if check and missed:
-        click.echo(f"arfic: error: missed targets: {', '.join(missed)}", err=True)
+        click.echo(message("error", f"missed targets: {', '.join(missed)}"), err=True)
         sys.exit(1)
 
 
 @main.command()
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@import_option
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--vary", "vary", multiple=True, metavar="KEY=V1,V2,...",
               help="A scenario key and its values (KEY=..., KEY:=... to replace a table, KEY*=... to scale); "
                    "repeat to form a grid.")
@@ -281,7 +301,7 @@ def sweep(scenario: Path, out: Path, **options) -> None:
     try:
         status = sweep_command(scenario, out=out, args=sys.argv[2:], echo=click.echo, **options)
     except WarmUpError as e:  # no point can run, or a worker cannot: one line, not a traceback
-        click.echo(f"arfic: error: {e}", err=True)
+        click.echo(message("error", e), err=True)
         sys.exit(1)
     sys.exit(status)
 
@@ -338,6 +358,22 @@ def fuzzy_eval(system_file: Path, inputs: tuple[float, ...]) -> None:
         click.echo(f"flags = {int(flags)} (1: input clamped, 2: no rule fired, fallback used)", err=True)
 
 
+@main.group()
+def scenarios() -> None:
+    """The shipped scenarios: each runs by name (arfic run paper/fig09)."""
+
+
+@scenarios.command("list")
+def scenarios_list() -> None:
+    """Name, description and path of every shipped scenario."""
+    from arfic.io.bounded import read_toml
+    from arfic.options import SHIPPED, shipped_scenarios
+
+    table = shipped_scenarios()
+    for name, path in table.items():
+        click.echo(f"{name:38s} {read_toml(path).get('description', '')}")
+    click.echo(f"({len(table)} scenarios in {SHIPPED}; run one with `arfic run NAME --out DIR`)")
+
 from arfic.rt.cli import control, rig  # noqa: E402  (arfic rig serve, arfic control)
 
 main.add_command(rig)
@@ -346,7 +382,7 @@ main.add_command(control)
 
 # ----------------------------------------------------------------------------- issue 14: analysis
 @main.command("check")
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--out", "out", type=OutFolder(), default=None,
               help="Also write check.json (and manifest.json) to this folder.")
 @click.option("--force", is_flag=True, help="Replace an --out folder written by another command.")
@@ -364,9 +400,9 @@ def check_cmd(scenario: Path, out: Path | None, force: bool, v3: bool) -> None:
         raise ConfigError("--v3", True, "", "given with --out (V3 is written to DIR/v3.parquet)")
     rf = None
     if out is not None:
-        from arfic.io import ResultFolder, digest
+        from arfic.io import ResultFolder, digest, input_identity
 
-        rf = ResultFolder(out, command="check", args=sys.argv[2:], identity={"scenario": str(scenario)},
+        rf = ResultFolder(out, command="check", args=sys.argv[2:], identity={"scenario": input_identity(scenario)},
                           force=force, scenario_digest=digest(sc.source))
     report = check(sc)
     for line in report.lines():
@@ -394,7 +430,7 @@ def identify() -> None:
 
 @identify.command("fit")
 @click.argument("log", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--scenario", "scenario", type=click.Path(dir_okay=False, path_type=Path), required=True,
+@click.option("--scenario", "scenario", type=ScenarioFile(), required=True,
               help="The model's structure, load and starting values (its [plant] table).")
 @click.option("--params", "params", default=None, metavar="NAME,NAME,...",
               help="Parameters to fit (default: m,b,F_fc0,beta_e,k_qx,C_t and k_qxL for the load cylinder).")
@@ -404,15 +440,15 @@ def identify() -> None:
 def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force: bool) -> None:
     """Fit plant parameters of SCENARIO to LOG (Parquet or CSV) by simulation error."""
     from arfic.analysis.identify import DEFAULT_FIT, fit, fitted_scenario, plot_fit, read_log
-    from arfic.io import ResultFolder, digest
+    from arfic.io import ResultFolder, digest, input_identity
     from arfic.report.files import atomic_write_text, write_json
     from arfic.simulation.scenario import load_scenario
 
     sc = load_scenario(scenario)
     names = tuple(n.strip() for n in params.split(",") if n.strip()) if params else DEFAULT_FIT
-    lg = read_log(log)
+    lg = read_log(log, sc.plant, float(sc.controller_args.get("u_max", 10.0)))
     rf = ResultFolder(out, command="identify fit", args=sys.argv[2:],
-                      identity={"log": str(log), "scenario": str(scenario)}, force=force,
+                      identity={"log": input_identity(log), "scenario": input_identity(scenario)}, force=force,
                       scenario_digest=digest(sc.source))
     result = fit(lg, sc, names)
     with rf:
@@ -430,14 +466,14 @@ def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force
     if not result.explains_log:
         over = ", ".join(f"{k.rsplit('_', 1)[0]} {r:.3g}" for k, r in result.rms_over_noise.items())
         bounds = (f"; stopped at x0.2 or x5 of the start: {', '.join(result.at_bounds)}" if result.at_bounds else "")
-        click.echo(f"arfic: warning: the fitted model does not explain the log: rms error / sensor noise {over} "
+        click.echo(message("warning", f"the fitted model does not explain the log: rms error / sensor noise {over} "
                    f"(about 1 when it does){bounds}; check that the scenario's load, disturbance and fixed plant "
-                   "numbers are the log's", err=True)
+                   "numbers are the log's"), err=True)
         sys.exit(1)
 
 
 @identify.command("design")
-@click.argument("scenario", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("scenario", required=False, type=ScenarioFile())
 @click.option("--duration", type=float, default=10.0, show_default=True, help="Experiment length, s.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the multisine's phases.")
 @click.option("--out", "out", type=OutFolder(), required=True,
@@ -446,7 +482,7 @@ def identify_fit(log: Path, scenario: Path, params: str | None, out: Path, force
 def identify_design(scenario: Path | None, duration: float, seed: int, out: Path, force: bool) -> None:
     """Write an identification experiment for SCENARIO's plant and load (the paper's if omitted)."""
     from arfic.analysis.identify import design
-    from arfic.io import ResultFolder, digest
+    from arfic.io import ResultFolder, digest, input_identity
     from arfic.report.files import atomic_write_text
     from arfic.simulation.scenario import load_scenario, parse_scenario
 
@@ -455,7 +491,7 @@ def identify_design(scenario: Path | None, duration: float, seed: int, out: Path
     if seed < 0:
         raise ConfigError("--seed", seed, "", "an integer >= 0")
     rf = ResultFolder(out, command="identify design", args=sys.argv[2:],
-                      identity={"scenario": str(scenario)}, force=force, scenario_digest=digest(sc.source))
+                      identity={"scenario": input_identity(scenario)}, force=force, scenario_digest=digest(sc.source))
     data = design(sc, duration=duration, seed=seed)
     with rf:
         atomic_write_text(rf.path / "scenario.toml", tomli_w.dumps(data))
@@ -468,13 +504,14 @@ def export() -> None:
 
 
 @export.command("c")
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@import_option
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for the C library (arfic_ctrl.h, .c, the generated parameters) and manifest.json.")
 @click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
 def export_c(scenario: Path, out: Path, force: bool) -> None:
     """Write SCENARIO's controller as a self-contained C99 library: init, reset, step, safety shell."""
-    from arfic.io import ResultFolder, digest
+    from arfic.io import ResultFolder, digest, input_identity
     from arfic.io.bounded import read_toml
     from arfic.simulation.scenario import parse_scenario
 
@@ -485,7 +522,7 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
         _fail(f"{scenario}: {e}")
     from arfic.export.c import write_c
 
-    folder = ResultFolder(out, command="export c", args=sys.argv[3:], identity={"scenario": str(scenario.absolute())},
+    folder = ResultFolder(out, command="export c", args=sys.argv[3:], identity={"scenario": input_identity(scenario)},
                           force=force, scenario_digest=digest(sc.source))
     _imported()
     ctrl = sc.resolve().make_controller()  # F_Ln calibrated where the scenario asks, as `arfic run` does
@@ -496,7 +533,8 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
 
 
 @main.command("tune")
-@click.argument("scenarios", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@import_option
+@click.argument("scenarios", nargs=-1, required=True, type=ScenarioFile())
 @click.option("--gains", "gains", default="k1,k2s1,k3s1", show_default=True, metavar="NAME,NAME,...",
               help="controller.params entries to tune (positive numbers); impedance.NAME and impedance.scaling.NAME for the impedance layer and its fuzzy ranges.")
 @click.option("--seeds", default="0,1", show_default=True, help="Training seeds (sensor noise), comma-separated.")
@@ -547,7 +585,7 @@ def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: i
                        force=force, args=sys.argv[2:], progress=lambda m: click.echo(m, err=True), corners=corners,
                        executor=executor, scheduler=scheduler)
     except WarmUpError as e:  # a scenario that cannot run at its starting gains: one line, not a traceback
-        click.echo(f"arfic: error: {e}", err=True)
+        click.echo(message("error", e), err=True)
         sys.exit(1)
     for n, g in summary["gains"].items():
         click.echo(f"{n:18s} {g['start']:.4g} -> {g['tuned']:.4g}")
