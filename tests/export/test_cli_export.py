@@ -61,3 +61,19 @@ def test_foreign_folder_refused(tmp_path):
     (out / "notes.txt").write_text("keep")
     r = CliRunner().invoke(main, ["export", "c", str(FIG5), "--out", str(out)])
     assert r.exit_code == 2 and (out / "notes.txt").read_text() == "keep"
+
+
+def test_shipped_name_and_extension_kind(tmp_path):
+    """`arfic export c` takes a shipped scenario's name, and a kind an extension registers (--import)."""
+    r = CliRunner().invoke(main, ["export", "c", "examples/open_loop_valve_steps", "--out", str(tmp_path / "ol")])
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "ol" / "manifest.json").read_text())["controller"]["kernel"] == "open_loop"
+    scen = tmp_path / "ext.toml"
+    scen.write_text('[controller]\nkind = "p_ff"\n')
+    ext = ROOT / "tests" / "extension" / "p_feedforward.py"
+    proc = subprocess.run([sys.executable, "-m", "arfic.cli", "export", "c", "--import", str(ext), str(scen),
+                           "--out", str(tmp_path / "ext")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    man = json.loads((tmp_path / "ext" / "manifest.json").read_text())
+    assert man["controller"] == {**man["controller"], "kind": "p_ff", "kernel": "custom"}
+    assert "p_ff_step" in (tmp_path / "ext" / "arfic_ctrl.c").read_text()
