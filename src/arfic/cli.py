@@ -504,13 +504,14 @@ def export() -> None:
 
 
 @export.command("c")
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@import_option
+@click.argument("scenario", type=ScenarioFile())
 @click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for the C library (arfic_ctrl.h, .c, the generated parameters) and manifest.json.")
 @click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
 def export_c(scenario: Path, out: Path, force: bool) -> None:
     """Write SCENARIO's controller as a self-contained C99 library: init, reset, step, safety shell."""
-    from arfic.io import ResultFolder, digest
+    from arfic.io import ResultFolder, digest, input_identity
     from arfic.io.bounded import read_toml
     from arfic.simulation.scenario import parse_scenario
 
@@ -519,13 +520,12 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
         sc = parse_scenario(data, name=scenario.stem)
     except ConfigError as e:
         _fail(f"{scenario}: {e}")
-    from arfic.export.c import kernel_of, write_c
+    from arfic.export.c import write_c
 
-    folder = ResultFolder(out, command="export c", args=sys.argv[3:], identity={"scenario": str(scenario.absolute())},
+    folder = ResultFolder(out, command="export c", args=sys.argv[3:], identity={"scenario": input_identity(scenario)},
                           force=force, scenario_digest=digest(sc.source))
     _imported()
     ctrl = sc.resolve().make_controller()  # F_Ln calibrated where the scenario asks, as `arfic run` does
-    kernel_of(ctrl)
     with folder:
         folder.extra["controller"] = write_c(ctrl, folder.path, source=scenario.name)
     click.echo(f"{sc.name}: {ctrl.kind} controller, {len(ctrl.params)} parameters, {len(ctrl.initial_state)} states")
