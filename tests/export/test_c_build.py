@@ -17,10 +17,10 @@ from arfic.control.base import CompiledController
 from arfic.errors import ConfigError
 from arfic.export.c import FIXED, GENERATED, STRICT, c_source, kernel_of, source_dir, write_c
 from arfic.cache import njit
-from arfic.control.arc import common_values
-from arfic.declare import pack
+from arfic.declare import slots
 from arfic.export.harness import CLib, fuzz_inputs, run_kernel
 from arfic.layout import CTRL_P, CTRL_S, DIAG, MEAS, REF
+from arfic.plant.params import PlantParams
 from arfic.schedule import Schedule
 
 KINDS = {"open_loop": dict(schedule=Schedule.steps((0.0, 0.5), (1.0, -1.0))), "pi": {}, "arc": {}, "drc": {},
@@ -93,13 +93,16 @@ def test_sanitizers(kind, tmp_path):
     assert np.array_equal(out.view(np.uint64), expect.view(np.uint64))
 
 
+CUSTOM_P = slots("CUSTOM_P", __name__, CTRL_P, "kp ki")
+
+
 @njit(cache=False)
 def _custom_step(params, state, fuzzy, meas, ref, diag):
     """A kind registered outside arfic: P control with a leaky integral in its own state slot."""
     e = ref[REF.xd_dot] - meas[MEAS.v]
     state[len(CTRL_S)] = 0.99 * state[len(CTRL_S)] + params[CTRL_P.dt] * e
     diag[DIAG.z1] = -e
-    return params[len(CTRL_P)] * e + params[len(CTRL_P) + 1] * state[len(CTRL_S)]
+    return params[CUSTOM_P.kp] * e + params[CUSTOM_P.ki] * state[len(CTRL_S)]
 
 
 @njit(cache=False)
@@ -109,11 +112,11 @@ def _untranslatable_step(params, state, fuzzy, meas, ref, diag):
 
 class _Custom(CompiledController):
     kind = "custom"
-    kernel = _custom_step
+    kernel, layout = _custom_step, CUSTOM_P
 
     def __init__(self):
-        p = np.concatenate((pack(CTRL_P, common_values(1e-3, 10.0, 0.0)), [40.0, 400.0]))
-        super().__init__(p, np.zeros(len(CTRL_S) + 1))
+        super().__init__({"kp": 40.0, "ki": 400.0}, np.zeros(len(CTRL_S) + 1), model=PlantParams(), dt=1e-3,
+                         u_max=10.0, u_safe=0.0)
 
 
 def test_custom_kind_exports_bit_for_bit(tmp_path):
@@ -121,6 +124,7 @@ def test_custom_kind_exports_bit_for_bit(tmp_path):
     assert kernel_of(ctrl) == "CUSTOM"
     meas, ref = fuzz_inputs(ctrl, 20_000, seed=5)
     lib = CLib(ctrl, tmp_path)
+    assert "CUSTOM_P_kp" in (tmp_path / "arfic_ctrl.c").read_text()   # its own slots by name
     c = lib.run(meas, ref, 1000)
     for a, b in zip(c, run_kernel(ctrl, meas, ref, 1000)):
         assert np.array_equal(np.asarray(a).view(np.uint64), np.asarray(b).view(np.uint64))

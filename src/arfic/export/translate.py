@@ -418,18 +418,18 @@ class Translator:
         for st in f.tree.body:
             body += self._stmt(st, 1)
         head = [f"/* {f.py.__module__}.{f.py.__qualname__} ({f.where.split('/src/')[-1]}) */", self._proto(f), "{"]
-        for p in params:
-            head.append(f"    (void){self._name(p)};")
+        unused = []
         for n, t in f.locals.items():
-            if n in params or t is None:
-                continue
-            init = "{0}" if isinstance(t, Tup) or t == A else "0"
-            head.append(f"    {self.ctype(t)} {self._name(n)} = {init};")
-            head.append(f"    (void){self._name(n)};")
+            if n not in params and t is not None:
+                init = "{0}" if isinstance(t, Tup) or t == A else "0"
+                head.append(f"    {self.ctype(t)} {self._name(n)} = {init};")
+            if n not in f.reads:
+                unused.append(n)
         for k in range(self._copies):
             head.append(f"    double ax_copy{k}[{self.copy_max}];")
         tmps = [f"    {decl}" for decl in self._tmp_decls]
-        return "\n".join(head + tmps + body + ["}", ""])
+        voids = [f"    (void){self._name(n)};" for n in unused]   # an argument or name the function never reads
+        return "\n".join(head + tmps + voids + body + ["}", ""])
 
     def _new_tmp(self, t) -> str:
         name = f"ax_t{self._tmp}"
