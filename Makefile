@@ -16,6 +16,7 @@ reproduce: $(VENV)/.installed
 	$(VENV)/bin/arfic reproduce --out $(OUT)
 
 test: $(VENV)/.installed
+	$(VENV)/bin/ruff check --quiet src tests examples
 	$(PY) -m pytest -q
 
 # Regenerate tests/golden (only in a commit that changes results on purpose; say why in its message).

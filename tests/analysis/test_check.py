@@ -11,7 +11,6 @@ from click.testing import CliRunner
 from arfic.analysis.check import check
 from arfic.analysis.closed_loop import PeriodMap, closed_loop_ss, jacobian, steady_point
 from arfic.cli import main
-from arfic.control import make_controller
 from arfic.simulation.scenario import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -15,7 +15,6 @@ import textwrap
 import time
 from pathlib import Path
 
-import pytest
 
 MAIN = textwrap.dedent("""
     import json, sys

@@ -318,7 +318,7 @@ def lyapunov_log(sc) -> dict[str, np.ndarray]:
     sstate = np.zeros(N_SENSOR_STATE)
     meas = np.zeros(6)
     cp = ctrl.params
-    A1, ar, w2, w3 = cp[ARC_P.A1], cp[ARC_P.A2] / cp[ARC_P.A1], cp[ARC_P.w2], cp[ARC_P.w3]
+    ar, w2, w3 = cp[ARC_P.A2] / cp[ARC_P.A1], cp[ARC_P.w2], cp[ARC_P.w3]
     out = {k: np.full(n, np.nan) for k in ("t", "z2", "z3", "V3")}
     for k in range(n):
         t = k * sc.dt

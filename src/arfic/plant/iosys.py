@@ -71,7 +71,7 @@ def nlsys(actuator: Actuator | None = None, *, name: str = "eha"):
     >>> op = ap.operating_point(0.02, -2.0)
     >>> lin = sys.linearize(op.x, op.u)          # doctest: +SKIP
     """
-    control = need("control", "analysis")
+    need("control", "analysis")  # refuse early, naming the extra
 
     act = Actuator() if actuator is None else actuator
     p, load, _ = act.packed
