@@ -316,6 +316,7 @@ class Relay(threading.Thread):
         self.replayed = 0
         self.stop = threading.Event()
         self.ctrl = None
+        self.error: BaseException | None = None
 
     def _to_rig(self, d: bytes) -> None:
         try:
@@ -324,6 +325,12 @@ class Relay(threading.Thread):
             pass
 
     def run(self) -> None:
+        try:
+            self._run()
+        except BaseException as e:  # shown by the test (a dead relay would look like a silent rig)
+            self.error = e
+
+    def _run(self) -> None:
         t0 = time.monotonic()
         while not self.stop.is_set() and time.monotonic() - t0 < MAX_S:
             r, _, _ = select.select([self.front, self.back], [], [], 0.05)
@@ -378,10 +385,13 @@ def test_replays_of_an_earlier_session_and_earlier_periods_are_refused(tmp_path,
     relay = Relay(port2, replay=True, earlier=rec)
     relay.start()
     out = tmp_path / "out2"
-    c2 = _control(relay.port, out, "--key", str(key))
+    c2 = _control(relay.port, out, "--key", str(key), "--watchdog", "30000")
     _, err = c2.communicate(timeout=MAX_S)
     relay.finish()
-    assert c2.returncode == 0, err
+    assert relay.error is None, relay.error
+    if rig2.poll() is None:
+        rig2.kill()
+    assert c2.returncode == 0, err + rig2.communicate(timeout=60)[1]
     timing = _identical_to_run(out, simulated)
     summary = _rig_summary(rig2)
     assert relay.replayed > 2 * N

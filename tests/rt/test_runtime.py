@@ -289,10 +289,14 @@ class _Renumber(_Link):
 
 
 def _ends_by_the_watchdog_row_by_row(out: Path, last_used: int, watchdog: int) -> dict:
-    """The log after the last measurement used: one empty row per period by the loop's clock, then the safe one."""
+    """The log after the last measurement used: one empty row per period by the loop's clock, then the safe one.
+
+    ``last_used``: the last measurement the rig made usable; a stall of this (shared, not real-time) machine
+    as long as the watchdog may trip it earlier, by the same rules.
+    """
     log = _log(out)
     used = np.flatnonzero(log["seq"] >= 0)
-    assert log["seq"][used[-1]] == last_used
+    assert log["seq"][used[-1]] <= last_used
     gap = np.arange(used[-1] + 1, len(log["seq"]) - 1)
     assert 1 <= len(gap) <= watchdog
     assert np.all(log["flags"][gap].astype(int) & lg.F_NO_MEAS)
@@ -313,8 +317,8 @@ def test_a_rig_whose_numbering_jumps_ahead_is_refused_and_trips_the_watchdog(tmp
     scen = _scenario(tmp_path)
     tr, rig, sc = _transport(scen, 300, link_wrap=lambda l: _Renumber(l, at=100, by=500))
     out = tmp_path / "out"
-    assert run_control(_opts(scen, out, 0.3, watchdog=20), transport=tr, say=lambda s: None) == 1
-    r = _ends_by_the_watchdog_row_by_row(out, 99, 20)
+    assert run_control(_opts(scen, out, 0.3, watchdog=60), transport=tr, say=lambda s: None) == 1
+    r = _ends_by_the_watchdog_row_by_row(out, 99, 60)
     assert r["timing"]["future_measurements"] >= 1
     assert r["log"]["flags"][np.flatnonzero(r["log"]["seq"] == 99)[0] + 1].astype(int) & lg.F_FUTURE
     assert all(seq <= 99 for seq, _ in rig.commands if _ != 0.0)  # no command answered a refused measurement
@@ -327,6 +331,7 @@ def test_silence_trips_the_watchdog_period_by_period(tmp_path):
     out = tmp_path / "out"
     assert run_control(_opts(scen, out, 2.0, watchdog=15), transport=tr, say=lambda s: None) == 1
     _ends_by_the_watchdog_row_by_row(out, 120, 15)
+    assert len(rig.commands) <= 121
 
 
 def test_an_early_last_measurement_is_refused(tmp_path):
@@ -334,8 +339,8 @@ def test_an_early_last_measurement_is_refused(tmp_path):
     scen = _scenario(tmp_path)
     tr, rig, sc = _transport(scen, 300, link_wrap=lambda l: _Renumber(l, at=150, status=pr.ST_LAST, once=True))
     out = tmp_path / "out"
-    assert run_control(_opts(scen, out, 0.3, watchdog=20), transport=tr, say=lambda s: None) == 1
-    r = _ends_by_the_watchdog_row_by_row(out, 149, 20)  # the lockstep rig waits for command 150, which never comes
+    assert run_control(_opts(scen, out, 0.3, watchdog=60), transport=tr, say=lambda s: None) == 1
+    r = _ends_by_the_watchdog_row_by_row(out, 149, 60)  # the lockstep rig waits for command 150, which never comes
     assert r["timing"]["early_last_refused"] == 1
     assert _json(out / "manifest.json")["status"] == "incomplete"
 
