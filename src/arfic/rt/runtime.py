@@ -25,7 +25,7 @@ Order of work (everything that can be refused is refused first, exit 2):
    * the controller's compiled step, the command sent, the period's row
      written to the shared-memory log ring;
    * watchdog: ``watchdog`` periods in a row without a timely measurement, or
-     ``watchdog + 1`` periods by the loop's own clock since the last timely one →
+     ``watchdog + 1`` periods by the loop's own clock since the last one used →
      the safe output is sent, and the run stops (exit 1);
 
 6. ``timing.json``, ``metrics.json``, ``log.parquet`` (a clean end only), and
@@ -276,7 +276,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     expect = 0       # the measurement due next
     last_cmd_seq, last_cmd_row = -1, -1
     bad_in_row = 0
-    t_good = anchor  # the deadline of the last timely measurement: the watchdog also counts by the clock
+    t_heard = anchor  # the deadline of the last measurement used: the watchdog also counts silence by the clock
     wd_s = (watchdog + 1) * T
     first = m0
     while True:
@@ -347,7 +347,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
                 res.reason = "rig_stopped"
                 res.message = f"the rig ended the session: {pr.BYE_REASONS.get(tr.bye, tr.bye)}"
                 break
-            if bad_in_row >= watchdog or clock() - t_good >= wd_s:
+            if bad_in_row >= watchdog or clock() - t_heard >= wd_s:
                 res.reason = "watchdog"
                 break
             continue
@@ -378,7 +378,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             bad_in_row += 1
         else:
             bad_in_row = 0
-            t_good = D
+        t_heard = D
         meas[0], meas[1], meas[2], meas[3], meas[4], meas[5] = best.t, best.x_p, best.v, best.P1, best.P2, best.F_L
         if not (isfinite(best.t) and isfinite(best.x_p) and isfinite(best.v) and isfinite(best.P1)
                 and isfinite(best.P2) and isfinite(best.F_L)):
@@ -401,7 +401,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
         last_cmd_seq, last_cmd_row = seq, r
         header[0] = j + 1
         j += 1
-        if bad_in_row >= watchdog or clock() - t_good >= wd_s:
+        if bad_in_row >= watchdog or clock() - t_heard >= wd_s:
             res.reason = "watchdog"
             break
         if seq + 1 >= n_max:  # the last measurement of --duration (a silent rig ends by the watchdog)
