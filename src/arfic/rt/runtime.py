@@ -300,6 +300,8 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             noted = not early
             if not early:
                 lateness = now - D
+                if window_end <= now:  # a period behind: an empty row still waits one period (rows follow the clock)
+                    window_end = now + T
             while True:  # spin on the transport until a new measurement or the window's end
                 m = recv(0.0)
                 if m is not None:
