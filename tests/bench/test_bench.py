@@ -51,6 +51,14 @@ def test_table_has_target_column(tiny):
     assert "target" in text and "met" in text and "real-time factor" in text
 
 
+def test_markdown_names_the_command_commit_and_duration(tiny):
+    from arfic.bench.table import format_markdown
+
+    md = format_markdown(tiny, "arfic bench --size tiny")
+    assert md.startswith("# Benchmark run\n") and "`arfic bench --size tiny`" in md and " UTC, commit " in md
+    assert format_table(tiny) in md and format_table(tiny).splitlines()[-1].startswith("ran for ")
+
+
 def test_exact_centroid_known_value():
     from arfic.fuzzy import paper_impedance_system
 
