@@ -76,3 +76,16 @@ def test_the_tracking_ranges_quoted_are_the_golden_runs():
             for s in ("ideal", "realistic") for p in ("nominal", "perturbed")}
     assert (f"ARC on the Fig 5 sine to {fig5['ideal', 'nominal']} m/s ({fig5['realistic', 'nominal']} m/s with "
             f"realistic sensors, {fig5['realistic', 'perturbed']} m/s on the 30 %-off plant)") in TEXT
+
+
+def test_the_robustness_soak_paragraph_is_its_tables_bold_rows():
+    """docs/robustness.md quoted a soak of 9.70e-5 -> 9.81e-5 m/s under a table whose rows for the same runs
+    gave 4.99e-5 -> 5.00e-5: the paragraph and the bold rows must give the same figures."""
+    doc = (ROOT / "docs" / "robustness.md").read_text(encoding="utf-8")
+    text = " ".join(doc.split())
+    for ctrl, row in (("ARC", "**ARC robust (default:"), ("ARFIC", "**ARFIC robust (default)**")):
+        line = next(ln for ln in doc.splitlines() if ln.startswith(f"| {row}"))
+        first, last = re.search(r"\| ([\d.e-]+) → ([\d.e-]+) \(", line).groups()
+        u_max = line.rstrip(" |").rsplit("|", 1)[1].strip()
+        assert f"{ctrl} {first} → {last} m/s" in text, ctrl
+        assert f"max |u| {u_max} V (the bold rows of the table)" in text
