@@ -32,7 +32,7 @@ import click  # noqa: E402
 import tomli_w  # noqa: E402
 
 from arfic.errors import ConfigError, ConfigNote, message  # noqa: E402
-from arfic.options import OutFolder, ScenarioFile  # noqa: E402
+from arfic.options import OutFolder, ScenarioFile, import_option  # noqa: E402
 
 
 def _fail(msg: str) -> None:
@@ -138,6 +138,7 @@ def _wrote(out: Path, files: list[str]) -> None:
 
 
 @main.command()
+@import_option
 @click.argument("scenario", type=ScenarioFile())
 @click.option("--out", "out", type=OutFolder(), required=True,
               help="Folder for timeseries.parquet, metrics.json, scenario.toml and manifest.json.")
@@ -269,6 +270,7 @@ def bench(json_path: Path | None, size: str, only: str | None, check: bool, md_p
 
 
 @main.command()
+@import_option
 @click.argument("scenario", type=ScenarioFile())
 @click.option("--vary", "vary", multiple=True, metavar="KEY=V1,V2,...",
               help="A scenario key and its values (KEY=..., KEY:=... to replace a table, KEY*=... to scale); "
@@ -496,6 +498,7 @@ def identify_design(scenario: Path | None, duration: float, seed: int, out: Path
 
 
 @main.command("tune")
+@import_option
 @click.argument("scenarios", nargs=-1, required=True, type=ScenarioFile())
 @click.option("--gains", "gains", default="k1,k2s1,k3s1", show_default=True, metavar="NAME,NAME,...",
               help="controller.params entries to tune (positive numbers); impedance.NAME and impedance.scaling.NAME for the impedance layer and its fuzzy ranges.")
