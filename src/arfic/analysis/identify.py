@@ -83,7 +83,7 @@ class Log:
 def read_log(path: str | Path, plant=None, u_max: float = 10.0) -> Log:
     """Read (bounded: :func:`arfic.io.bounded.read_log_columns`) and check a log: required columns present,
     time increasing; flagged samples marked invalid.  With ``plant`` (:class:`~arfic.plant.PlantParams`),
-    a finite sample outside the range a controller accepts as plausible
+    a finite, unflagged sample outside the range a controller accepts as plausible
     (:class:`~arfic.control.plausibility.Plausibility`, ``u_max`` [V] the valve's limit) is refused: a log
     with P1 = 1e308 Pa is not a measurement."""
     from arfic.io.bounded import read_log_columns
@@ -112,9 +112,11 @@ def read_log(path: str | Path, plant=None, u_max: float = 10.0) -> Log:
     valid = np.isfinite(x) & np.isfinite(P1) & np.isfinite(P2)
     if F_L is not None:
         valid &= np.isfinite(F_L)
+    unflagged = np.ones(len(t), dtype=bool)
     for name, col in cols.items():
         if name in ("flag", "flags") or name.endswith("_flag") or name.startswith("flag_"):
-            valid &= np.asarray(col) == 0
+            unflagged &= np.asarray(col) == 0
+    valid &= unflagged
     # u is held over each interval: a lost command is held from the previous sample
     u = _hold(u)
     u_L = _hold(u_L) if u_L is not None else None
@@ -130,7 +132,7 @@ def read_log(path: str | Path, plant=None, u_max: float = 10.0) -> Log:
                                           ("F_L", F_L, "N", lim["F_L"][:2])]:
             if col is None:
                 continue
-            bad = np.isfinite(col) & ((col < lo) | (col > hi))
+            bad = unflagged & np.isfinite(col) & ((col < lo) | (col > hi))  # a flagged sample is skipped anyway
             if bad.any():
                 k = int(np.argmax(bad))
                 raise ConfigError(f"LOG {path}: {name}[row {k + 1}]", float(col[k]), unit,
