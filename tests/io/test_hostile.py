@@ -107,24 +107,40 @@ def _one_line_exit_2(r, needle: str) -> None:
 
 
 def _numeric_fields():
-    """(table, key) of every float a scenario's [plant], [plant_scale], [controller.params], [controller.impedance]
-    and [sensors] declare, and the scenario-level numbers and schedules."""
+    """``(where, key, controller kind)`` of every float a scenario can give: each declared component's
+    float fields at the table the scenario reads it from, the schedules, the references' and the
+    calibration's, metrics' and faults' numbers."""
+    import dataclasses
+
     from arfic.control.arc import ARCParams
     from arfic.control.impedance import ImpedanceParams
+    from arfic.control.pi import PIParams
+    from arfic.control.plausibility import Plausibility
     from arfic.declare import declared_fields
+    from arfic.fuzzy.paper import ImpedanceScaling
+    from arfic.plant.loads import SpringDamper
     from arfic.plant.params import PlantParams
-    from arfic.plant.sensors import SensorParams
+    from arfic.plant.sensors import Fault, SensorParams
+    from arfic.simulation.references import Sine
+    from arfic.simulation.scenario import Calibration, MetricsSpec
 
     def floats(cls):
-        return [f.name for f, _ in declared_fields(cls) if f.type in ("float", float, "float | None")]
+        fields = [f for f, _ in declared_fields(cls)] if hasattr(cls, "_prefix") else dataclasses.fields(cls)
+        return [f.name for f in fields if f.type in ("float", float, "float | None")]
 
-    out = [("plant", k) for k in floats(PlantParams)] + [("plant_scale", k) for k in floats(PlantParams)]
-    out += [("controller.params", k) for k in floats(ARCParams)]
-    out += [("controller.impedance", k) for k in floats(ImpedanceParams)]
-    out += [("sensors", k) for k in floats(SensorParams)]
-    return out + [("load", "u_L"), ("", "disturbance"), ("controller", "u_max"), ("controller", "u_safe"),
-                  ("reference", "value"), ("load:force", "force"), ("load:spring_damper", "stiffness"),
-                  ("load:spring_damper", "damping"), ("load:spring_damper", "contact_position")]
+    tables = [(PlantParams, "plant", "arfic"), (PlantParams, "plant_scale", "arfic"),
+              (PlantParams, "controller.model", "arfic"), (ARCParams, "controller.params", "arfic"),
+              (PIParams, "controller.params", "pi"), (ImpedanceParams, "controller.impedance", "arfic"),
+              (ImpedanceScaling, "controller.impedance.scaling", "arfic"),
+              (Plausibility, "controller.plausibility", "arc"), (SensorParams, "sensors", "arfic"),
+              (SpringDamper, "load:spring_damper", "arc"), (Sine, "reference:sine", "arc"),
+              (Calibration, "calibration", "arfic"),
+              (MetricsSpec, "metrics", "arfic"), (Fault, "faults", "arc")]
+    out = [(where, k, kind) for cls, where, kind in tables for k in floats(cls)]
+    return out + [("load", "u_L", "arfic"), ("", "disturbance", "arfic"), ("controller", "u_max", "arfic"),
+                  ("controller", "u_safe", "arfic"), ("reference", "value", "arfic"), ("load:force", "force", "arc"),
+                  ("", "duration", "arc"), ("", "control_rate", "arc")] + [
+        ("reference:trapezoid", k, "arc") for k in ("peak", "start", "ramp", "hold")]
 
 
 def test_numeric_extremes_of_every_field_are_refused_by_the_checks_or_run():
@@ -137,14 +153,24 @@ def test_numeric_extremes_of_every_field_are_refused_by_the_checks_or_run():
     from arfic.errors import ConfigError
     from arfic.simulation.scenario import parse_scenario
 
-    base = {"duration": 0.02, "reference": {"kind": "constant", "value": 0.02}, "metrics": {"settle_time": 0.0},
+    base = {"duration": 0.02, "reference": {"kind": "constant", "value": 0.02},
+            "metrics": {"settle_time": 0.0, "force_reference": "none"},  # no calibration run: 8 s each
             "load": {"kind": "cylinder", "u_L": -1.0}, "controller": {"kind": "arfic", "impedance": {"F_Ln": 1.8e4}}}
     crashes = []
-    for table, key in _numeric_fields():
+    for table, key, kind in _numeric_fields():
         for v in (1e308, -1e308, 1e-300):
             d = copy.deepcopy(base)
-            if table.startswith("load:"):
-                d["load"] = {"kind": table[5:], key: v}
+            d["controller"]["kind"] = kind
+            if kind not in ("arfic", "fixed_impedance"):
+                del d["controller"]["impedance"]
+            if ":" in table:  # a table of its own kind: load:force, reference:sine, ...
+                where, _, k = table.partition(":")
+                d[where] = {"kind": k, key: v}
+            elif table == "calibration":  # a calibration that runs
+                d["controller"]["impedance"]["F_Ln"] = "calibrate"
+                d["calibration"] = {key: v}
+            elif table == "faults":
+                d["faults"] = [{"channel": "v", "kind": "offset", key: v}]
             elif table:
                 t = d
                 for part in table.split("."):
@@ -162,7 +188,7 @@ def test_numeric_extremes_of_every_field_are_refused_by_the_checks_or_run():
             except ConfigError:
                 pass
             except Exception as e:  # noqa: BLE001 - what the test looks for
-                crashes.append(f"{table}.{key} = {v}: {type(e).__name__}: {e}")
+                crashes.append(f"{table}.{key} = {v} ({kind}): {type(e).__name__}: {e}")
     assert not crashes, "\n".join(crashes)
 
 

@@ -47,7 +47,8 @@ class PlantParams:
     A2: float = param(3.0631e-3, "m^2", "positive", within=_AREA, why=_BORE, eq="Eq 1-2, Table 3",
                       doc="Rod-side piston area (< A1)")
     m: float = param(175.0, "kg", "positive", eq="Eq 1, Table 4", doc="Lumped moving mass (1/θ1 of Table 4)")
-    b: float = param(1.0e5, "N*s/m", "nonneg", eq="Eq 1, Table 3", doc="Viscous damping coefficient")
+    b: float = param(1.0e5, "N*s/m", "nonneg", within=(0.0, 1e9), why="10 000 times the paper's",
+                     eq="Eq 1, Table 3", doc="Viscous damping coefficient")
     F_fc0: float = param(1.2e3, "N", "nonneg", eq="Eq 1, Table 3",
                          doc="Coulomb friction level; friction is F_fc0·tanh(eta·ẋ_p)")
     eta: float = param(10.0, "s/m", "nonneg", eq="Eq 1", doc="Friction smoothing slope")

@@ -344,10 +344,10 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", seed, "", "an integer >= 0")
     dt = 1.0 / rate
-    whole_periods("duration", duration, dt, " = 1/control_rate")
-    if duration * rate > MAX_PERIODS:
+    if duration * rate > MAX_PERIODS:  # first: a whole number of 1e308 s periods overflows
         raise ConfigError("duration", duration, "s", f"at most {MAX_PERIODS:.0e} control periods "
                           f"(duration × control_rate; here {duration * rate:.3g})")
+    whole_periods("duration", duration, dt, " = 1/control_rate")
 
     plant = build(PlantParams, data.get("plant"), "plant", PLANT_UNITS)
     scale_tbl = data.get("plant_scale", {})

@@ -255,6 +255,8 @@ def whole_periods(field: str, duration: float, dt: float, period: str = "") -> i
     whole number of them (it would be rounded silently) with the two nearest durations that are;
     ``period`` says where dt comes from (" = 1/control_rate")."""
     x = duration / dt
+    if not x <= MAX_PERIODS:  # also NaN; and round() of 1e308 / 1e-3 = inf would raise OverflowError
+        raise ConfigError(field, duration, "s", f"at most {MAX_PERIODS:.0e} control periods of {dt:.12g} s{period}")
     n = round(x)
     if n < 1:
         raise ConfigError(field, duration, "s", f"at least one control period ({dt:.12g} s{period})")
