@@ -280,3 +280,17 @@ def test_the_same_scenario_through_a_link_is_the_same_input(tmp_path):
     for path in (via_link, direct):
         r = CliRunner().invoke(main, ["check", str(path), "--out", str(out)])
         assert r.exit_code in (0, 1) and "arfic: error" not in r.output, r.output
+
+
+def test_a_fifo_named_manifest_json_in_out_is_not_read(tmp_path):
+    """The owner check reads --out/manifest.json: a FIFO there blocked it; now the folder is someone else's."""
+    import os
+
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "manifest.json")
+    short = tmp_path / "s.toml"
+    short.write_text("duration = 0.1\n[metrics]\nsettle_time = 0.0\n")
+    proc = subprocess.run([sys.executable, "-m", "arfic.cli", "run", str(short), "--out", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "did not write" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -110,9 +110,11 @@ def write_manifest(folder: str | Path, *, command: str, args: Sequence[str], sta
 
 def read_manifest(folder: str | Path) -> dict[str, Any] | None:
     """The folder's manifest, or ``None`` when it has none (or an unreadable one)."""
-    try:
-        data = json.loads((Path(folder) / MANIFEST).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    from arfic.io.bounded import read_bytes
+
+    try:  # bounded, and a FIFO or a device under the name refused rather than read (it would block)
+        data = json.loads(read_bytes(Path(folder) / MANIFEST, "manifest", 64 << 20).decode("utf-8"))
+    except ValueError:  # a ConfigError or bad JSON or text: no manifest arfic wrote
         return None
     return data if isinstance(data, dict) else None
 
