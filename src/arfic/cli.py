@@ -31,7 +31,7 @@ def _imported() -> None:
 import click  # noqa: E402
 import tomli_w  # noqa: E402
 
-from arfic.errors import ConfigError, ConfigNote, message  # noqa: E402
+from arfic.errors import ConfigError, ConfigNote, MissingExtra, message  # noqa: E402
 from arfic.options import OutFolder, ScenarioFile, import_option  # noqa: E402
 
 
@@ -86,7 +86,7 @@ class _Group(click.Group):
             with warnings.catch_warnings():
                 warnings.showwarning = _note_or(warnings.showwarning)
                 return super().invoke(ctx)
-        except (ConfigError, FolderError) as e:
+        except (ConfigError, FolderError, MissingExtra) as e:
             click.echo(message("error", e), err=True)
             sys.exit(2)
         except KeyboardInterrupt:
@@ -252,6 +252,11 @@ def reproduce(out: Path, quick: bool, force: bool) -> None:
               help="Also write the table as a Markdown page naming the command, date and commit.")
 def bench(json_path: Path | None, size: str, only: str | None, check: bool, md_path: Path | None) -> None:
     """Measure arfic against the tools a user would pick instead (scipy, scikit-fuzzy, simpful)."""
+    from arfic.errors import need
+
+    if only is None:  # the comparison with scikit-fuzzy and simpful, before minutes of work
+        for module in ("skfuzzy", "simpful", "networkx"):
+            need(module, "bench")
     from arfic.bench import format_table, run_benchmarks
     from arfic.io.files import atomic_write_text, write_json
 

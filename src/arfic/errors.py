@@ -66,13 +66,18 @@ def message(kind: str, text: Any) -> str:
     return f"arfic: {kind}: {one_line(str(text))}"
 
 
+class MissingExtra(ModuleNotFoundError):
+    """An optional dependency is not installed; the message names the extra that installs it (the command
+    line prints it as one ``arfic: error:`` line, exit 2)."""
+
+
 def need(module: str, extra: str):
-    """Import an optional dependency, or raise a ModuleNotFoundError that names the extra which installs it."""
+    """Import an optional dependency, or raise :class:`MissingExtra` naming the extra which installs it."""
     import importlib
 
     try:
         return importlib.import_module(module)
     except ModuleNotFoundError as e:
-        raise ModuleNotFoundError(f"{module} is not installed; it comes with arfic's '{extra}' extra: "
+        raise MissingExtra(f"{module} is not installed; it comes with arfic's '{extra}' extra: "
                                   f"pip install -e '.[{extra}]' in a checkout (or pip install "
                                   f"'arfic[{extra}]' from a wheel)", name=e.name) from None
