@@ -200,7 +200,7 @@ def test_a_log_that_is_not_a_measurement_is_refused_in_one_line(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from arfic.io.bounded import MAX_LOG_BYTES
+    from arfic.io.bounded import MAX_LOG_BYTES, MAX_LOG_COLUMNS, MAX_LOG_ROWS
 
     fig9 = Path(__file__).resolve().parents[2] / "scenarios" / "paper" / "fig09_arfic.toml"
     n = 50
@@ -224,6 +224,10 @@ def test_a_log_that_is_not_a_measurement_is_refused_in_one_line(tmp_path):
         f.write(header.encode())
         f.truncate(MAX_LOG_BYTES + 1)
     cases["big.csv"] = f"not {MAX_LOG_BYTES + 1} bytes"
+    (tmp_path / "rows.csv").write_bytes(b"t\n" + b"0\n" * (MAX_LOG_ROWS + 1))  # 2 MB: rows, not bytes
+    cases["rows.csv"] = f"at most {MAX_LOG_ROWS} rows"
+    pq.write_table(pa.table({f"c{i}": [0.0] for i in range(MAX_LOG_COLUMNS + 1)}), tmp_path / "wide.parquet")
+    cases["wide.parquet"] = f"at most {MAX_LOG_COLUMNS} columns"
     for name, needle in cases.items():
         out = tmp_path / f"out_{name}"
         r = CliRunner().invoke(main, ["identify", "fit", str(tmp_path / name), "--scenario", str(fig9),
