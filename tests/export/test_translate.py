@@ -54,7 +54,7 @@ def toy(a, x, n):
     w = [0.0, 1.0]
     w[k % 2] += y
     return (t[0] + t[1] * t[2] + m + w[0] + w[1] + len(t) + (1.0 if k % 2 == 0 else 0.0) * 0.0
-            + math.exp(-abs(x)) * math.tanh(x))
+            + math.exp(-abs(x)) * math.tanh(x) + math.log1p(abs(x)) - math.atan2(x, 3.0) * math.cos(x))
 
 
 def _build(tmp_path, root, args, entry):

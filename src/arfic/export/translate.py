@@ -31,12 +31,16 @@ import numpy as np
 from numba.core.registry import CPUDispatcher
 
 D, I, B, A = "double", "long", "int", "ax_arr"  # float64, int64, bool, float64 array (pointer and length)
-_MATH = {"sqrt": "sqrt", "exp": "exp", "tanh": "tanh"}
-_RESERVED = {"auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else", "enum",
-             "extern", "float", "for", "goto", "if", "inline", "int", "long", "register", "restrict", "return",
-             "short", "signed", "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned", "void",
-             "volatile", "while", "y0", "y1", "yn", "j0", "j1", "jn", "exp", "log", "sqrt", "tanh", "fabs", "isnan",
-             "isfinite", "NAN", "INFINITY", "abs", "div", "time", "signal", "gamma", "round", "trunc", "floor"}
+#: math functions that return a float, by C name (the same libm in both: numba calls it too)
+_MATH = {n: n for n in ("sqrt", "exp", "log", "log10", "log1p", "expm1", "sin", "cos", "tan", "asin", "acos",
+                        "atan", "atan2", "sinh", "cosh", "tanh", "hypot", "copysign", "fabs")}
+#: C keywords and <math.h> names a Python local must not take (it gets a trailing underscore)
+_RESERVED = set(_MATH) | {
+    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else", "enum", "extern",
+    "float", "for", "goto", "if", "inline", "int", "long", "register", "restrict", "return", "short", "signed",
+    "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned", "void", "volatile", "while", "y0", "y1",
+    "yn", "j0", "j1", "jn", "isnan", "isfinite", "NAN", "INFINITY", "abs", "div", "time", "signal", "gamma", "round",
+    "trunc", "floor", "ceil", "pow", "fmin", "fmax", "labs"}
 
 
 class TranslateError(ValueError):
