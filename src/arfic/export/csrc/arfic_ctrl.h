@@ -7,7 +7,8 @@
  *   arfic_ctrl_params.c   generated: the scenario's parameters, initial state and fuzzy system
  *   arfic_ctrl.c          generated: the safety shell (plausibility, fault latch, limits) and the
  *                         control law, translated from arfic's compiled kernels
- * No allocation, no global or static variables, nothing beyond <math.h>.  Build with
+ * No allocation, no variable outside the caller's struct (the parameters are one read-only constant),
+ * nothing beyond <math.h>.  Build with
  *   cc -std=c99 -O2 -ffp-contract=off -c arfic_ctrl.c arfic_ctrl_params.c     (link with -lm)
  * (-ffp-contract=off: no fused multiply-add, so the output equals arfic's simulator bit for bit).
  *
