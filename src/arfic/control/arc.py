@@ -82,12 +82,19 @@ from arfic.errors import ConfigError
 from arfic.control.plausibility import Plausibility
 from arfic.plant.params import PLANT, PlantParams
 from arfic.plant.physics import chamber_volumes, friction, ssqrt, valve_drops
+from arfic.plant.sensors import SensorParams
 
 LAWS = ("robust", "paper")
 #: Pressure-loop gain of each law, 1/(Pa·s): Table 5's, and the robust law's (see ARCParams.k3s1).
 K3S1_DEFAULT = {"paper": 5.0e-7, "robust": 1.0e-7}
 #: Adaptation modifications of each law: (dead zone on |z2| [m/s], σ [1/s]).
 ADAPT_DEFAULTS = {"paper": (0.0, 0.0), "robust": (0.0, 1.0e-3)}
+#: The noise the robust law's bandwidths and k3s1 are given at: the realistic sensor profile's
+#: (σ_x [m] with the quantum, σ_p [Pa]; :meth:`arfic.plant.sensors.SensorParams.noise_sigmas`).
+NOISE_REFERENCE = SensorParams(profile="realistic").noise_sigmas()
+#: Fastest motion observer and force filter, as bandwidth × T: beyond ``F_WT_MAX`` (ω_F T) the
+#: α-β-γ filter is replaced by the raw force, the motion observer is held at ``M_FT_MAX`` (f_M T).
+F_WT_MAX, M_FT_MAX = 0.5, 0.25
 
 
 @declared()
@@ -129,15 +136,25 @@ class ARCParams:
     eps3: float = param(1.0e5, "Pa", "positive", eq="Eq 26", doc="Width of the u_s2 term")
     dp_min: float | None = param(None, "Pa", "positive", optional=True, packed=False,
                                  doc="Floor of the pressure drops under the valve square roots; omitted: 1e-3·(P_s − P_t) of the model")
+    sensor_noise: tuple[float, float] | None = param(None, ("m", "Pa"), "nonneg", size=2, optional=True, packed=False,
+                                                     doc=(
+        "Robust law: the sensor noise the observers are designed for, [σ_x (position, its quantum included), σ_p "
+        "(each pressure)]; omitted: the scenario's [sensors] (ideal: [0, 0]), or the realistic profile's "
+        "[5.77e-7, 2e4] for a controller built without a scenario. Each observer_* bandwidth is the one at the "
+        "realistic profile's noise and scales as the steady-state Kalman filter's of its model (observer_design)"))
     observer_pressure: float = param(1.0, "Hz", "nonneg", packed=False, doc=(
-        "Robust law: bandwidth of the chamber-pressure observer (0 = raw P1, P2). It integrates the nominal "
+        "Robust law: bandwidth of the chamber-pressure observer at the realistic profile's noise, × σ_p,ref/σ_p "
+        "(0 = raw P1, P2; so is σ_p = 0). It integrates the nominal "
         "chamber model (Eqs 2–3 with θ̂3 for β_e, the applied voltage, the measured position change) and "
         "corrects toward the measurement at this bandwidth: no sensor noise and no filter lag"))
     observer_force: float = param(3.0, "Hz", "nonneg", packed=False, doc=(
-        "Robust law: bandwidth of the critically damped α-β-γ tracking filter of the measured load force (0 = raw "
-        "F_L and the [D6] Ḟ_L filter); F̂_L, Ḟ̂_L feed the impedance layer, and α2, α̇2c when observer_motion = 0"))
+        "Robust law: bandwidth of the critically damped α-β-γ tracking filter of the measured load force at the "
+        "realistic profile's noise, × (σ_p,ref/σ_p)^(1/3) (0 = raw F_L and the [D6] Ḟ_L filter; so is a bandwidth "
+        "beyond 0.5/(2πT)); F̂_L, Ḟ̂_L feed the impedance layer, and α2, α̇2c when the motion observer is off"))
     observer_motion: float = param(25.0, "Hz", "nonneg", packed=False, doc=(
-        "Robust law: bandwidth of the motion observer (0 = off: the law takes F̂_L, Ḟ̂_L of observer_force). It "
+        "Robust law: bandwidth of the motion observer at the realistic profile's noise, × (σ_x,ref/σ_x)^(1/4), at "
+        "most 0.25/T (0 = off: the law takes F̂_L, Ḟ̂_L of observer_force; it is also off where the force filter "
+        "is the faster of the two, e.g. with a noiseless force). It "
         "integrates the motion equation (Eq 1 with θ̂1, θ̂2 and the observed pressures) for x̂_p, x̂̇_p and a lumped "
         "load force F̂_d with its rate (a constant-rate model), corrected by the measured position (four poles at "
         "this bandwidth); F̂_d and its rate replace F_L and Ḟ_L in α2 and α̇2c. The impedance layer keeps the "
@@ -149,6 +166,10 @@ class ARCParams:
     desired_compensation: bool = param(True, "", "bool", packed=False, doc=(
         "Robust law: the flow compensation f1·x2 of Eq 26 uses ẋ_s instead of the measured velocity "
         "(desired-compensation ARC, Yao 1997); the feedback terms keep the measurement"))
+    velocity_gate: float = param(0.05, "m/s", "nonneg", packed=False, doc=(
+        "Robust law: the most a velocity sample may differ from the law's prediction of it, the last velocity "
+        "it used plus T times its model acceleration x̂̇2 (Eq 25); beyond, the law takes the prediction ± the "
+        "gate, so one wild but plausible sample moves the valve by at most the gate times ∂u/∂v; 0 = off"))
     adapt_deadzone: float | None = param(None, "m/s", "nonneg", optional=True, packed=False, doc=(
         "Dead zone of the adaptation: θ̂ moves only while |z2| exceeds it; omitted: the law's default, "
         "0 for 'paper', 0 for 'robust' (docs/robustness.md, section 5)"))
@@ -163,8 +184,8 @@ class ARCParams:
 
     @property
     def k3s1_value(self) -> float:
-        """k3s1 in use, 1/(Pa·s): the given one or the law's default."""
-        return self.k3s1 if self.k3s1 is not None else K3S1_DEFAULT[self.law]
+        """k3s1 in use, 1/(Pa·s): the given one or the law's default (:func:`observer_design`)."""
+        return self.k3s1 if self.k3s1 is not None else observer_design(self, 1.0)[3]
 
     def _check(self) -> None:
         n = self.name
@@ -205,30 +226,67 @@ ARC_MODEL = ("A1", "A2", "b", "F_fc0", "eta", "G", "P_s", "P_t", "C_t", "k_qx", 
 #: correction gains ``obs_M_l0..3`` (:func:`motion_observer_values`).
 ARC_P = slots("ARC_P", __name__, CTRL_P, ARC_MODEL, slot_names(ARCParams),
               "FL_a dp_min k3s1 robust obs_P_gain obs_F_wT dc deadzone sigma theta0_0 theta0_1 theta0_2",
-              "int_pos obs_M_on obs_M_l0 obs_M_l1 obs_M_l2 obs_M_l3")
+              "int_pos obs_M_on obs_M_l0 obs_M_l1 obs_M_l2 obs_M_l3 v_gate")
 #: State slots of ARC: ∫z1 [m], θ̂ (1/kg, N/kg, Pa), the Ḟ_L filter (previous F_L [N], Ḟ_L [N/s], seeded
 #: flag), and the robust law's observers: P̂1, P̂2 [Pa], F̂_L [N], its rate [N/s] and acceleration [N/s²],
 #: the previous position [m] and applied voltage [V], and their seeded flag; the motion observer's
 #: x̂_p [m], x̂̇_p [m/s], F̂_d [N] and Ḟ̂_d [N/s]; the position [m] and ẋ_s [m/s] at the last ∫z1 step
-#: (``integral_position``) and their seeded flag.
+#: (``integral_position``) and their seeded flag; the velocity gate's last velocity [m/s] and model
+#: acceleration [m/s²] (``velocity_gate``).
 ARC_S = slots("ARC_S", __name__, CTRL_S, "integ theta1 theta2 theta3 FL_prev FL_dot FL_seeded",
               "obs_P1 obs_P2 obs_F obs_Fd obs_Fdd obs_x_prev obs_u_prev obs_seeded",
-              "obs_Mx obs_Mv obs_MF obs_MFd int_x_prev int_xs_prev int_seeded")
+              "obs_Mx obs_Mv obs_MF obs_MFd int_x_prev int_xs_prev int_seeded gate_v gate_a")
 N_ARC_PARAMS = len(ARC_P)
 N_ARC_STATE = len(ARC_S)
+
+
+def observer_design(g: ARCParams, dt: float) -> tuple[float, float, float, float]:
+    """The robust law's bandwidths at its declared sensor noise: (f_P, f_F, f_M [Hz], default k3s1 [1/(Pa·s)]).
+
+    Each ``observer_*`` field is the bandwidth at :data:`NOISE_REFERENCE` (where the law was tuned,
+    docs/robustness.md); at other noise it scales as the steady-state Kalman filter of the observer's
+    model does: a chain of n integrators driven by white noise of intensity q, measured with white noise
+    of intensity r ∝ σ²T, has its optimal observer poles on a Butterworth pattern of radius (q/r)^(1/2n)
+    (Kwakernaak & Sivan, *Linear Optimal Control Systems*, 1972, Sec. 4.4.4, the dual of the
+    regulator's asymptotic poles), so the bandwidth ∝ σ^(−1/n).  Pressure observer: n = 1 (a random
+    walk of the model's error), so f_P ∝ 1/σ_p; force filter: n = 3 (constant F̈_L), ∝ σ_p^(−1/3) (the
+    load force is A3·(P_L + noise)); motion observer: n = 4 (x, v, F_d, Ḟ_d), ∝ σ_x^(−1/4).  A zero σ
+    gives the raw measurement (f = inf); the force filter beyond ω_F T = ``F_WT_MAX`` is the raw force
+    too, the motion observer stops at ``M_FT_MAX``/T and is off (f_M = 0) where the force filter is at
+    least as fast.  k3s1 (the law's default when omitted): the pressure loop's share of the valve noise
+    is k3s1 times the observed pressures' noise, σ_p·√(l/2) for the first-order observer with gain
+    l ∝ 1/σ_p, so ∝ k3s1·√σ_p; the robust default 1e-7 at the reference noise scales as √(σ_p,ref/σ_p)
+    and stops at Table 5's 5e-7.  The paper law: its Table 5 k3s1 and no observers (zeros).
+    """
+    if not g.robust:
+        return 0.0, 0.0, 0.0, K3S1_DEFAULT["paper"]
+    sx, sp = g.sensor_noise if g.sensor_noise is not None else NOISE_REFERENCE
+    rx, rp = sx / NOISE_REFERENCE[0], sp / NOISE_REFERENCE[1]
+    inf = math.inf
+    f_P = g.observer_pressure / rp if rp > 0.0 else (inf if g.observer_pressure > 0.0 else 0.0)
+    f_F = g.observer_force / rp ** (1.0 / 3.0) if rp > 0.0 else (inf if g.observer_force > 0.0 else 0.0)
+    if 2.0 * math.pi * f_F * dt > F_WT_MAX:
+        f_F = inf
+    f_M = min(g.observer_motion / rx ** 0.25 if rx > 0.0 else inf, M_FT_MAX / dt) if g.observer_motion > 0.0 else 0.0
+    if f_F == inf or f_F >= f_M:
+        f_M = 0.0
+    k3 = min(K3S1_DEFAULT["paper"], K3S1_DEFAULT["robust"] / math.sqrt(rp)) if rp > 0.0 else K3S1_DEFAULT["paper"]
+    return f_P, f_F, f_M, k3
 
 
 def arc_values(model: PlantParams, g: ARCParams, dt: float) -> dict[str, float]:
     """The nominal model's and the gains' entries of :data:`ARC_P` (all but the common prefix)."""
     plant = dict(zip(PLANT._fields, model.pack()))
+    f_P, f_F, _, _ = observer_design(g, dt)
     return {**{k: plant[k] for k in ARC_MODEL}, **field_values(g),
             "FL_a": math.exp(-dt / g.tau_FL_dot) if g.tau_FL_dot > 0 else 0.0,   # Ḟ_L filter pole
             "dp_min": g.dp_min if g.dp_min is not None else 1e-3 * (model.P_s - model.P_t),
             "k3s1": g.k3s1_value, "robust": 1.0 if g.robust else 0.0,
-            "obs_P_gain": 1.0 - math.exp(-2.0 * math.pi * g.observer_pressure * dt) if g.robust else 0.0,
-            "obs_F_wT": 2.0 * math.pi * g.observer_force * dt if g.robust else 0.0,
+            "obs_P_gain": 1.0 - math.exp(-2.0 * math.pi * f_P * dt) if f_P < math.inf else 0.0,
+            "obs_F_wT": 2.0 * math.pi * f_F * dt if f_F < math.inf else 0.0,
             "dc": 1.0 if (g.robust and g.desired_compensation) else 0.0,
             "int_pos": 1.0 if (g.robust and g.integral_position) else 0.0,
+            "v_gate": g.velocity_gate if g.robust else 0.0,
             "deadzone": g.adapt_deadzone if g.adapt_deadzone is not None else ADAPT_DEFAULTS[g.law][0],
             "sigma": g.sigma if g.sigma is not None else ADAPT_DEFAULTS[g.law][1],
             **dict(zip(("theta0_0", "theta0_1", "theta0_2"), g.initial_theta(model))),
@@ -241,9 +299,11 @@ def motion_observer_values(model: PlantParams, g: ARCParams, dt: float) -> dict[
     The error of the prediction in :func:`observe` (state x̂, x̂̇, F̂_d, Ḟ̂_d; the damping
     c = b/m discretised exactly over T) evolves as e⁺ = A e; the correction by the position
     residual r is e ← (I − l Hᵀ) e with H = [1, 0, 0, 0].  l puts the four poles of
-    A (I − l Hᵀ) at e^(−2π f_M T) (Ackermann's formula for the predictor gain A l).
+    A (I − l Hᵀ) at e^(−2π f_M T) (Ackermann's formula for the predictor gain A l), f_M the bandwidth
+    at the declared noise (:func:`observer_design`).
     """
-    on = g.robust and g.observer_motion > 0.0
+    f_M = observer_design(g, dt)[2]
+    on = f_M > 0.0
     out = {"obs_M_on": 1.0 if on else 0.0, "obs_M_l0": 0.0, "obs_M_l1": 0.0, "obs_M_l2": 0.0, "obs_M_l3": 0.0}
     if not on:
         return out
@@ -254,7 +314,7 @@ def motion_observer_values(model: PlantParams, g: ARCParams, dt: float) -> dict[
          [0.0, E, -kv * th1, -0.5 * T * kv * th1],
          [0.0, 0.0, 1.0, T],
          [0.0, 0.0, 0.0, 1.0]]
-    z = math.exp(-2.0 * math.pi * g.observer_motion * T)
+    z = math.exp(-2.0 * math.pi * f_M * T)
     # Ackermann (dual): K = φ(A) O⁻¹ e4, φ(s) = (s − z)⁴, O = [H; H A; H A²; H A³].  Plain floats in a
     # fixed order, not BLAS/LAPACK, whose kernels (picked by CPU) round differently ([D22]).
     obs, row = [], [1.0, 0.0, 0.0, 0.0]
@@ -393,7 +453,10 @@ def observe(params, state, meas):
       F̂_d advanced at Ḟ̂_d; then all four states corrected by the position residual
       x_meas − x̂_p with the gains of :func:`motion_observer_values`.  F̂_d is whatever
       force the nominal model misses (the load and any model error), so the law's α2
-      cancels that, and it never reads the load-pressure sensor.
+      cancels that, and it never reads the load-pressure sensor;
+    * velocity (``velocity_gate`` δ > 0): the law's velocity is the sample, or, where it differs from
+      the prediction v̂ = v_{k−1} + T·x̂̇2,{k−1} (the last velocity the law used and its Eq 25
+      acceleration) by more than δ, v̂ ± δ.
 
     The first sample seeds every observer with the measurement (the motion observer with
     F̂_d balancing the measured state at zero acceleration).  Arrays are read
@@ -410,6 +473,7 @@ def observe(params, state, meas):
     x_prev, u_prev, seeded, th3 = state[ARC_S.obs_x_prev], state[ARC_S.obs_u_prev], state[ARC_S.obs_seeded], state[ARC_S.theta3]
     xm, P1m, P2m, Fm = meas[MEAS.x_p], meas[MEAS.P1], meas[MEAS.P2], meas[MEAS.F_L]
     mx, mv, mF, mFd = state[ARC_S.obs_Mx], state[ARC_S.obs_Mv], state[ARC_S.obs_MF], state[ARC_S.obs_MFd]
+    v_pred = state[ARC_S.gate_v] + T * state[ARC_S.gate_a]
     fh_prev = A1 * p1 - A2 * p2
     if seeded == 0.0:
         p1, p2, f, fd, fdd, x_prev = P1m, P2m, Fm, 0.0, 0.0, xm
@@ -459,8 +523,12 @@ def observe(params, state, meas):
         law_F, law_Fd = mF, mFd
     state[ARC_S.obs_P1], state[ARC_S.obs_P2], state[ARC_S.obs_F], state[ARC_S.obs_Fd], state[ARC_S.obs_Fdd] = p1, p2, f, fd, fdd
     state[ARC_S.obs_Mx], state[ARC_S.obs_Mv], state[ARC_S.obs_MF], state[ARC_S.obs_MFd] = mx, mv, mF, mFd
-    state[ARC_S.obs_x_prev], state[ARC_S.obs_seeded] = xm, 1.0
-    return (meas[MEAS.t], xm, meas[MEAS.v], p1, p2, law_F), law_Fd, f, fd
+    vm = meas[MEAS.v]
+    gate = p[ARC_P.v_gate]
+    if gate > 0.0 and seeded != 0.0:
+        vm = min(max(vm, v_pred - gate), v_pred + gate)
+    state[ARC_S.obs_x_prev], state[ARC_S.obs_seeded], state[ARC_S.gate_v] = xm, 1.0, vm
+    return (meas[MEAS.t], xm, vm, p1, p2, law_F), law_Fd, f, fd
 
 
 @njit(cache=True, inline="always")
@@ -517,6 +585,7 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
         xa = state[ARC_S.obs_Mv]
         x2hat_dot = th1 * (A1 * x3b - p[ARC_P.b] * xa - F_L + p[ARC_P.G] - friction(p[ARC_P.F_fc0], p[ARC_P.eta], xa)[0]) + th2
     a2c_dot = d_x2 * x2hat_dot + d_fl * fl_dot + d_xs * xs_d1 + d_xs1 * xs_d2 + d_int * z1  # [D5]
+    state[ARC_S.gate_a] = x2hat_dot     # the velocity gate's prediction of the next sample (observe)
 
     V1, V2 = chamber_volumes(p[ARC_P.V01], p[ARC_P.V02], A1, A2, x1)
     h1 = 1.0 / V1
