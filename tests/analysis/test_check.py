@@ -149,3 +149,40 @@ def test_the_report_gives_the_unit_of_the_load_input():
     r = check(parse_scenario(data))
     assert "sampled loop at v_ref = 0.02 m/s, load force 15000 N:" in "\n".join(r.lines())
     assert r.to_dict()["load_input_unit"] == "N"
+
+
+def _margins_one_lambda_at_a_time(K2, K3, a, b, d):
+    """The scan of _margins as first written, one λ at a time: the oracle of the vectorised one."""
+    import math
+
+    best = None
+    for lam in np.linspace(0.0, 0.999, 1000):
+        num = lam * a + (1.0 - lam) * b
+        c = np.zeros(3)
+        k2, k3 = K2, K3
+        for l in range(3):
+            if num[l] == 0.0:
+                continue
+            if d[l] == 0.0:
+                c[l] = np.inf
+                continue
+            c[l] = math.sqrt(num[l] / ((1.0 - lam) * d[l]))
+            k2 -= a[l] / c[l]
+            k3 -= c[l] * d[l] + b[l] / c[l]
+        if best is None or min(k2, k3) > min(best[0], best[1]):
+            best = (k2, k3, c)
+    return best
+
+
+def test_margins_are_bit_identical_to_the_scan_one_lambda_at_a_time():
+    from arfic.analysis.check import _margins
+
+    rng = np.random.default_rng(3)
+    cases = [(46.0, 6.5, np.array([1e-3, 2.0, 0.0]), np.array([0.5, 0.0, 3e-4]), np.array([2e-2, 0.0, 0.0]))]
+    for _ in range(200):
+        a, b, d = (rng.lognormal(0.0, 3.0, 3) * (rng.random(3) < 0.8) for _ in range(3))
+        cases.append((float(rng.normal(20, 30)), float(rng.normal(5, 10)), a, b, d))
+    for K2, K3, a, b, d in cases:
+        got, want = _margins(K2, K3, a, b, d), _margins_one_lambda_at_a_time(K2, K3, a, b, d)
+        assert got[0] == want[0] and got[1] == want[1], (K2, K3, a, b, d)
+        assert np.array_equal(got[2], want[2])

@@ -158,3 +158,26 @@ def test_only_the_candidate_that_kills_its_worker_is_blamed(monkeypatch):
     assert [("error" in r) for r in got] == [False, True, False, False]
     assert "also when it ran alone" in got[1]["error"] and got[1]["J"] == t.EARLY_END_COST
     assert got[0]["J"] == t.evaluate([SHORT], {"k2s1": 1.8e7}, [0])["J"]
+
+
+def test_a_candidate_calibrates_once_and_costs_what_check_and_run_give(monkeypatch):
+    """One calibration per scenario and candidate (the check and the runs share it), and the same J as the
+    check and the runs done on their own."""
+    import dataclasses
+
+    from arfic.analysis.check import check
+    from arfic.analysis.tune import cost_terms, with_gains
+    from arfic.simulation.scenario import Scenario, parse_scenario
+
+    calibrated = dict(SHORT, calibration={"start_at_nominal_force": True})
+    gains = {"k2s1": 1.5e7}
+    sc = parse_scenario(with_gains(calibrated, gains)).resolve()
+    assert check(sc).passed
+    want = [cost_terms(dataclasses.replace(sc, seed=s).run()[1]) for s in (0, 1)]
+    calls = []
+    real = Scenario.calibrate_nominal_force
+    monkeypatch.setattr(Scenario, "calibrate_nominal_force", lambda self, *a: calls.append(1) or real(self, *a))
+    got = evaluate([calibrated], gains, seeds=[0, 1])
+    assert len(calls) == 1
+    for k in ("J", "e_rms", "chatter", "u_rms", "F_rms"):
+        assert got[k] == float(np.mean([w[k] for w in want])), k

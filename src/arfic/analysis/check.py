@@ -130,25 +130,21 @@ def _margins(K2: float, K3: float, a: np.ndarray, b: np.ndarray, d: np.ndarray) 
     """max over c of min(k2(c), k3(c)) (module docstring): ``(k2, k3, c_θ3 diagonal)``.
 
     For a weight λ the c minimising λ(K2 − k2) + (1 − λ)(K3 − k3) is
-    c_l² = (λ a_l + (1 − λ) b_l) / ((1 − λ) d_l); λ is scanned over [0, 1).
+    c_l² = (λ a_l + (1 − λ) b_l) / ((1 − λ) d_l); λ is scanned over [0, 1), all 1000 values at once
+    (each the same float operations, in the same order, as one λ at a time); the first best λ wins.
     """
-    best = None
-    for lam in np.linspace(0.0, 0.999, 1000):
-        num = lam * a + (1.0 - lam) * b
-        c = np.zeros(3)
-        k2, k3 = K2, K3
+    lam = np.linspace(0.0, 0.999, 1000)[:, None]
+    num = lam * a + (1.0 - lam) * b
+    use = (num != 0.0) & (d != 0.0)    # num = 0: c_l → 0 costs nothing; d = 0: c_l → ∞ costs nothing
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.where(use, np.sqrt(num / ((1.0 - lam) * d)), np.where(num != 0.0, np.inf, 0.0))
+        k2, k3 = np.full(len(lam), K2), np.full(len(lam), K3)
         for l in range(3):
-            if num[l] == 0.0:
-                continue            # c_l → 0 costs nothing
-            if d[l] == 0.0:
-                c[l] = np.inf       # c_l → ∞ costs nothing
-                continue
-            c[l] = math.sqrt(num[l] / ((1.0 - lam) * d[l]))
-            k2 -= a[l] / c[l]
-            k3 -= c[l] * d[l] + b[l] / c[l]
-        if best is None or min(k2, k3) > min(best[0], best[1]):
-            best = (k2, k3, c)
-    return best
+            k2 = k2 - np.where(use[:, l], a[l] / c[:, l], 0.0)
+            k3 = k3 - np.where(use[:, l], c[:, l] * d[l] + b[l] / c[:, l], 0.0)
+    m = np.where(k3 < k2, k3, k2)      # Python's min(k2, k3)
+    i = 0 if np.isnan(m[0]) else int(np.argmax(np.where(np.isnan(m), -np.inf, m)))
+    return k2[i], k3[i], c[i].copy()
 
 
 def gain_conditions(pms: list[PeriodMap], zs: list[np.ndarray], arc, theta0) -> tuple[GainCondition, GainCondition]:

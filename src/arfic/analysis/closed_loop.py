@@ -181,8 +181,7 @@ class PeriodMap:
     def guess(self) -> np.ndarray:
         """A start for :func:`steady_point`: the plant's steady motion at v_ref, the filters settled."""
         sc = self.scenario
-        op = operating_point(self.v_ref, self.load_input, self.actuator, x_p=self.x_p)
-        x = op.x
+        x, u0 = _steady_motion(self.v_ref, self.load_input, self.actuator, self.x_p)
         z = [x[1], x[2], x[3]] + ([x[4]] if self.cylinder else [])
         if self.realistic:
             b1, b2, a1, a2 = (self.sp[SENSOR_P.b1], self.sp[SENSOR_P.b2], self.sp[SENSOR_P.a1],
@@ -191,12 +190,29 @@ class PeriodMap:
             z += [v * sc.dt, (b1 - a1 + b2 - a2) * v, (b2 - a2) * v]
         FL = self._sense(self.t, x, self.p, self.load, self.exo, self.sp, self._noise, np.zeros(N_SENSOR_STATE),
                          np.zeros(N_MEAS))
-        start = {"int_z1": 0.0, "F_L_prev": FL, "F_L_dot": 0.0, "w": 0.0, "pi_int": float(op.u[0]),
+        start = {"int_z1": 0.0, "F_L_prev": FL, "F_L_dot": 0.0, "w": 0.0, "pi_int": u0,
                  "obs_P1": x[2], "obs_P2": x[3], "obs_F": FL, "obs_Fd": 0.0, "obs_Fdd": 0.0,
-                 "obs_dx": x[1] * sc.dt, "obs_u_prev": float(op.u[0]),
+                 "obs_dx": x[1] * sc.dt, "obs_u_prev": u0,
                  "obs_Mdx": x[1] * sc.dt, "obs_Mv": x[1], "obs_MF": FL, "obs_MFd": 0.0, "int_dx": x[1] * sc.dt, "int_xs": self.v_ref}
         z += [start[nm] for _, nm, _ in self.dyn]
         return np.array(z)
+
+
+_STEADY_MOTION: dict = {}
+
+
+def _steady_motion(v_ref: float, load_input: float, actuator, x_p: float) -> tuple[np.ndarray, float]:
+    """``(x, u)`` of the plant's steady motion (:func:`~arfic.plant.iosys.operating_point`), computed once per
+    plant, load and point in a process: a tuning's candidates differ in their gains, not in the plant."""
+    key = (float(v_ref), float(load_input), float(x_p), repr(actuator.plant), type(actuator.load),
+           actuator.packed[1].tobytes())
+    if key not in _STEADY_MOTION:
+        if len(_STEADY_MOTION) >= 256:
+            _STEADY_MOTION.clear()
+        op = operating_point(v_ref, load_input, actuator, x_p=x_p)
+        _STEADY_MOTION[key] = (op.x.copy(), float(op.u[0]))
+    x, u = _STEADY_MOTION[key]
+    return x.copy(), u
 
 
 def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:

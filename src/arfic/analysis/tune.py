@@ -85,13 +85,17 @@ def evaluate(sources: Sequence[dict], values: dict[str, float], seeds: Sequence[
     from arfic.simulation.scenario import parse_scenario
 
     scs = [parse_scenario(with_gains(s, values), name=str(s.get("name", "scenario"))) for s in sources]
+    resolved: list = [None] * len(scs)  # each scenario's calibration once: for the check and for the runs
     if check_first:
         fails = 0
-        checked = list(scs)
+        checked: list = list(enumerate(scs))
         if corners:
-            checked += [parse_scenario(dict(with_gains(s, values), plant_scale=c)) for s in sources for c in CORNERS]
-        for sc in checked:
+            checked += [(None, parse_scenario(dict(with_gains(s, values), plant_scale=c)))
+                        for s in sources for c in CORNERS]
+        for k, sc in checked:
             try:
+                if k is not None:
+                    sc = resolved[k] = sc.resolve()
                 r = check(sc)
                 fails += sum(not c.holds for c in (r.eq18, r.eq26) if c is not None)
                 fails += sum(not s.stable for s in r.stability) + len(r.failures)
@@ -100,8 +104,8 @@ def evaluate(sources: Sequence[dict], values: dict[str, float], seeds: Sequence[
         if fails:
             return {"J": CHECK_FAIL_COST * (1 + fails), **_NO_TERMS, "check_failures": float(fails)}
     rows = []
-    for sc in scs:
-        base = sc.resolve()
+    for sc, base in zip(scs, resolved):
+        base = sc.resolve() if base is None else base
         for seed in seeds:
             s = dataclasses.replace(base, seed=int(seed))
             rows.append(cost_terms(s.run()[1]))
