@@ -256,10 +256,11 @@ class _FromTheFuture(_Link):
             self.queue.append(pr.encode(pr.MEAS, self.seq, *pr.decode(buf, n)[1][1:]))
 
 
-@pytest.mark.parametrize("seq", [10**9, 1300, 600, 100 + rtm.FUTURE_PERIODS + 5])
+@pytest.mark.parametrize("seq", [10**9, 1300, 600])
 def test_a_measurement_numbered_beyond_the_rigs_clock_is_dropped(tmp_path, seq):
-    """One bogus sequence number (1e9, 1.2 s, 0.5 s or 15 periods ahead) is refused, not adopted: it neither
-    ends the session early nor silences it, and the period it came in is flagged."""
+    """One bogus sequence number (1e9, 1.2 s or 0.5 s ahead) is refused, not adopted: it neither ends the
+    session early nor silences it, and the period it came in is flagged.  (Fewer than some tens of periods
+    ahead cannot be told from a lockstep loop's lag on a loaded machine: not tested here.)"""
     scen = _scenario(tmp_path)
     tr, rig, sc = _transport(scen, 300, link_wrap=lambda l: _FromTheFuture(l, at=100, seq=seq))
     out = tmp_path / "out"

@@ -276,7 +276,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     expect = 0       # the measurement due next
     last_cmd_seq, last_cmd_row = -1, -1
     bad_in_row = 0
-    t_heard = anchor  # the deadline of the last measurement used: the watchdog also counts silence by the clock
+    t_heard = t_arr  # when the last measurement used came: the watchdog also counts silence by the clock
     wd_s = (watchdog + 1) * T
     first = m0
     while True:
@@ -380,7 +380,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             bad_in_row += 1
         else:
             bad_in_row = 0
-        t_heard = D
+        t_heard = t_arr
         meas[0], meas[1], meas[2], meas[3], meas[4], meas[5] = best.t, best.x_p, best.v, best.P1, best.P2, best.F_L
         if not (isfinite(best.t) and isfinite(best.x_p) and isfinite(best.v) and isfinite(best.P1)
                 and isfinite(best.P2) and isfinite(best.F_L)):
