@@ -60,8 +60,7 @@ def shipped_scenario(name: str) -> Path | None:
 class ScenarioFile(click.ParamType):
     """A scenario: a TOML file's path, or the name of a shipped one (``paper/fig09``; ``arfic scenarios list``).
 
-    An existing path wins; a name that is no file and no shipped scenario stays a path, which the bounded
-    reader refuses in one line ("No such file")."""
+    An existing path (or link) wins; a name that is neither is refused in one line."""
 
     name = "scenario"
 
@@ -75,7 +74,10 @@ class ScenarioFile(click.ParamType):
             found = shipped_scenario(value)
         except click.BadParameter as e:
             self.fail(str(e), param, ctx)
-        return found if found is not None else path
+        if found is None:
+            self.fail(f"{value!r}: No such file, and no shipped scenario of that name (arfic scenarios list)",
+                      param, ctx)
+        return found
 
 
 def _import_extensions(ctx, param, value):
