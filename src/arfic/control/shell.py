@@ -65,30 +65,23 @@ def plausible(params, state, m):
     lims = ((params[P.lo_x_p], params[P.hi_x_p], params[P.rate_x_p]), (params[P.lo_v], params[P.hi_v], params[P.rate_v]),
             (params[P.lo_P1], params[P.hi_P1], params[P.rate_P1]), (params[P.lo_P2], params[P.hi_P2], params[P.rate_P2]),
             (params[P.lo_F_L], params[P.hi_F_L], params[P.rate_F_L]))
-    goods = (state[S.good_x_p], state[S.good_v], state[S.good_P1], state[S.good_P2], state[S.good_F_L])
-    tgood = (state[S.good_t_x_p], state[S.good_t_v], state[S.good_t_P1], state[S.good_t_P2], state[S.good_t_F_L])
     vals = (m[MEAS.x_p], m[MEAS.v], m[MEAS.P1], m[MEAS.P2], m[MEAS.F_L])
     n_rep, nonfin = 0, False
-    out_v = [0.0, 0.0, 0.0, 0.0, 0.0]
-    out_g = [0.0, 0.0, 0.0, 0.0, 0.0]
-    out_t = [0.0, 0.0, 0.0, 0.0, 0.0]
+    # the last good values are the state's slots good_* and good_t_* (each channel's in a row, in CHANNELS'
+    # order); no list or array is made: an allocation per period cost the fast loop a third of its time
     for i in range(5):
         lo, hi, rate = lims[i]
-        bad, nf = _check_channel(vals[i], t, lo, hi, rate, goods[i], tgood[i], seeded, T)
-        if bad:
+        bad, nf = _check_channel(vals[i], t, lo, hi, rate, state[S.good_x_p + i], state[S.good_t_x_p + i], seeded, T)
+        if bad:  # the channel keeps its last good value and time
             n_rep += 1
             nonfin = nonfin or nf
-            out_v[i], out_g[i], out_t[i] = goods[i], goods[i], tgood[i]
         else:
-            out_v[i], out_g[i], out_t[i] = vals[i], vals[i], t
+            state[S.good_x_p + i], state[S.good_t_x_p + i] = vals[i], t
     unrecoverable = n_rep > 0 and seeded == 0.0
-    state[S.good_x_p], state[S.good_v], state[S.good_P1], state[S.good_P2], state[S.good_F_L] = (
-        out_g[0], out_g[1], out_g[2], out_g[3], out_g[4])
-    state[S.good_t_x_p], state[S.good_t_v], state[S.good_t_P1], state[S.good_t_P2], state[S.good_t_F_L] = (
-        out_t[0], out_t[1], out_t[2], out_t[3], out_t[4])
     if not unrecoverable:
         state[S.good_seeded] = 1.0
-    return (t, out_v[0], out_v[1], out_v[2], out_v[3], out_v[4]), n_rep, nonfin, unrecoverable
+    return (t, state[S.good_x_p], state[S.good_v], state[S.good_P1], state[S.good_P2], state[S.good_F_L]), n_rep, \
+        nonfin, unrecoverable
 
 
 @njit(cache=True)
