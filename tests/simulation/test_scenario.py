@@ -213,3 +213,30 @@ def test_a_calibration_that_measures_no_nominal_force_is_refused(change, fragmen
     assert ei.value.field == "calibration"
     for f in fragments:
         assert f in str(ei.value)
+
+
+def test_scenarios_that_differ_after_the_calibration_share_it(monkeypatch):
+    """One calibration run per distinct calibration input in a process, the same F_Ln as a fresh one; any input
+    of the run (the gains, the plant, the seed of realistic sensors, the calibration's duration) is a new one."""
+    from arfic.simulation import scenario as S
+
+    base = tomllib.loads((ROOT / "scenarios" / "paper" / "fig09_arfic.toml").read_text())
+    base["sensors"] = {"profile": "realistic"}
+    runs = []
+    real = S.Scenario._calibrate
+    monkeypatch.setattr(S.Scenario, "_calibrate", lambda self, *a: runs.append(1) or real(self, *a))
+    monkeypatch.setattr(S, "_CALIBRATIONS", {})
+    F = parse_scenario(base).calibrate_nominal_force()
+    after = [{"controller": {"kind": "arfic", "impedance": {"F_Ln": "calibrate", "band": 0.2}}},
+             {"metrics": {"settle_time": 2.0}}, {"duration": 10.0}, {"load": {"kind": "cylinder", "u_L": {
+                 "times": [0.0, 6.0], "values": [-1.0, -0.5]}}}]
+    for change in after:
+        assert parse_scenario({**base, **change}).calibrate_nominal_force() == F
+    assert len(runs) == 1
+    before = [{"seed": 1}, {"plant_scale": {"m": 1.1}}, {"calibration": {"duration": 7.0, "window": 1.0}},
+              {"controller": {"kind": "arfic", "impedance": {"F_Ln": "calibrate"}, "params": {"k1": 20.0}}}]
+    for k, change in enumerate(before):
+        assert parse_scenario({**base, **change}).calibrate_nominal_force() != F
+        assert len(runs) == 2 + k
+    monkeypatch.setattr(S, "_CALIBRATIONS", {})
+    assert parse_scenario(base).calibrate_nominal_force() == F and len(runs) == 6

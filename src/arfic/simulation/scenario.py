@@ -147,6 +147,10 @@ class MetricsSpec:
             _number("metrics.force_reference", fr, "N")
 
 
+
+#: Calibrated F_Ln [N] (or the ConfigError) by everything the calibration run reads (:meth:`calibrate_nominal_force`).
+_CALIBRATIONS: dict = {}
+
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario (see the module docstring for the file format)."""
@@ -192,10 +196,29 @@ class Scenario:
         args = {k: v for k, v in self.controller_args.items() if k in ("model", "u_max", "u_safe")}
         params = self.controller_args.get("params")
         ctrl = ARC(params=params if isinstance(params, ARCParams) else ARCParams(), dt=self.dt, **args)
+        act, sensors = self.actuator(load=load), dataclasses.replace(self.sensors, faults=())
+        # everything the run and the checks below read: scenarios that differ only after the calibration
+        # (a sweep's impedance or metrics points, a tuning's seeds) share one calibration per process
+        key = (ctrl.params.tobytes(), ctrl.initial_state.tobytes(), self.reference.pack().tobytes(),
+               *(a.tobytes() for a in act.packed), act.initial_state().tobytes(), repr(sensors), self.seed, self.dt,
+               self.substeps, self.calibration.duration, self.calibration.window, check)
+        if key not in _CALIBRATIONS:
+            if len(_CALIBRATIONS) >= 1024:
+                _CALIBRATIONS.clear()
+            try:
+                _CALIBRATIONS[key] = self._calibrate(ctrl, act, sensors, check)
+            except ConfigError as e:
+                _CALIBRATIONS[key] = e
+        got = _CALIBRATIONS[key]
+        if isinstance(got, ConfigError):
+            raise ConfigError(got.field, got.value, got.unit, got.allowed)
+        return got
+
+    def _calibrate(self, ctrl, act, sensors, check: bool) -> float:
+        """:meth:`calibrate_nominal_force`'s run of ``ctrl`` on ``act`` and its checks."""
         try:
-            res = simulate(ctrl, self.reference, actuator=self.actuator(load=load),
-                           duration=self.calibration.duration, dt=self.dt, substeps=self.substeps,
-                           sensors=dataclasses.replace(self.sensors, faults=()), seed=self.seed)
+            res = simulate(ctrl, self.reference, actuator=act, duration=self.calibration.duration, dt=self.dt,
+                           substeps=self.substeps, sensors=sensors, seed=self.seed)
         except ConfigError as e:
             raise ConfigError(f"calibration.{e.field}", e.value, e.unit, e.allowed) from None
         if not res.completed:
