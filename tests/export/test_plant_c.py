@@ -194,4 +194,4 @@ def test_self_contained(tmp_path):
                                                                check=True).stdout.splitlines()]
         kinds = {k for k, s in syms if not (k == "r" and s.startswith(".LC"))}  # the compiler's literal pool
         assert kinds <= {"T", "t", "U"}, (name, syms)
-        assert {s for k, s in syms if k == "U"} <= {"sqrt", "exp", "pow", "tanh"}, (name, syms)
+        assert {s for k, s in syms if k == "U"} <= {"sqrt", "exp", "pow", "tanh", "log"}, (name, syms)

@@ -31,7 +31,7 @@ import numpy as np
 from numba.core.registry import CPUDispatcher
 
 D, I, B, A = "double", "long", "int", "ax_arr"  # float64, int64, bool, float64 array (pointer and length)
-_MATH = {"sqrt": "sqrt", "exp": "exp", "tanh": "tanh"}
+_MATH = {"sqrt": "sqrt", "exp": "exp", "tanh": "tanh", "log": "log"}
 _RESERVED = {"auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else", "enum",
              "extern", "float", "for", "goto", "if", "inline", "int", "long", "register", "restrict", "return",
              "short", "signed", "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned", "void",
@@ -48,6 +48,7 @@ class Tup:
     """A tuple type: its element types (homogeneous ones become a C array inside a struct)."""
 
     items: tuple
+    names: tuple = field(default=(), compare=False)   # a namedtuple's fields (read as attributes)
 
     @property
     def uniform(self) -> bool:
@@ -66,14 +67,14 @@ def _code(t) -> str:
 
 def _unify(a, b, where):
     if a is None or a == b:
-        return b
+        return a if getattr(a, "names", None) else b
     if b is None:
         return a
     nums = {B: 0, I: 1, D: 2}
     if a in nums and b in nums:
         return a if nums[a] > nums[b] else b
     if isinstance(a, Tup) and isinstance(b, Tup) and len(a.items) == len(b.items):
-        return Tup(tuple(_unify(x, y, where) for x, y in zip(a.items, b.items)))
+        return Tup(tuple(_unify(x, y, where) for x, y in zip(a.items, b.items)), a.names or b.names)
     raise TranslateError(f"{where}: types {a} and {b} do not unify")
 
 
@@ -172,7 +173,7 @@ class Translator:
     def _callee(self, f: _Func, call: ast.Call):
         obj = self._resolve(f, call.func) if isinstance(call.func, (ast.Name, ast.Attribute)) else None
         if isinstance(obj, CPUDispatcher):
-            return self.funcs.get((obj.py_func, tuple(self.type_of(f, a) for a in call.args)))
+            return self.funcs.get((obj.py_func, tuple(self.type_of(f, a) for a in self._call_args(call, obj))))
         return None
 
     def _assign_type(self, f: _Func, target, t, node):
@@ -195,9 +196,13 @@ class Translator:
     def _type_body(self, f: _Func, body):
         for st in body:
             if isinstance(st, ast.Assign):
-                if len(st.targets) != 1:
-                    raise self._err(f, st, "one target per assignment")
                 v = st.value
+                if len(st.targets) > 1:
+                    if not all(isinstance(t, ast.Name) for t in st.targets):
+                        raise self._err(f, st, "a chained assignment stores to names only")
+                    for t in st.targets:
+                        self._assign_type(f, t, self.type_of(f, v), st)
+                    continue
                 obj = self._resolve(f, v) if isinstance(v, ast.Name) else None
                 if isinstance(st.targets[0], ast.Name) and obj is not None and id(obj) in self.layouts:
                     f.aliases[st.targets[0].id] = obj       # P = CTRL_P: a name for the slot tuple
@@ -260,6 +265,8 @@ class Translator:
         if isinstance(e, ast.Attribute):
             if e.attr == "shape":
                 return "shape"
+            if isinstance(e.value, ast.Name) and e.value.id in f.locals:
+                return self._field(f, e)[1]
             obj = self._resolve(f, e)
             if obj is None:
                 raise self._err(f, e, f"attribute {e.attr} of a local")
@@ -269,8 +276,12 @@ class Translator:
         if isinstance(e, ast.BinOp):
             a, b = self.type_of(f, e.left), self.type_of(f, e.right)
             if not isinstance(e.op, (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.FloorDiv, ast.Mod, ast.BitOr,
-                                     ast.BitAnd)):
+                                     ast.BitAnd, ast.Pow)):
                 raise self._err(f, e, f"operator {type(e.op).__name__} is not translated")
+            if isinstance(e.op, ast.Pow):
+                if (a, b) != (D, D):   # numba's float ** int multiplies; only llvm.pow (libm's pow) is taken
+                    raise self._err(f, e, "** of two floats only")
+                return D
             if isinstance(e.op, (ast.FloorDiv, ast.Mod)) and D in (a, b):
                 raise self._err(f, e, f"{type(e.op).__name__} of floats is not translated (integers only)")
             if isinstance(e.op, ast.Div):
@@ -293,8 +304,11 @@ class Translator:
             if bt == "shape":
                 return I
             if isinstance(e.slice, ast.Slice):
+                if isinstance(bt, Tup):
+                    lo, hi = self._tuple_bounds(f, e, bt)
+                    return Tup(bt.items[lo:hi])
                 if bt != A:
-                    raise self._err(f, e, "slices of arrays only")
+                    raise self._err(f, e, "slices of arrays and tuples only")
                 return A
             it = self.type_of(f, e.slice)
             if bt == A:
@@ -320,6 +334,54 @@ class Translator:
             return "slots"
         return "object"
 
+    def _field(self, f: _Func, e: ast.Attribute) -> tuple:
+        """(index, type) of the field ``e.attr`` of a local namedtuple ``e.value``."""
+        t = f.locals[e.value.id]
+        if t is None:
+            return 0, None       # typed on a later pass
+        if not (isinstance(t, Tup) and e.attr in t.names):
+            raise self._err(f, e, f"attribute {e.attr} of a local that is not a namedtuple with that field")
+        i = t.names.index(e.attr)
+        return i, t.items[i]
+
+    def _tuple_bounds(self, f: _Func, e: ast.Subscript, t: Tup) -> tuple:
+        sl = e.slice
+        if sl.step is not None:
+            raise self._err(f, e, "slices without a step")
+        lo = self._const_int(f, sl.lower) if sl.lower is not None else 0
+        hi = self._const_int(f, sl.upper) if sl.upper is not None else len(t.items)
+        return range(len(t.items))[lo:hi].start, range(len(t.items))[lo:hi].stop
+
+    def _call_args(self, call: ast.Call, obj) -> list:
+        """The arguments of ``call``, a compiled function's defaults filled in for those left out."""
+        args = list(call.args)
+        if isinstance(obj, CPUDispatcher):
+            py = obj.py_func
+            missing = py.__code__.co_argcount - len(args)
+            defaults = py.__defaults__ or ()
+            if 0 < missing <= len(defaults):
+                for v in defaults[len(defaults) - missing:]:
+                    node = ast.parse(repr(v), mode="eval").body
+                    for sub in ast.walk(node):
+                        sub.lineno, sub.col_offset = call.lineno, call.col_offset
+                    args.append(node)
+        return args
+
+    @staticmethod
+    def _namedtuple(obj) -> bool:
+        return isinstance(obj, type) and issubclass(obj, tuple) and hasattr(obj, "_fields")
+
+    def _fields_of(self, f: _Func, e: ast.Call, obj) -> list:
+        """The arguments of a namedtuple's construction in its fields' order."""
+        by_name = dict(zip(obj._fields, e.args))
+        for k in e.keywords:
+            if k.arg not in obj._fields or k.arg in by_name:
+                raise self._err(f, e, f"{obj.__name__}: field {k.arg!r} unknown or given twice")
+            by_name[k.arg] = k.value
+        if len(by_name) != len(obj._fields):
+            raise self._err(f, e, f"{obj.__name__}: every field must be given")
+        return [by_name[n] for n in obj._fields]
+
     def _const_int(self, f, e) -> int:
         if isinstance(e, ast.Constant) and isinstance(e.value, int):
             return e.value
@@ -331,15 +393,17 @@ class Translator:
         raise self._err(f, e, "an index into a mixed tuple must be a constant")
 
     def _call_type(self, f: _Func, e: ast.Call):
-        if e.keywords:
-            raise self._err(f, e, "no keyword arguments")
         fn = e.func
+        obj = self._resolve(f, fn) if isinstance(fn, (ast.Name, ast.Attribute)) else None
+        if self._namedtuple(obj):
+            return Tup(tuple(self.type_of(f, a) for a in self._fields_of(f, e, obj)), tuple(obj._fields))
+        if e.keywords:
+            raise self._err(f, e, "no keyword arguments (but to build a namedtuple)")
         if isinstance(fn, ast.Attribute) and fn.attr == "copy" and not e.args:
             if self.type_of(f, fn.value) != A:
                 raise self._err(f, e, ".copy() of arrays only")
             return A
-        obj = self._resolve(f, fn) if isinstance(fn, (ast.Name, ast.Attribute)) else None
-        args = [self.type_of(f, a) for a in e.args]
+        args = [self.type_of(f, a) for a in self._call_args(e, obj)]
         if isinstance(obj, CPUDispatcher):
             g = self.function(obj, tuple(args))
             if g.ret is None:
@@ -358,7 +422,7 @@ class Translator:
             return I
         if obj is float:
             return D
-        if obj in (np.isfinite, np.isnan):
+        if obj in (np.isfinite, np.isnan, math.isfinite, math.isnan):
             return B
         if obj in (np.minimum, np.maximum):
             return D
@@ -444,6 +508,12 @@ class Translator:
             tgt, v = st.targets[0], st.value
             if isinstance(tgt, ast.Name) and tgt.id in f.aliases:
                 return []
+            if len(st.targets) > 1:          # a = b = v: v once, then the stores left to right
+                tmp = self._new_tmp(self.type_of(f, v))
+                out = [f"{ind}{tmp} = {_bare(self._expr(v, whole=True))};"]
+                for t_ in st.targets:
+                    out += self._store(t_, tmp, d)
+                return out
             if isinstance(tgt, ast.Tuple):
                 if isinstance(v, ast.Tuple) and self._independent(tgt, v):   # a, b = x, y: one store after another
                     out = []
@@ -572,6 +642,8 @@ class Translator:
         return ops[type(op)]
 
     def _binop_expr(self, op, a: str, b: str, ta, tb) -> str:
+        if isinstance(op, ast.Pow):
+            return f"pow({a}, {b})"
         if isinstance(op, ast.FloorDiv):
             return f"ax_floordiv({a}, {b})"
         if isinstance(op, ast.Mod):
@@ -598,6 +670,8 @@ class Translator:
                 return self.layouts[id(obj)]
             return self._const(e, obj)
         if isinstance(e, ast.Attribute):
+            if isinstance(e.value, ast.Name) and e.value.id in f.locals:
+                return self._member(self._name(e.value.id), f.locals[e.value.id], self._field(f, e)[0])
             obj = self._resolve(f, e)
             base = self._resolve(f, e.value)
             if base is not None and id(base) in self.layouts:
@@ -654,6 +728,17 @@ class Translator:
                     raise self._err(f, e, "shape[0] only")
                 return f"{self._expr(e.value.value)}.n"
             base = self._expr(e.value)
+            if isinstance(e.slice, ast.Slice) and isinstance(bt, Tup):   # a new tuple of the members
+                self._check_pure(e.value)
+                lo, hi = self._tuple_bounds(f, e, bt)
+                t = Tup(bt.items[lo:hi])
+                pre = ""
+                if not isinstance(e.value, ast.Name):      # evaluated once, into a temporary
+                    tmp = self._new_tmp(bt)
+                    pre, base = f"{tmp} = {_bare(base)}, ", tmp
+                inner = ", ".join(self._member(base, bt, i) for i in range(lo, hi))
+                lit = self._literal(t, inner)
+                return f"(({pre}{lit}))" if pre else lit
             if isinstance(e.slice, ast.Slice):
                 if e.slice.step is not None:
                     raise self._err(f, e, "slices without a step")
@@ -668,6 +753,10 @@ class Translator:
         if isinstance(e, ast.Call):
             return self._call(e, whole)
         raise self._err(f, e, f"expression {type(e).__name__}")
+
+    def _literal(self, t: Tup, inner: str) -> str:
+        """A compound literal of the tuple type ``t`` from its members' C, ``inner``."""
+        return f"(({self._tuple_c(t)}){{{{{inner}}}}})" if t.uniform else f"(({self._tuple_c(t)}){{{inner}}})"
 
     def _cast(self, e, t) -> str:
         s = self._expr(e, as_type=t if isinstance(t, Tup) else None)
@@ -701,10 +790,18 @@ class Translator:
             self._copies += 1
             return f"ax_copy({self._expr(fn.value)}, ax_copy{k}, {self.copy_max})"
         obj = self._resolve(f, fn)
-        args = [self._expr(a) for a in e.args]
-        for a in e.args:
+        if self._namedtuple(obj):
+            t = self._call_type(f, e)
+            vals = self._fields_of(f, e, obj)
+            for a in vals:
+                self._check_pure(a)
+            parts = [self._cast(a, ti) for a, ti in zip(vals, t.items)]
+            return self._literal(t, ", ".join(parts))
+        nodes = self._call_args(e, obj)
+        args = [self._expr(a) for a in nodes]
+        for a in nodes:
             self._check_pure(a)
-        types = [self.type_of(f, a) for a in e.args]
+        types = [self.type_of(f, a) for a in nodes]
         if isinstance(obj, CPUDispatcher):
             g = self.function(obj, tuple(types))
             return f"{g.cname}({', '.join(args)})"
@@ -729,9 +826,9 @@ class Translator:
             return f"((long)({args[0]}))"
         if obj is float:
             return f"((double)({args[0]}))"
-        if obj is np.isfinite:
+        if obj is np.isfinite or obj is math.isfinite:
             return f"(isfinite({args[0]}) != 0)"
-        if obj is np.isnan:
+        if obj is np.isnan or obj is math.isnan:
             return f"(isnan({args[0]}) != 0)"
         if obj is np.minimum:
             return f"ax_np_minimum({args[0]}, {args[1]})"
