@@ -6,6 +6,7 @@ from __future__ import annotations
 import ctypes
 import math
 import subprocess
+from collections import namedtuple
 
 import numpy as np
 import pytest
@@ -86,6 +87,43 @@ def test_toy_bit_for_bit(tmp_path):
         got = lib.toy_entry(a_c.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), 8, x, n)
         assert np.float64(got).view(np.uint64) == np.float64(want).view(np.uint64), (trial, got, want)
         assert np.array_equal(a_py.view(np.uint64), a_c.view(np.uint64))   # the store through the slice
+
+
+Pair = namedtuple("Pair", "lo hi ok")
+
+
+@njit(inline="always")
+def _pair_of(x, y):
+    return Pair(ok=x <= y, hi=max(x, y), lo=min(x, y))
+
+
+@njit
+def _three(x, scale=2.0, flip=False):
+    return (x * scale, -x if flip else x, x ** 0.5 if x > 0.0 else math.nan)
+
+
+@njit
+def toy2(x, y):
+    """A namedtuple built by keyword and read by attribute, default arguments, a = b = v, float ** float,
+    tuple slices, math.log / isfinite / inf."""
+    p = _pair_of(x, y)
+    a = b = p.hi - p.lo
+    t = _three(x)[1:]
+    u = _three(y, 0.5, True)
+    head = u[:2]
+    z = (abs(x) + 1.0) ** (y if math.isfinite(y) else 0.5) + math.log(a + 1.0) + b
+    return z + head[0] + head[1] + t[0] + (t[1] if math.isfinite(t[1]) else math.inf) + (1.0 if p.ok else -1.0)
+
+
+def test_toy2_bit_for_bit(tmp_path):
+    lib = _build(tmp_path, toy2, (D, D), "double toy2_entry(double x, double y)\n{\n    return @F@(x, y);\n}\n")
+    lib.toy2_entry.restype = ctypes.c_double
+    lib.toy2_entry.argtypes = [ctypes.c_double, ctypes.c_double]
+    rng = np.random.default_rng(5)
+    for trial in range(3000):
+        x, y = (float(rng.choice([rng.normal(0.0, 3.0), 0.0, -0.0, np.nan, np.inf, 2.5])) for _ in range(2))
+        want, got = toy2(x, y), lib.toy2_entry(x, y)
+        assert np.float64(got).view(np.uint64) == np.float64(want).view(np.uint64), (trial, x, y, got, want)
 
 
 @njit

@@ -8,11 +8,14 @@ syntax tree, so C evaluates the same IEEE operations in the same order; numba's 
 numpy's ``np.minimum``/``np.maximum`` are small helpers with their exact semantics.
 
 The subset (what the kernels use; anything else is a :class:`TranslateError` naming the file and line):
-assignments (tuple targets and values evaluated before any store, as in Python), ``+=`` and friends,
+assignments (tuple targets and values evaluated before any store, as in Python; ``a = b = v``), ``+=`` and
+friends,
 ``if``/``elif``/``else``, ``for … in range(…)``, ``while``, ``break``, ``continue``, ``return``;
-numbers, names, tuples and lists of numbers, arrays indexed and sliced, ``len``, ``.shape[0]``,
-``.copy()`` of an array no longer than the state, calls of other compiled functions, ``math.sqrt``,
-``exp``, ``tanh``, ``abs``, ``min``, ``max``, ``int``, ``float``, ``np.isfinite``, ``np.nan``,
+numbers, names, tuples and lists of numbers, arrays indexed and sliced, tuples sliced by constants,
+namedtuples built (by keyword too) and read by attribute, ``len``, ``.shape[0]``, ``.copy()`` of an array
+no longer than the state, calls of other compiled functions (their default arguments filled in),
+``float ** float`` (libm's ``pow``, as numba's ``llvm.pow``), ``math.sqrt``, ``exp``, ``log``, ``tanh``,
+``isfinite``, ``nan``, ``inf``, ``abs``, ``min``, ``max``, ``int``, ``float``, ``np.isfinite``, ``np.nan``,
 ``np.intp``; slot constants (``ARC_P.k1``) become the enum names of ``arfic_ctrl_layout.h``, other
 module-level numbers their values.  A call that writes to an array must be a whole statement, a whole
 right-hand side or one element of a tuple on the right (C leaves the order of other operands open).
@@ -280,7 +283,7 @@ class Translator:
                 raise self._err(f, e, f"operator {type(e.op).__name__} is not translated")
             if isinstance(e.op, ast.Pow):
                 if (a, b) != (D, D):   # numba's float ** int multiplies; only llvm.pow (libm's pow) is taken
-                    raise self._err(f, e, "** of two floats only")
+                    raise self._err(f, e, "operator Pow: ** of two floats only")
                 return D
             if isinstance(e.op, (ast.FloorDiv, ast.Mod)) and D in (a, b):
                 raise self._err(f, e, f"{type(e.op).__name__} of floats is not translated (integers only)")
