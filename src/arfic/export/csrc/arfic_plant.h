@@ -1,4 +1,4 @@
-/* The actuator of an arfic scenario (paper Eqs 1-6) in C99: arfic.plant.dynamics, operation for operation.
+/* The actuator of an arfic scenario (paper Eqs 1-6) in C99, translated from arfic.plant.dynamics ([D27]).
  *
  * State x = [x_p, v, P1, P2, P_L] (m, m/s, Pa, Pa, Pa); input u, the drive-valve voltage [V]; exogenous
  * inputs exo = [load input (u_L [V] of a load cylinder, the force [N] of a prescribed force, 0 for a
