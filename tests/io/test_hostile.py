@@ -107,24 +107,40 @@ def _one_line_exit_2(r, needle: str) -> None:
 
 
 def _numeric_fields():
-    """(table, key) of every float a scenario's [plant], [plant_scale], [controller.params], [controller.impedance]
-    and [sensors] declare, and the scenario-level numbers and schedules."""
+    """``(where, key, controller kind)`` of every float a scenario can give: each declared component's
+    float fields at the table the scenario reads it from, the schedules, the references' and the
+    calibration's, metrics' and faults' numbers."""
+    import dataclasses
+
     from arfic.control.arc import ARCParams
     from arfic.control.impedance import ImpedanceParams
+    from arfic.control.pi import PIParams
+    from arfic.control.plausibility import Plausibility
     from arfic.declare import declared_fields
+    from arfic.fuzzy.paper import ImpedanceScaling
+    from arfic.plant.loads import SpringDamper
     from arfic.plant.params import PlantParams
-    from arfic.plant.sensors import SensorParams
+    from arfic.plant.sensors import Fault, SensorParams
+    from arfic.simulation.references import Sine
+    from arfic.simulation.scenario import Calibration, MetricsSpec
 
     def floats(cls):
-        return [f.name for f, _ in declared_fields(cls) if f.type in ("float", float, "float | None")]
+        fields = [f for f, _ in declared_fields(cls)] if hasattr(cls, "_prefix") else dataclasses.fields(cls)
+        return [f.name for f in fields if f.type in ("float", float, "float | None")]
 
-    out = [("plant", k) for k in floats(PlantParams)] + [("plant_scale", k) for k in floats(PlantParams)]
-    out += [("controller.params", k) for k in floats(ARCParams)]
-    out += [("controller.impedance", k) for k in floats(ImpedanceParams)]
-    out += [("sensors", k) for k in floats(SensorParams)]
-    return out + [("load", "u_L"), ("", "disturbance"), ("controller", "u_max"), ("controller", "u_safe"),
-                  ("reference", "value"), ("load:force", "force"), ("load:spring_damper", "stiffness"),
-                  ("load:spring_damper", "damping"), ("load:spring_damper", "contact_position")]
+    tables = [(PlantParams, "plant", "arfic"), (PlantParams, "plant_scale", "arfic"),
+              (PlantParams, "controller.model", "arfic"), (ARCParams, "controller.params", "arfic"),
+              (PIParams, "controller.params", "pi"), (ImpedanceParams, "controller.impedance", "arfic"),
+              (ImpedanceScaling, "controller.impedance.scaling", "arfic"),
+              (Plausibility, "controller.plausibility", "arc"), (SensorParams, "sensors", "arfic"),
+              (SpringDamper, "load:spring_damper", "arc"), (Sine, "reference:sine", "arc"),
+              (Calibration, "calibration", "arfic"),
+              (MetricsSpec, "metrics", "arfic"), (Fault, "faults", "arc")]
+    out = [(where, k, kind) for cls, where, kind in tables for k in floats(cls)]
+    return out + [("load", "u_L", "arfic"), ("", "disturbance", "arfic"), ("controller", "u_max", "arfic"),
+                  ("controller", "u_safe", "arfic"), ("reference", "value", "arfic"), ("load:force", "force", "arc"),
+                  ("", "duration", "arc"), ("", "control_rate", "arc")] + [
+        ("reference:trapezoid", k, "arc") for k in ("peak", "start", "ramp", "hold")]
 
 
 def test_numeric_extremes_of_every_field_are_refused_by_the_checks_or_run():
@@ -137,14 +153,24 @@ def test_numeric_extremes_of_every_field_are_refused_by_the_checks_or_run():
     from arfic.errors import ConfigError
     from arfic.simulation.scenario import parse_scenario
 
-    base = {"duration": 0.02, "reference": {"kind": "constant", "value": 0.02}, "metrics": {"settle_time": 0.0},
+    base = {"duration": 0.02, "reference": {"kind": "constant", "value": 0.02},
+            "metrics": {"settle_time": 0.0, "force_reference": "none"},  # no calibration run: 8 s each
             "load": {"kind": "cylinder", "u_L": -1.0}, "controller": {"kind": "arfic", "impedance": {"F_Ln": 1.8e4}}}
     crashes = []
-    for table, key in _numeric_fields():
+    for table, key, kind in _numeric_fields():
         for v in (1e308, -1e308, 1e-300):
             d = copy.deepcopy(base)
-            if table.startswith("load:"):
-                d["load"] = {"kind": table[5:], key: v}
+            d["controller"]["kind"] = kind
+            if kind not in ("arfic", "fixed_impedance"):
+                del d["controller"]["impedance"]
+            if ":" in table:  # a table of its own kind: load:force, reference:sine, ...
+                where, _, k = table.partition(":")
+                d[where] = {"kind": k, key: v}
+            elif table == "calibration":  # a calibration that runs
+                d["controller"]["impedance"]["F_Ln"] = "calibrate"
+                d["calibration"] = {key: v}
+            elif table == "faults":
+                d["faults"] = [{"channel": "v", "kind": "offset", key: v}]
             elif table:
                 t = d
                 for part in table.split("."):
@@ -162,7 +188,7 @@ def test_numeric_extremes_of_every_field_are_refused_by_the_checks_or_run():
             except ConfigError:
                 pass
             except Exception as e:  # noqa: BLE001 - what the test looks for
-                crashes.append(f"{table}.{key} = {v}: {type(e).__name__}: {e}")
+                crashes.append(f"{table}.{key} = {v} ({kind}): {type(e).__name__}: {e}")
     assert not crashes, "\n".join(crashes)
 
 
@@ -174,7 +200,7 @@ def test_a_log_that_is_not_a_measurement_is_refused_in_one_line(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from arfic.io.bounded import MAX_LOG_BYTES
+    from arfic.io.bounded import MAX_LOG_BYTES, MAX_LOG_COLUMNS, MAX_LOG_ROWS
 
     fig9 = Path(__file__).resolve().parents[2] / "scenarios" / "paper" / "fig09_arfic.toml"
     n = 50
@@ -198,6 +224,10 @@ def test_a_log_that_is_not_a_measurement_is_refused_in_one_line(tmp_path):
         f.write(header.encode())
         f.truncate(MAX_LOG_BYTES + 1)
     cases["big.csv"] = f"not {MAX_LOG_BYTES + 1} bytes"
+    (tmp_path / "rows.csv").write_bytes(b"t\n" + b"0\n" * (MAX_LOG_ROWS + 1))  # 2 MB: rows, not bytes
+    cases["rows.csv"] = f"at most {MAX_LOG_ROWS} rows"
+    pq.write_table(pa.table({f"c{i}": [0.0] for i in range(MAX_LOG_COLUMNS + 1)}), tmp_path / "wide.parquet")
+    cases["wide.parquet"] = f"at most {MAX_LOG_COLUMNS} columns"
     for name, needle in cases.items():
         out = tmp_path / f"out_{name}"
         r = CliRunner().invoke(main, ["identify", "fit", str(tmp_path / name), "--scenario", str(fig9),
@@ -254,3 +284,17 @@ def test_the_same_scenario_through_a_link_is_the_same_input(tmp_path):
     for path in (via_link, direct):
         r = CliRunner().invoke(main, ["check", str(path), "--out", str(out)])
         assert r.exit_code in (0, 1) and "arfic: error" not in r.output, r.output
+
+
+def test_a_fifo_named_manifest_json_in_out_is_not_read(tmp_path):
+    """The owner check reads --out/manifest.json: a FIFO there blocked it; now the folder is someone else's."""
+    import os
+
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "manifest.json")
+    short = tmp_path / "s.toml"
+    short.write_text("duration = 0.1\n[metrics]\nsettle_time = 0.0\n")
+    proc = subprocess.run([sys.executable, "-m", "arfic.cli", "run", str(short), "--out", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "did not write" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -9,14 +9,13 @@ numpy's ``np.minimum``/``np.maximum`` are small helpers with their exact semanti
 
 The subset (what the kernels use; anything else is a :class:`TranslateError` naming the file and line):
 assignments (tuple targets and values evaluated before any store, as in Python; ``a = b = v``), ``+=`` and
-friends,
-``if``/``elif``/``else``, ``for … in range(…)``, ``while``, ``break``, ``continue``, ``return``;
+friends, ``if``/``elif``/``else``, ``for … in range(…)``, ``while``, ``break``, ``continue``, ``return``;
 numbers, names, tuples and lists of numbers, arrays indexed and sliced, tuples sliced by constants,
 namedtuples built (by keyword too) and read by attribute, ``len``, ``.shape[0]``, ``.copy()`` of an array
 no longer than the state, calls of other compiled functions (their default arguments filled in),
-``float ** float`` (libm's ``pow``, as numba's ``llvm.pow``), ``math.sqrt``, ``exp``, ``log``, ``tanh``,
-``isfinite``, ``nan``, ``inf``, ``abs``, ``min``, ``max``, ``int``, ``float``, ``np.isfinite``, ``np.nan``,
-``np.intp``; slot constants (``ARC_P.k1``) become the enum names of ``arfic_ctrl_layout.h``, other
+``float ** float`` (libm's ``pow``, as numba's ``llvm.pow``), the float-valued ``math`` functions of
+libm (:data:`_MATH`), ``math.isfinite``, ``math.nan``, ``math.inf``, ``abs``, ``min``, ``max``, ``int``,
+``float``, ``np.isfinite``, ``np.nan``, ``np.intp``; slot constants (``ARC_P.k1``) become the enum names of ``arfic_ctrl_layout.h``, other
 module-level numbers their values.  A call that writes to an array must be a whole statement, a whole
 right-hand side or one element of a tuple on the right (C leaves the order of other operands open).
 """
@@ -34,12 +33,16 @@ import numpy as np
 from numba.core.registry import CPUDispatcher
 
 D, I, B, A = "double", "long", "int", "ax_arr"  # float64, int64, bool, float64 array (pointer and length)
-_MATH = {"sqrt": "sqrt", "exp": "exp", "tanh": "tanh", "log": "log"}
-_RESERVED = {"auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else", "enum",
-             "extern", "float", "for", "goto", "if", "inline", "int", "long", "register", "restrict", "return",
-             "short", "signed", "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned", "void",
-             "volatile", "while", "y0", "y1", "yn", "j0", "j1", "jn", "exp", "log", "sqrt", "tanh", "fabs", "isnan",
-             "isfinite", "NAN", "INFINITY", "abs", "div", "time", "signal", "gamma", "round", "trunc", "floor"}
+#: math functions that return a float, by C name (the same libm in both: numba calls it too)
+_MATH = {n: n for n in ("sqrt", "exp", "log", "log10", "log1p", "expm1", "sin", "cos", "tan", "asin", "acos",
+                        "atan", "atan2", "sinh", "cosh", "tanh", "hypot", "copysign", "fabs")}
+#: C keywords and <math.h> names a Python local must not take (it gets a trailing underscore)
+_RESERVED = set(_MATH) | {
+    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else", "enum", "extern",
+    "float", "for", "goto", "if", "inline", "int", "long", "register", "restrict", "return", "short", "signed",
+    "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned", "void", "volatile", "while", "y0", "y1",
+    "yn", "j0", "j1", "jn", "isnan", "isfinite", "NAN", "INFINITY", "abs", "div", "time", "signal", "gamma", "round",
+    "trunc", "floor", "ceil", "pow", "fmin", "fmax", "labs"}
 
 
 class TranslateError(ValueError):
