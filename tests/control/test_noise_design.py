@@ -11,12 +11,14 @@ import pytest
 
 from arfic.control import ARC, ARCParams
 from arfic.control.arc import ARC_P, K3S1_DEFAULT, NOISE_REFERENCE, observer_design
+from arfic.experiments.paper import PERTURBED_SCALE
 from arfic.plant.sensors import SensorParams
 from arfic.simulation.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 SCEN = ROOT / "src" / "arfic" / "experiments" / "scenarios"
 TRAPEZOID = {"kind": "trapezoid", "peak": 0.05, "start": 1.0, "ramp": 1.0, "hold": 3.0}
+PERTURBED = PERTURBED_SCALE     # 30 % heavier, more viscous and Coulomb friction, β_e × 0.7
 
 
 def test_the_reference_noise_gives_the_tuned_design_exactly():
@@ -45,22 +47,23 @@ def test_bandwidths_follow_the_kalman_scaling():
 
 def test_noiseless_sensors_give_the_raw_measurements_and_table_5s_pressure_gain():
     g = ARCParams(sensor_noise=(0.0, 0.0))
-    assert observer_design(g, 1e-3) == (math.inf, math.inf, 0.0, K3S1_DEFAULT["paper"])
+    # raw pressures and force, the motion observer at its fastest (0.25/T), Table 5's k3s1
+    assert observer_design(g, 1e-3) == (math.inf, math.inf, 250.0, K3S1_DEFAULT["paper"])
     p = ARC(params=g).params
-    assert p[ARC_P.obs_P_gain] == 0.0 and p[ARC_P.obs_F_wT] == 0.0 and p[ARC_P.obs_M_on] == 0.0
+    assert p[ARC_P.obs_P_gain] == 0.0 and p[ARC_P.obs_F_wT] == 0.0 and p[ARC_P.obs_M_on] == 1.0
     assert p[ARC_P.k3s1] == 5e-7 and p[ARC_P.robust] == 1.0 and p[ARC_P.dc] == 1.0
-    # a noiseless position with noisy pressures: the motion observer at its fastest, 0.25/T
-    assert observer_design(ARCParams(sensor_noise=(0.0, 2e4)), 1e-3)[2] == 250.0
-    # quiet pressures make the force filter faster than the motion observer: the law takes the force
-    assert observer_design(ARCParams(sensor_noise=(NOISE_REFERENCE[0], 2.0)), 1e-3)[2] == 0.0
+    assert observer_design(ARCParams(sensor_noise=(0.0, 0.0)), 2e-3)[2] == 125.0
     # a bandwidth set to 0 stays off whatever the noise; the explicit k3s1 wins
     assert observer_design(ARCParams(observer_pressure=0.0, sensor_noise=(0.0, 0.0)), 1e-3)[0] == 0.0
     assert ARCParams(k3s1=2e-7, sensor_noise=(0.0, 0.0)).k3s1_value == 2e-7
     assert observer_design(ARCParams(law="paper", sensor_noise=(0.0, 0.0)), 1e-3) == (0.0, 0.0, 0.0, 5e-7)
 
 
-def _scenario(fig: str, kind: str, profile: str, seed: int, params: dict | None = None, trapezoid: bool = False):
+def _scenario(fig: str, kind: str, profile: str, seed: int, params: dict | None = None, trapezoid: bool = False,
+              scale: dict | None = None):
     d = tomllib.loads((SCEN / f"{fig}.toml").read_text())
+    if scale is not None:
+        d["plant_scale"] = scale
     ctrl = {k: v for k, v in d.get("controller", {}).items() if k != "impedance"}
     ctrl["kind"] = kind
     if params is not None:
@@ -92,8 +95,10 @@ CASES = [("fig05_arc_sine", False), ("fig09_arfic", False), ("fig05_arc_sine", T
 
 @pytest.mark.parametrize("fig, trapezoid", CASES, ids=["fig05_sine", "fig09_point", "trapezoid"])
 def test_one_default_law_for_good_and_bad_sensors(fig, trapezoid):
-    """Ideal sensors: the default (robust) law within 2× of the paper law (measured 0.82–1.00×); realistic
-    sensors: at or below the PI (measured 0.35–0.89×) with chatter ≤ 0.01 V (measured ≤ 0.0039 V); three seeds."""
+    """Ideal sensors: the default (robust) law within 2× of the paper law (measured 0.88–1.30×); realistic
+    sensors: at or below the PI (measured 0.35–0.89×) with chatter ≤ 0.01 V (measured ≤ 0.0039 V); three seeds.
+    On the 30 %-off plant with ideal sensors, below the paper law and the PI (measured 0.02–1.04× the paper
+    law, 0.08–0.16× the PI)."""
     for seed in (0, 1, 2):
         err = {}
         for profile in ("ideal", "realistic"):
@@ -105,3 +110,8 @@ def test_one_default_law_for_good_and_bad_sensors(fig, trapezoid):
                     assert _chatter(res) <= 0.01, (fig, profile, seed)
         assert err["ideal", "robust"] <= 2.0 * err["ideal", "paper"], (fig, seed, err)
         assert err["realistic", "robust"] <= err["realistic", "pi"], (fig, seed, err)
+    pert = {}
+    for label, kind, params in (("paper", "arc", {"law": "paper"}), ("robust", "arc", None), ("pi", "pi", None)):
+        sc = _scenario(fig, kind, "ideal", 0, params, trapezoid, scale=PERTURBED)
+        pert[label] = sc.run()[1]["rms_velocity_error"]
+    assert pert["robust"] <= 1.1 * pert["paper"] and pert["robust"] <= 0.2 * pert["pi"], (fig, pert)

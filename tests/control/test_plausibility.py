@@ -165,7 +165,7 @@ def test_faults_table_and_kind_scoping_in_a_scenario():
 def test_one_plausible_velocity_sample_moves_the_valve_by_at_most_1_V(make, profile, dv):
     """Issue 23 item 4: a velocity sample 0.5 m/s off (inside the ±1.07 m/s limits) moved the robust law's
     valve by 3–4.4 V for a period (measured before ARCParams.velocity_gate); now by at most 1 V in every
-    period (measured ≤ 0.40 V), and 50 ms later it is forgotten (within 0.02 V of the unglitched run)."""
+    period (measured ≤ 0.32 V), and 50 ms later it is forgotten (within 0.02 V of the unglitched run)."""
     base = simulate(make(), Sine(), duration=0.7, sensors=SensorParams(profile=profile), seed=3)
     for t in (0.25, 0.35, 0.55):
         i = int(round(t / 1e-3))

@@ -153,8 +153,8 @@ class ARCParams:
         "beyond 0.5/(2πT)); F̂_L, Ḟ̂_L feed the impedance layer, and α2, α̇2c when the motion observer is off"))
     observer_motion: float = param(25.0, "Hz", "nonneg", packed=False, doc=(
         "Robust law: bandwidth of the motion observer at the realistic profile's noise, × (σ_x,ref/σ_x)^(1/4), at "
-        "most 0.25/T (0 = off: the law takes F̂_L, Ḟ̂_L of observer_force; it is also off where the force filter "
-        "is the faster of the two, e.g. with a noiseless force). It "
+        "most 0.25/T, so a noiseless position gives 250 Hz at 1 kHz (0 = off: the law takes F̂_L, Ḟ̂_L of "
+        "observer_force). It "
         "integrates the motion equation (Eq 1 with θ̂1, θ̂2 and the observed pressures) for x̂_p, x̂̇_p and a lumped "
         "load force F̂_d with its rate (a constant-rate model), corrected by the measured position (four poles at "
         "this bandwidth); F̂_d and its rate replace F_L and Ḟ_L in α2 and α̇2c. The impedance layer keeps the "
@@ -247,13 +247,13 @@ def observer_design(g: ARCParams, dt: float) -> tuple[float, float, float, float
     docs/robustness.md); at other noise it scales as the steady-state Kalman filter of the observer's
     model does: a chain of n integrators driven by white noise of intensity q, measured with white noise
     of intensity r ∝ σ²T, has its optimal observer poles on a Butterworth pattern of radius (q/r)^(1/2n)
-    (Kwakernaak & Sivan, *Linear Optimal Control Systems*, 1972, Sec. 4.4.4, the dual of the
-    regulator's asymptotic poles), so the bandwidth ∝ σ^(−1/n).  Pressure observer: n = 1 (a random
+    (Kwakernaak & Sivan, *Linear Optimal Control Systems*, 1972: the asymptotic optimal observer poles,
+    dual to the regulator's), so the bandwidth ∝ σ^(−1/n).  Pressure observer: n = 1 (a random
     walk of the model's error), so f_P ∝ 1/σ_p; force filter: n = 3 (constant F̈_L), ∝ σ_p^(−1/3) (the
     load force is A3·(P_L + noise)); motion observer: n = 4 (x, v, F_d, Ḟ_d), ∝ σ_x^(−1/4).  A zero σ
     gives the raw measurement (f = inf); the force filter beyond ω_F T = ``F_WT_MAX`` is the raw force
-    too, the motion observer stops at ``M_FT_MAX``/T and is off (f_M = 0) where the force filter is at
-    least as fast.  k3s1 (the law's default when omitted): the pressure loop's share of the valve noise
+    too, the motion observer stops at ``M_FT_MAX``/T (it stays on with a noiseless force sensor: its F̂_d
+    also carries what the nominal model misses, 30 % of mass, friction and β_e on the perturbed plant).  k3s1 (the law's default when omitted): the pressure loop's share of the valve noise
     is k3s1 times the observed pressures' noise, σ_p·√(l/2) for the first-order observer with gain
     l ∝ 1/σ_p, so ∝ k3s1·√σ_p; the robust default 1e-7 at the reference noise scales as √(σ_p,ref/σ_p)
     and stops at Table 5's 5e-7.  The paper law: its Table 5 k3s1 and no observers (zeros).
@@ -268,8 +268,6 @@ def observer_design(g: ARCParams, dt: float) -> tuple[float, float, float, float
     if 2.0 * math.pi * f_F * dt > F_WT_MAX:
         f_F = inf
     f_M = min(g.observer_motion / rx ** 0.25 if rx > 0.0 else inf, M_FT_MAX / dt) if g.observer_motion > 0.0 else 0.0
-    if f_F == inf or f_F >= f_M:
-        f_M = 0.0
     k3 = min(K3S1_DEFAULT["paper"], K3S1_DEFAULT["robust"] / math.sqrt(rp)) if rp > 0.0 else K3S1_DEFAULT["paper"]
     return f_P, f_F, f_M, k3
 
