@@ -43,7 +43,7 @@ from numba import njit
 from numba.core import caching as _caching
 from numba.core.caching import _CacheLocator
 
-import arfic.slot_rewrite  # noqa: F401  (registers the slot-number rewrite before any kernel compiles)
+import arfic.slot_types  # noqa: F401  (slot layouts typed as constants, before any kernel compiles)
 
 ROOT = Path(__file__).resolve().parent  # the arfic package
 

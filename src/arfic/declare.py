@@ -234,10 +234,18 @@ def slots(typename: str, module: str, *parts: Any) -> Any:
     if dup:
         raise ValueError(f"{typename}: slot names declared twice: {dup}")
     tname = f"_{typename}_t"
-    t = collections.namedtuple(tname, names, module=module)
-    t.__arfic_slots__ = True  # its fields are constants in compiled code (arfic.slot_rewrite)
+    base = collections.namedtuple(tname, names, module=module)
+    # SlotLayout first among the bases: numba types the tuple as a layout of constants (arfic.slot_types)
+    t = type(tname, (SlotLayout, base), {"__slots__": (), "__module__": module})
     setattr(sys.modules[module], tname, t)
     return t(*range(len(names)))
+
+
+class SlotLayout(tuple):
+    """Base of the tuples :func:`slots` makes: in compiled code ``LAYOUT.name`` is its slot number, a
+    constant, and ``len(LAYOUT)`` too (:mod:`arfic.slot_types`)."""
+
+    __slots__ = ()
 
 
 def size(layout: Any) -> int:

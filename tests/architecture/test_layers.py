@@ -15,7 +15,7 @@ SRC = Path(__file__).resolve().parents[2] / "src" / "arfic"
 #: Layer of each module (longest matching prefix).  A module may import its own layer or below.
 LAYERS: dict[str, int] = {
     "arfic": 0, "arfic.errors": 0, "arfic.declare": 0, "arfic.registry": 0, "arfic.layout": 0,
-    "arfic.cache": 0, "arfic.slot_rewrite": 0, "arfic.schedule": 0, "arfic.options": 0, "arfic.extensions": 0,
+    "arfic.cache": 0, "arfic.slot_types": 0, "arfic.schedule": 0, "arfic.options": 0, "arfic.extensions": 0,
     "arfic.fuzzy": 1,
     "arfic.plant": 2,
     "arfic.control": 3,

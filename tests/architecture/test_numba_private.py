@@ -1,0 +1,45 @@
+"""arfic imports no numba name that starts with an underscore, except the ones listed here (exactly).
+
+numba's private names change without notice between releases (``_CacheImpl`` became ``CacheImpl`` in
+0.61); each one arfic still needs is listed with why, and the list must shrink, never grow: a new
+private import fails this test, and so does a listed one that is gone (remove it from the list).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[2] / "src" / "arfic"
+
+#: (file, private numba name imported) still needed, and why.
+ALLOWED = {
+    # the disk cache's locator (issue 24, item 3): numba has no public way to key a cached function on
+    # the sources it inlines; to go with a generated module per loop cached by numba's own cache=True
+    ("cache.py", "numba.core.caching._CacheLocator"),
+}
+
+
+def _private_imports(path: Path) -> set[str]:
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names if a.name.split(".")[0] == "numba"]
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "numba" and not node.level:
+            names = [f"{node.module}.{a.name}" for a in node.names]
+        else:
+            continue
+        out.update(n for n in names if any(part.startswith("_") for part in n.split(".")))
+    return out
+
+
+def test_no_private_numba_imports():
+    found = {(str(f.relative_to(SRC)), n) for f in SRC.rglob("*.py") for n in _private_imports(f)}
+    assert found == ALLOWED, f"new: {sorted(found - ALLOWED)}; gone (drop from ALLOWED): {sorted(ALLOWED - found)}"
+
+
+def test_the_scan_finds_one(tmp_path):
+    f = tmp_path / "x.py"
+    f.write_text("import numba\nfrom numba.core.caching import _CacheLocator\nimport numba._helperlib\n"
+                 "from numba.extending import overload\n")
+    assert _private_imports(f) == {"numba.core.caching._CacheLocator", "numba._helperlib"}
