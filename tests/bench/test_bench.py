@@ -21,6 +21,8 @@ KEYS = [
     *[f"controller_step_us.{c}.{p}" for c in ("pid", "arc", "arfic") for p in ("p50", "p99", "p999")],
     "fuzzy.arfic_us", "fuzzy.skfuzzy_us", "fuzzy.speedup_vs_skfuzzy", "fuzzy.arfic_max_error",
     "fuzzy.skfuzzy_max_error", "fuzzy.arfic_njit_us", "fuzzy.arfic_batch_10k_ms", "sweep.runs_per_s",
+    *[f"export_c.{c}.{k}_{p}_ns" for c in ("pid", "arc", "arfic") for k in ("c", "numba_loop", "numba_python")
+      for p in ("p50", "p99")],
 ]
 
 
@@ -49,6 +51,14 @@ def test_tiny_has_every_key_finite(tiny):
 def test_table_has_target_column(tiny):
     text = format_table(tiny)
     assert "target" in text and "met" in text and "real-time factor" in text
+
+
+def test_markdown_names_the_command_commit_and_duration(tiny):
+    from arfic.bench.table import format_markdown
+
+    md = format_markdown(tiny, "arfic bench --size tiny")
+    assert md.startswith("# Benchmark run\n") and "`arfic bench --size tiny`" in md and " UTC, commit " in md
+    assert format_table(tiny) in md and format_table(tiny).splitlines()[-1].startswith("ran for ")
 
 
 def test_exact_centroid_known_value():

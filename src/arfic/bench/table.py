@@ -60,6 +60,7 @@ def _g(v: Any, spec: str = ".3g") -> str:
 
 def format_table(results: dict[str, Any]) -> str:
     """A readable table of the figures, with a target / met column."""
+    from arfic.bench.export_c import rows as export_rows
     from arfic.sweep.bench import rows as sweep_rows
 
     r = results
@@ -80,6 +81,8 @@ def format_table(results: dict[str, Any]) -> str:
             from arfic.analysis.acceptance import format_rows as analysis_rows
 
             return _render(r, "the issue 14 acceptance runs alone", analysis_rows(r["analysis"]))
+        if "export_c" in r:
+            return _render(r, "the exported C step alone", export_rows(r["export_c"], _g))
         return _render(r, "the real-time benchmark alone", realtime_rows(r["realtime"]))
     cl, cs, fz, sw = r["closed_loop"], r["controller_step_us"], r["fuzzy"], r["sweep"]
 
@@ -117,6 +120,8 @@ def format_table(results: dict[str, Any]) -> str:
                 f"p50 {'yes' if tg['arfic_step_p50_us']['met'] else 'NO'}, "
                 f"p99 {'yes' if tg['arfic_step_p99_us']['met'] else 'NO'}")
         add(f"  {label}", f"{_g(s['p50'])} / {_g(s['p99'])} / {_g(s['p999'])} us", tgt, ok)
+    if "export_c" in r:
+        rows.extend(export_rows(r["export_c"], _g))
     add("fuzzy, one point inside compiled code: arfic", f"{_g(fz['arfic_njit_us'])} us", *met("fuzzy_njit_us"))
     add("fuzzy, 10 000-point batch from Python: arfic", f"{_g(fz['arfic_batch_10k_ms'])} ms",
         *met("fuzzy_batch_10k_ms"))
@@ -154,4 +159,15 @@ def _render(r: dict[str, Any], note: str, rows: list) -> str:
     v = m["versions"]
     mach = (f"machine: {m['cores']} cores, {m['cpu_model']}; Python {m['python']}; "
             + ", ".join(f"{k} {v[k]}" for k in v if v[k]))
-    return "\n".join([mach, f"size: {r.get('size', '?')}; {note}", line, head, line, body, line])
+    took = [f"ran for {r['total_wall_s']:.0f} s"] if isinstance(r.get("total_wall_s"), (int, float)) else []
+    return "\n".join([mach, f"size: {r.get('size', '?')}; {note}", line, head, line, body, line] + took)
+
+
+def format_markdown(results: dict[str, Any], command: str) -> str:
+    """The table of :func:`format_table` as a Markdown page that names the command, date and commit."""
+    from arfic.io.provenance import git_commit, now_utc
+
+    commit, dirty = git_commit()
+    return (f"# Benchmark run\n\nWritten by `{command}` at {now_utc()[:16]} UTC, commit "
+            f"{commit or 'unknown'}{' (modified)' if dirty else ''}; do not edit by hand, run it again.\n\n"
+            f"```\n{format_table(results)}\n```\n")

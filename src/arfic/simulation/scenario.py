@@ -1,6 +1,8 @@
 """Scenarios: a whole experiment as one TOML file, validated before any work starts.
 
-A scenario file (every key optional; units in brackets)::
+A scenario file (every key optional; units in brackets).  An empty file is ARFIC holding the
+constant ẋ_d = 0.02 m/s of the paper's Figs 9-10 against a constant load command u_L = −2 V, with
+F_Ln calibrated ([D12]), ideal sensors, the paper's plant (``tests/simulation/test_defaults.py``)::
 
     name = "fig09_arfic"
     duration = 20.0            # [s], a whole number of control periods
@@ -14,9 +16,10 @@ A scenario file (every key optional; units in brackets)::
     m = 1.3
 
     [reference]                # desired velocity ẋ_d [m/s]
-    kind = "sine"              # sine | constant | steps | trapezoid | table
-    offset = 0.03              # sine: offset, amplitude [m/s], frequency [Hz], phase [rad]
-                               # constant: value; steps/table: times [s], values [m/s]
+    kind = "constant"          # constant | sine | steps | trapezoid | table
+    value = 0.02               # constant: value [m/s]
+                               # sine: offset, amplitude [m/s], frequency [Hz], phase [rad] (Fig 5's)
+                               # steps/table: times [s], values [m/s]
                                # (table: interpolation = "linear"|"previous");
                                # trapezoid: peak [m/s], start, ramp, hold [s]
     [load]
@@ -341,10 +344,10 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", seed, "", "an integer >= 0")
     dt = 1.0 / rate
-    whole_periods("duration", duration, dt, " = 1/control_rate")
-    if duration * rate > MAX_PERIODS:
+    if duration * rate > MAX_PERIODS:  # first: a whole number of 1e308 s periods overflows
         raise ConfigError("duration", duration, "s", f"at most {MAX_PERIODS:.0e} control periods "
                           f"(duration × control_rate; here {duration * rate:.3g})")
+    whole_periods("duration", duration, dt, " = 1/control_rate")
 
     plant = build(PlantParams, data.get("plant"), "plant", PLANT_UNITS)
     scale_tbl = data.get("plant_scale", {})
@@ -413,6 +416,10 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     fault_objs = tuple(build(Fault, f, f"faults[{i}]") for i, f in enumerate(faults))
     sensors = build(SensorParams, data.get("sensors"), "sensors", faults=fault_objs)
     sensors.pack(dt)  # validates the velocity filter against the control rate
+    params = args.get("params")
+    if isinstance(params, ARCParams) and "sensor_noise" not in _table("controller.params", ctrl.get("params", {})):
+        # the robust law's observers are designed for the declared sensors (ARCParams.sensor_noise)
+        args["params"] = dataclasses.replace(params, sensor_noise=sensors.noise_sigmas())
     cal = build(Calibration, data.get("calibration"), "calibration")
     if F_cal:
         whole_periods("calibration.duration", cal.duration, dt, " = 1/control_rate")
@@ -427,6 +434,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
                   plant_scale=scale, reference=reference, load=load, disturbance=disturbance,
                   controller_kind=kind, controller_args=args, F_Ln_calibrate=F_cal, calibration=cal,
                   sensors=sensors, metrics=metrics, source=dict(data))
+    _check_forces(sc)
     _check_step(sc, data, rate)
     try:
         make_controller(kind, dt=dt, **args)  # validates the combination
@@ -435,6 +443,26 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             raise
         raise ConfigError(f"controller.{e.field}", e.value, e.unit, e.allowed) from None  # a keyword: u_safe
     return sc
+
+
+def _check_forces(sc: Scenario) -> None:
+    """Refuse an external force [N] (a prescribed load force, the disturbance) beyond the largest the
+    load-force measurement accepts as plausible, 3·P_s·max(A1, A3) (:mod:`arfic.control.plausibility`); or a contact
+    position [m] more than a stroke beyond either end (the compiled loop met 1e308 N as 0/0)."""
+    p = sc.true_plant
+    F_max = 3.0 * p.P_s * max(p.A1, p.A3)
+    why = f"within ±3·P_s·max(A1, A3) = ±{F_max:.4g} N, the plausible range of a measured load force"
+    for path, sched in (("load.force", getattr(sc.load, "force", None)), ("disturbance", sc.disturbance)):
+        if sched is None:
+            continue
+        for i, f in enumerate(sched.values):
+            if abs(f) > F_max:
+                where = path if len(sched.values) == 1 else f"{path}.values[{i}]"
+                raise ConfigError(where, f, "N", why)
+    x_c = getattr(sc.load, "contact_position", None)
+    if x_c is not None and not p.x_min - p.stroke <= x_c <= p.x_max + p.stroke:
+        raise ConfigError("load.contact_position", x_c, "m", f"within [{p.x_min - p.stroke:g}, "
+                          f"{p.x_max + p.stroke:g}] m (at most a stroke beyond either end)")
 
 
 def _check_step(sc: Scenario, data: Mapping[str, Any], rate: float) -> None:
