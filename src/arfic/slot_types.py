@@ -8,8 +8,7 @@ field read is an ``intp`` constant of the lowering and ``len(LAYOUT)`` a constan
 into the index: the machine code is that of a literal index.  Only numba's extension API is used
 (``typeof_impl``, ``infer_getattr``, ``lower_getattr_generic``, ``lower_constant``, ``overload``),
 and only slot layouts are affected (an IR rewrite for every function numba compiled in the process
-did this before).  Measured on the ARC step, cold, CPU s: this 4.77, 4.92; the IR rewrite 5.15, 4.83
-(``/tmp`` script in the i24 report; same first outputs, bit for bit).
+did this before, as fast to compile: docs/benchmarks.md).
 """
 
 from __future__ import annotations
