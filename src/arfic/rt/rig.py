@@ -233,8 +233,11 @@ class Gate:
             return self._admit_plain(link, buf, nb, kind, now)
         if kind == pr.NONCE:
             return self._nonce(link, buf, nb, now)
-        if kind == pr.HELLO and nb == pr.SIZES[pr.HELLO]:
-            return self._hello_plain(link, buf, nb, now)
+        if kind == pr.HELLO and nb == pr.SIZES[pr.HELLO]:  # never admitted: counted, refused (cheap: floods)
+            version = buf[4] | buf[5] << 8
+            self._refuse(link, pr.ACK_BAD_VERSION if version != pr.VERSION else pr.ACK_KEY_REQUIRED,
+                         "version" if version != pr.VERSION else "unauthenticated", now)
+            return None
         if nb < auth.TRAILER + 16:
             self._count(self.report.rejected, "unauthenticated")
             return None
@@ -285,6 +288,7 @@ class Gate:
         return self._of_session(link, got)
 
     def _hello_plain(self, link, buf, nb: int, now: float):
+        """A HELLO without a key: the first acceptable one pins the session to its sender."""
         try:
             version, _, _ = pr.peek(buf, nb)
         except pr.ProtocolError as e:
@@ -292,8 +296,6 @@ class Gate:
             return None
         if version != pr.VERSION:
             self._refuse(link, pr.ACK_BAD_VERSION, "version", now)
-        elif self.key is not None:
-            self._refuse(link, pr.ACK_KEY_REQUIRED, "unauthenticated", now)
         elif self.pinned and link.last_addr != link.peer:
             self._refuse(link, pr.ACK_BUSY, "busy", now)
         elif pr.decode(buf, nb)[1].period_ns != self.period_ns:
