@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
+from arfic.cache import njit
+from arfic.errors import ConfigError
 from arfic.export.build import STRICT, compile_c
 from arfic.export.plant_c import CPlant, plant_sources
 from arfic.plant.dynamics import N_EXO, Actuator, plant_kernels
@@ -27,6 +30,35 @@ from arfic.simulation.simulate import load_parts
 COMPILERS = [cc for cc in ("gcc", "clang") if shutil.which(cc)]
 FMA = shutil.which("clang") is not None and " fma " in open("/proc/cpuinfo").read()
 
+
+@njit(cache=True, inline="always")
+def _stop_force(xp, v, PL, F_in, A3, lp):
+    k, x_c = lp
+    return k * (xp - x_c) if xp > x_c else 0.0
+
+
+@njit(cache=True, inline="always")
+def _stop_params(load):
+    return (load[1], load[2])
+
+
+@njit(cache=True, inline="always")
+def _no_input(load, t):
+    return 0.0
+
+
+@dataclass(frozen=True)
+class EndStop:
+    """A load kind of one's own (not registered, so the registry stays as the other tests see it): a spring
+    k = 3e6 N/m beyond x_c = 0.02 m.  Its kernels are translated as the built-in kinds' are."""
+
+    force_kernel, input_kernel, params_kernel, chamber = _stop_force, _no_input, _stop_params, False
+    load_kind = "end_stop"
+
+    def pack(self) -> np.ndarray:
+        return np.array([99.0, 3.0e6, 0.02])
+
+
 ACTUATORS = {
     "cylinder-air": Actuator(load=ThrottlingCylinder(Schedule.steps((0.0, 0.4, 0.9), (-1.0, -0.7, -2.5)))),
     "cylinder-constant": Actuator(plant=PlantParams(bulk_model="constant", C_t=2e-12),
@@ -37,6 +69,7 @@ ACTUATORS = {
     "force-pure-root": Actuator(plant=PlantParams(dp_transition=0.0, air_fraction=0.02, p_vap=300.0),
                                 load=PrescribedForce(Schedule.steps((0.0, 0.7), (5000.0, -8000.0))),
                                 disturbance=Schedule.steps((0.0, 0.3), (0.0, -500.0))),
+    "spring-own-kind": Actuator(load=EndStop()),
 }
 
 
@@ -137,6 +170,23 @@ def test_open_loop_scenario_bit_for_bit(tmp_path):
         assert same(c.load_force(x, exo), res["F_L"][k])
         assert c.period(x, res["u"][k], exo) == 0
     assert np.ptp(res["v"]) > 1e-3
+
+
+@njit(cache=True, inline="always")
+def _pow_int_force(xp, v, PL, F_in, A3, lp):
+    return lp[0] * xp ** 3   # float ** int: numba multiplies it out, the translator refuses it
+
+
+@dataclass(frozen=True)
+class CubicStop(EndStop):
+    force_kernel = _pow_int_force
+    load_kind = "cubic_stop"
+
+
+def test_untranslatable_kind_refused():
+    """A kind whose kernel leaves the translator's subset is a ConfigError naming load.kind and the line."""
+    with pytest.raises(ConfigError, match=r"load\.kind.*cubic_stop.*test_plant_c\.py:\d+.*Pow"):
+        plant_sources(Actuator(load=CubicStop()), 1e-3, 2)
 
 
 def test_strict_and_sanitized(tmp_path):

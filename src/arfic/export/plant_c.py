@@ -22,22 +22,17 @@ from arfic.export.c import c_double
 from arfic.export.translate import A, D, I, TranslateError, Translator
 from arfic.plant import dynamics
 from arfic.plant.dynamics import Actuator
-from arfic.plant.loads import LOAD_CYLINDER, LOAD_FORCE, LOAD_SPRING_DAMPER, load_class
 from arfic.plant.params import PLANT
-
-#: The load kinds the C plant has a force kernel for (a registered kind of one's own is refused).
-BUILT_IN_LOADS = {LOAD_CYLINDER: "CYLINDER", LOAD_SPRING_DAMPER: "SPRING_DAMPER", LOAD_FORCE: "FORCE"}
 
 #: The plant's fixed sources, copied as they are.
 STATIC_FILES = ("arfic_plant.h",)
 
 
 def check_load(actuator: Actuator) -> None:
-    """Refuse a load kind the C plant does not have."""
-    code = int(actuator.packed[1][0])
-    if code not in BUILT_IN_LOADS:
-        name = getattr(load_class(code), "load_kind", str(code))
-        raise ConfigError("load.kind", name, "", "a built-in load kind for export: cylinder, spring_damper or force")
+    """Refuse, before any work, a load kind whose compiled kernels do not translate to C (a registered kind
+    of one's own translates as the built-in ones do, if its kernels stay in :mod:`arfic.export.translate`'s
+    subset)."""
+    plant_c(type(actuator.load))
 
 
 def plant_c(load_cls: type) -> str:
@@ -52,8 +47,8 @@ def plant_c(load_cls: type) -> str:
         t.function(dynamics._rhs_into, (A, D, A, A, A, A))
         t.function(dynamics.rk4_advance, (A, D, A, D, I, A, A))
     except TranslateError as e:
-        raise ConfigError("load.kind", load_cls.load_kind, "", f"a load kind whose kernels translate to C ({e})") \
-            from None
+        raise ConfigError("load.kind", getattr(load_cls, "load_kind", load_cls.__name__), "",
+                          f"a load kind whose kernels translate to C ({e})") from None
     src = resources.files("arfic.export") / "csrc" / "arfic_plant.c.in"
     return src.read_text(encoding="utf-8").replace("/* @TRANSLATED@ */", t.emit())
 
@@ -61,7 +56,6 @@ def plant_c(load_cls: type) -> str:
 def plant_sources(actuator: Actuator, dt: float, substeps: int, scenario: str = "") -> dict[str, str]:
     """The C files of ``actuator`` stepped at the control period ``dt`` [s] with ``substeps`` RK4 steps:
     ``{file name: text}``."""
-    check_load(actuator)
     p, load, dist = actuator.packed
     x0 = actuator.initial_state()
     src = resources.files("arfic.export") / "csrc"
