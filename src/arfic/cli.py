@@ -598,7 +598,7 @@ def export_fmu_cmd(scenario: Path, part: str, out: Path, fmi: str, cc: str | Non
     from arfic.export.fmu import export_fmu, fmi_headers
     from arfic.export.plant_c import check_load
 
-    check_load(sc.actuator())
+    check_load(sc.actuator(), unit=part == "plant")
     fmi_headers()
     compiler(cc)
     folder = ResultFolder(out, command="export fmu", args=sys.argv[3:],

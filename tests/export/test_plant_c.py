@@ -18,7 +18,7 @@ import pytest
 from arfic.cache import njit
 from arfic.errors import ConfigError
 from arfic.export.build import STRICT, compile_c
-from arfic.export.plant_c import CPlant, plant_sources
+from arfic.export.plant_c import CPlant, check_load, plant_sources
 from arfic.plant.dynamics import N_EXO, Actuator, plant_kernels
 from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
 from arfic.plant.params import PlantParams
@@ -187,6 +187,15 @@ def test_untranslatable_kind_refused():
     """A kind whose kernel leaves the translator's subset is a ConfigError naming load.kind and the line."""
     with pytest.raises(ConfigError, match=r"load\.kind.*cubic_stop.*test_plant_c\.py:\d+.*Pow"):
         plant_sources(Actuator(load=CubicStop()), 1e-3, 2)
+
+
+def test_own_kind_is_no_fmi_unit():
+    """An FMI plant unit names its inputs per built-in kind: a kind of one's own is refused there (before any
+    work) while its C alone is written."""
+    act = Actuator(load=EndStop())
+    check_load(act)
+    with pytest.raises(ConfigError, match=r"load\.kind = 'end_stop'.*FMI plant unit"):
+        check_load(act, unit=True)
 
 
 def test_strict_and_sanitized(tmp_path):

@@ -22,16 +22,24 @@ from arfic.export.c import c_double
 from arfic.export.translate import A, D, I, TranslateError, Translator
 from arfic.plant import dynamics
 from arfic.plant.dynamics import Actuator
+from arfic.plant.iosys import input_names
 from arfic.plant.params import PLANT
 
 #: The plant's fixed sources, copied as they are.
 STATIC_FILES = ("arfic_plant.h",)
 
 
-def check_load(actuator: Actuator) -> None:
+def check_load(actuator: Actuator, unit: bool = False) -> None:
     """Refuse, before any work, a load kind whose compiled kernels do not translate to C (a registered kind
     of one's own translates as the built-in ones do, if its kernels stay in :mod:`arfic.export.translate`'s
-    subset)."""
+    subset); with ``unit`` (an FMI plant unit, whose inputs are named per kind) a kind not built in."""
+    if unit:
+        try:
+            input_names(actuator)
+        except KeyError:
+            raise ConfigError("load.kind", getattr(type(actuator.load), "load_kind", type(actuator.load).__name__),
+                              "", "a built-in load kind for an FMI plant unit (cylinder, spring_damper or force: "
+                              "its inputs are named per kind); `arfic export plant` writes any kind's C") from None
     plant_c(type(actuator.load))
 
 
