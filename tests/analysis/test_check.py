@@ -105,13 +105,15 @@ def test_cli_check(tmp_path):
     data = json.loads((out / "check.json").read_text())
     assert data["passed"] and data["eq26"]["holds"]
     assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+    # k2s1 = 3e8: simulated 4 s, the valve chatters ±10 V.  9.3e7 failed the check with the observers tuned for
+    # the realistic profile; with the ideal sensors' 250 Hz motion observer [D24] it passes and simulates stably.
     text = FIG5.read_text().replace('kind = "arc"              # Tables 4 and 5 (ARCParams defaults)',
-                                    'kind = "arc"\n[controller.params]\nk2s1 = 9.3e7')
+                                    'kind = "arc"\n[controller.params]\nk2s1 = 3e8')
     bad = tmp_path / "x5.toml"
     bad.write_text(text)
     r = CliRunner().invoke(main, ["check", str(bad)])
     assert r.exit_code == 1 and "check: FAIL" in r.output
-    bad.write_text(text.replace("k2s1 = 9.3e7", "k2s1 = -1.0"))
+    bad.write_text(text.replace("k2s1 = 3e8", "k2s1 = -1.0"))
     r = CliRunner().invoke(main, ["check", str(bad)])
     assert r.exit_code == 2 and r.output.count("arfic: error:") == 1 and "k2s1" in r.output
     r = CliRunner().invoke(main, ["check", str(ROOT / "scenarios" / "open_loop_valve_steps.toml")])

@@ -203,7 +203,7 @@ def test_shipped_scenarios_are_far_inside_rk4s_stability_limit(path):
       "|u| was within 1 % of u_max = 10 V for 100% of the last 1 s", "give F_Ln in newtons"]),
     # ARC into a spring: the force grows as long as the piston moves (+18 % over the window)
     ({"load": {"kind": "spring_damper"}},
-     ["calibration = 'F_Ln = 99697.5 N': must be a steady force over the last 1 s: it moved by +1.84e+04 N "
+     ["calibration = 'F_Ln = 99697.8 N': must be a steady force over the last 1 s: it moved by +1.84e+04 N "
       "(+18% of its mean; at most 5%)", "give F_Ln in newtons"]),
 ])
 def test_a_calibration_that_measures_no_nominal_force_is_refused(change, fragments):
