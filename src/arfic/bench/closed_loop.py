@@ -84,8 +84,31 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
              ctrl.state, ctrl.fuzzy, 0, n_all, int(sc.substeps), sc.dt, rec_,
              np.zeros(N_MEAS), np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE))
 
+    # the same loop with the physics of the last turns switched off (constant-β plant, the paper's ARC law
+    # without observers), interleaved with the default one: what the entrained air and the observers cost
+    import dataclasses
+
+    from arfic.control import ARCParams, make_controller
+    from arfic.plant.dynamics import Actuator
+
+    act_off = Actuator(plant=act.plant.replace(bulk_model="constant"), load=act.load, disturbance=act.disturbance)
+    ctrl_off = make_controller(sc.controller_kind, dt=sc.dt, **{**sc.controller_args, "params": dataclasses.replace(
+        sc.controller_args.get("params", ARCParams()), law="paper")})
+    args_off = prepare_run(sc.reference, act_off, sc.sensors, n_all, sc.dt, sc.seed)
+
+    def run_off():
+        ctrl_off.reset()
+        p_, load_, R_, E_, sp_, noise_, rec_ = args_off
+        loop(act_off.initial_state(), p_, load_, R_, E_, sp_, noise_, ctrl_off.params, ctrl_off.state,
+             ctrl_off.fuzzy, 0, n_all, int(sc.substeps), sc.dt, rec_, np.zeros(N_MEAS), np.zeros(N_DIAG),
+             np.zeros(N_SENSOR_STATE))
+
     run_core()
-    core_walls = [_timed(run_core)[0] for _ in range(cfg["repeats"])]
+    run_off()
+    core_walls, off_walls = [], []
+    for _ in range(cfg["repeats"]):
+        core_walls.append(_timed(run_core)[0])
+        off_walls.append(_timed(run_off)[0])
     horizon = min(cfg["horizon"], sc.duration)
     n_h = int(round(horizon / sc.dt))
 
@@ -120,6 +143,8 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
         "controller_construction_s": ctrl_build_s,
         "compiled_loop_wall_s": _median(core_walls),
         "compiled_loop_us_per_period": _median(core_walls) / n_all * 1e6,
+        "compiled_loop_physics_off_us_per_period": _median(off_walls) / n_all * 1e6,
+        "physics_cost_ratio": min(core_walls) / min(off_walls),
         "realtime_factor": sc.duration / wall,
         "us_per_period": wall / (sc.duration / sc.dt) * 1e6,
         "solve_ivp_method": "LSODA (default rtol 1e-3, atol 1e-6)",

@@ -97,6 +97,9 @@ def format_table(results: dict[str, Any]) -> str:
     add("  real-time factor", _g(cl["realtime_factor"], ".0f"), *met("realtime_factor"))
     add("  per control period (simulate / compiled loop alone)",
         f"{_g(cl['us_per_period'])} / {_g(cl.get('compiled_loop_us_per_period'))} us")
+    if cl.get("physics_cost_ratio") is not None:
+        add("  compiled loop, constant-β plant and paper law (the physics off) / its ratio",
+            f"{_g(cl['compiled_loop_physics_off_us_per_period'])} us / x{_g(cl['physics_cost_ratio'], '.2f')}")
     if cl.get("extrapolated", True):
         add(f"  solve_ivp LSODA loop (timed over {cl['solve_ivp_horizon_s']:g} s, extrapolated)",
             f"{_g(cl['solve_ivp_wall_s_extrapolated'])} s")
