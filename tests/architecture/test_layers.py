@@ -14,14 +14,15 @@ SRC = Path(__file__).resolve().parents[2] / "src" / "arfic"
 
 #: Layer of each module (longest matching prefix).  A module may import its own layer or below.
 LAYERS: dict[str, int] = {
-    "arfic": 0, "arfic.errors": 0, "arfic.declare": 0, "arfic.registry": 0, "arfic.layout": 0,
-    "arfic.cache": 0, "arfic.slot_rewrite": 0, "arfic.schedule": 0, "arfic.options": 0,
+    "arfic": 0, "arfic._version": 0, "arfic.errors": 0, "arfic.declare": 0, "arfic.registry": 0, "arfic.layout": 0,
+    "arfic.cache": 0, "arfic.slot_rewrite": 0, "arfic.schedule": 0, "arfic.options": 0, "arfic.extensions": 0,
     "arfic.fuzzy": 1,
     "arfic.plant": 2,
     "arfic.control": 3,
     "arfic.simulation": 4,
     "arfic.io": 0,
     "arfic.sweep": 6, "arfic.rt": 6, "arfic.experiments": 6, "arfic.analysis": 6, "arfic.gym": 6,
+    "arfic.export": 6,
     "arfic.report": 7,
     "arfic.cli": 8, "arfic.bench": 8,
 }

@@ -255,6 +255,8 @@ def whole_periods(field: str, duration: float, dt: float, period: str = "") -> i
     whole number of them (it would be rounded silently) with the two nearest durations that are;
     ``period`` says where dt comes from (" = 1/control_rate")."""
     x = duration / dt
+    if not x <= MAX_PERIODS:  # also NaN; and round() of 1e308 / 1e-3 = inf would raise OverflowError
+        raise ConfigError(field, duration, "s", f"at most {MAX_PERIODS:.0e} control periods of {dt:.12g} s{period}")
     n = round(x)
     if n < 1:
         raise ConfigError(field, duration, "s", f"at least one control period ({dt:.12g} s{period})")
@@ -376,6 +378,8 @@ def simulate_chunks(
     if not math.isclose(c_dt, dt, rel_tol=1e-12):
         raise ConfigError("controller.dt", c_dt, "s", f"equal to the simulation's control period {dt} s")
 
+    if isinstance(controller, CompiledController):
+        controller.check_plant(actuator.plant)  # its plausible x_p range covers the stroke
     use_compiled = isinstance(controller, CompiledController) if compiled is None else compiled
     if use_compiled and not isinstance(controller, CompiledController):
         raise TypeError("compiled=True needs a built-in (CompiledController) controller")
