@@ -79,5 +79,5 @@ def need(module: str, extra: str):
         return importlib.import_module(module)
     except ModuleNotFoundError as e:
         raise MissingExtra(f"{module} is not installed; it comes with arfic's '{extra}' extra: "
-                                  f"pip install -e '.[{extra}]' in a checkout (or pip install "
-                                  f"'arfic[{extra}]' from a wheel)", name=e.name) from None
+                                  f"pip install -e '.[{extra}]' in a checkout (or, from a wheel, "
+                                  f"pip install 'dist/arfic-VERSION-py3-none-any.whl[{extra}]')", name=e.name) from None

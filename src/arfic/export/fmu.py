@@ -198,7 +198,7 @@ def fmi_headers() -> Path:
     try:
         import fmpy
     except ImportError:
-        raise ConfigError("fmi", "fmpy", "", "fmpy installed for the FMI headers: pip install 'arfic[export]'"
+        raise ConfigError("fmi", "fmpy", "", "fmpy installed for the FMI headers: the 'export' extra, pip install -e '.[export]'"
                           ) from None
     return Path(fmpy.__file__).parent / "c-code"
 

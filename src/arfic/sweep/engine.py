@@ -461,7 +461,7 @@ def check_dask(scheduler: str | None) -> None:
         from distributed import Client
     except ImportError:
         raise ConfigError("--executor", "dask", "",
-                          "installed with the 'dask' extra (pip install 'arfic[dask]')") from None
+                          "installed with the 'dask' extra (pip install -e '.[dask]' in a checkout)") from None
     if scheduler is not None:
         try:
             Client(scheduler, timeout="10s").close()
