@@ -45,13 +45,18 @@ def test_an_empty_scenario_file_runs_from_the_command_line(tmp_path):
     assert "empty: completed" in r.output
 
 
-@pytest.mark.parametrize("kind", sorted(CONTROLLERS))
+def _built_in(registry) -> list[str]:
+    """The kinds arfic itself registers (other test modules register extension kinds in this process)."""
+    return sorted(k for k, cls in registry.items() if cls.__module__.startswith("arfic."))
+
+
+@pytest.mark.parametrize("kind", _built_in(CONTROLLERS))
 def test_each_controller_kind_with_every_other_default_resolves(kind):
     sc = parse_scenario({"controller": {"kind": kind}}).resolve()
     sc.make_controller()
 
 
-@pytest.mark.parametrize("kind", sorted(set(LOADS) - {"spring_damper"}) + ["none"])
+@pytest.mark.parametrize("kind", sorted(set(_built_in(LOADS)) - {"spring_damper"}) + ["none"])
 def test_each_load_kind_with_every_other_default_resolves(kind):
     parse_scenario({"load": {"kind": kind}}).resolve().make_controller()
 
