@@ -676,6 +676,10 @@ def tune_cmd(scenarios: tuple[Path, ...], gains: str, seeds: str, generations: i
     for n, g in summary["gains"].items():
         click.echo(f"{n:18s} {g['start']:.4g} -> {g['tuned']:.4g}")
     click.echo(f"J {summary['J_start']:.4g} -> {summary['J_tuned']:.4g} (x {summary['ratio']:.3f}); results in {out}")
+    if summary["ratio"] > 0.99:
+        click.echo(message("note", "J moved by less than 1 %: these gains barely change the cost here (see "
+                                   "terms_start in tune.json for what dominates it); the tuned values are no better "
+                                   "than the start"), err=True)
 
 
 if __name__ == "__main__":
