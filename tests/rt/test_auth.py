@@ -239,3 +239,19 @@ def test_without_a_key_the_first_hello_pins_and_another_address_is_refused():
     # a keyed controller hears that this rig has no key
     _feed(gate, link, auth.encode_nonce(b"k" * 32, PERIOD_NS, 0, auth.nonce()), ("127.0.0.1", 40003), 1.2)
     assert pr.decode(link.sent[-1][1])[1].status == pr.ACK_NO_KEY
+
+
+def test_nonces_of_other_key_holders_do_not_evict_a_controller_awaiting_its_challenge():
+    """A hundred NONCEs (replayed, or of a second key holder) between a CHALLENGE and its sealed HELLO."""
+    key = b"k" * 32
+    report = RigReport()
+    gate, link = Gate(key, 1e-3, 500, b"\0" * 16, report), _Link()
+    nc = auth.nonce()
+    _feed(gate, link, auth.encode_nonce(key, PERIOD_NS, 0, nc), CTRL, 0.0)
+    ch = link.sent[-1][1]
+    for i in range(100):  # spread over time: the rig's challenge rate limit answers them all
+        _feed(gate, link, auth.encode_nonce(key, PERIOD_NS, 0, auth.nonce()), STRANGER, 0.1 * (i + 1))
+    assert len(link.sent) == 101
+    s = auth.Session(key, nc, auth.check_challenge(key, bytearray(ch), len(ch), nc), controller=True)
+    _feed(gate, link, s.seal(pr.encode(pr.HELLO, 0, PERIOD_NS, 0, 0)), CTRL, 11.0)
+    assert gate.pinned and gate.session.sid == s.sid and link.peer == CTRL

@@ -177,7 +177,7 @@ class Gate:
     """
 
     PIN_S = 120.0         # a session pinned but not started is released after this long silent, s
-    PENDING = 8           # challenges outstanding at most
+    PENDING = 1024        # challenges outstanding at most (replayed NONCEs must not evict a live one)
     SEEN = 4096           # controller nonces remembered (a replayed NONCE is not answered)
 
     def __init__(self, key: bytes | None, period_s: float, n: int, digest: bytes, report: RigReport) -> None:
@@ -369,6 +369,10 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes |
     buf = bytearray(pr.MAX_SIZE + auth.TRAILER + 64)
     n = plant.n
     gate = Gate(key, period_s, n, digest, report)
+    for _ in range(4096):  # what queued while the rig was getting ready (stale NONCEs): fresh ones follow
+        if not link.recv_into(buf, 0.0):
+            break
+        gate._count(report.rejected, "before_ready")
     if not _handshake(link, gate, buf, stop):
         report.ended = "no_client"
         return report

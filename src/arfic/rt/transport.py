@@ -409,24 +409,37 @@ class PacketTransport:
         what = "the authenticated handshake" if self.key is not None else "the handshake"
         return HandshakeError(f"{self.describe}: no answer to {what} within {timeout:g} s{why}")
 
+    #: With a key: a session whose sealed HELLO got no ACK this long is dropped and the handshake starts
+    #: over with a fresh NONCE, s.
+    SESSION_RETRY_S = 0.3
+
     def open(self, period_s: float, timeout: float) -> RigInfo:
         period_ns = int(round(period_s * 1e9))
         hello = pr.encode(pr.HELLO, 0, period_ns, 0, 0)
         key, link, buf, stats = self.key, self.link, self._buf, self.stats
-        nonces: list[bytes] = []      # the controller's nonces sent (a new one per NONCE), newest last
+        nonce_c = b""                 # our newest nonce: only a CHALLENGE answering it is taken
+        earlier: list[auth.Session] = []  # sessions given up on (their ACK may still come), newest last
+        verified = False              # a CHALLENGE proved the key: unauthenticated REFUSEs are ignored
         refusal, t_refusal = None, 0.0
         t_end = clock() + timeout
-        next_send = 0.0
+        next_send, t_session = 0.0, 0.0
         while True:
             now = clock()
             if now >= t_end:
                 raise self._timeout(timeout, refusal)
+            if self.session is not None and now - t_session >= self.SESSION_RETRY_S:
+                earlier = (earlier + [self.session])[-4:]  # no ACK: the rig lost it, or it is slow
+                self.session = None
+                stats["handshake_retries"] += 1
+                next_send = now
             if now >= next_send:
                 if key is None:
                     link.send(hello)
                 elif self.session is None:
-                    nonces = (nonces + [auth.nonce()])[-8:]
-                    link.send(auth.encode_nonce(key, period_ns, 0, nonces[-1]))
+                    nonce_c = auth.nonce()
+                    link.send(auth.encode_nonce(key, period_ns, 0, nonce_c))
+                    if earlier:  # a rig pinned to it answers only this (its ACK was lost)
+                        link.send(earlier[-1].seal(hello))
                 else:
                     link.send(self.session.seal(hello))
                 next_send = now + 0.1
@@ -440,6 +453,8 @@ class PacketTransport:
                     if key is None:
                         raise self._refused(ack, period_s)
                     stats["rejected_refusal"] += 1
+                    if verified:  # the rig proved the key: this one is not the rig's
+                        continue
                     if refusal is not None and clock() - t_refusal >= self.REFUSAL_REPEATED_S:
                         raise self._refused(ack, period_s)
                     if refusal is None:
@@ -449,30 +464,25 @@ class PacketTransport:
                     _, ack = pr.decode(buf, n, expect=pr.ACK)
                     return RigInfo(ack.period_ns * 1e-9, ack.periods, ack.scenario.hex(), ack.rig_version)
                 if kind == pr.CHALLENGE and self.session is None:
-                    self.session = self._answer(buf, n, nonces)
-                    refusal = None
+                    nonce_r = auth.check_challenge(key, buf, n, nonce_c)
+                    self.session = auth.Session(key, nonce_c, nonce_r, controller=True)
+                    refusal, verified = None, True
                     link.send(self.session.seal(hello))
-                    next_send = clock() + 0.1
+                    t_session = clock()
+                    next_send = t_session + 0.1
                     continue
-                if self.session is None:
+                if kind == pr.CHALLENGE or n < auth.TRAILER + 16:
                     raise pr.ProtocolError("unauthenticated", pr.KIND_NAMES.get(kind, str(kind)))
-                m = self.session.open(buf, n)
+                sid = auth.sid_of(buf, n)
+                s = next((s for s in [self.session, *reversed(earlier)] if s is not None and s.sid == sid), None)
+                if s is None:
+                    raise pr.ProtocolError("session", f"session id {sid:08x}")
+                m = s.open(buf, n)
                 _, ack = pr.decode(buf, m, expect=pr.ACK)
+                self.session = s
                 return RigInfo(ack.period_ns * 1e-9, ack.periods, ack.scenario.hex(), ack.rig_version)
             except pr.ProtocolError as e:
                 stats[("rejected_" if e.reason in _REJECTED else "malformed_") + e.reason] += 1
-
-    def _answer(self, buf, n: int, nonces: list[bytes]) -> auth.Session:
-        """The session of a CHALLENGE that answers one of our nonces (the rig proved the key)."""
-        for nc in reversed(nonces):
-            try:
-                nonce_r = auth.check_challenge(self.key, buf, n, nc)
-            except pr.ProtocolError as e:
-                if e.reason != "mac":
-                    raise
-                continue
-            return auth.Session(self.key, nc, nonce_r, controller=True)
-        raise pr.ProtocolError("mac", "CHALLENGE")
 
     def _send(self, packet: bytes) -> None:
         self.link.send(self.session.seal(packet) if self.session is not None else packet)
