@@ -205,9 +205,30 @@ def freeze_compilation(dispatchers, frozen: bool) -> None:
         d.disable_compile(frozen)
 
 
+#: A session that reached its end (the rig's agreed length: ``done``, or --duration: ``duration``) is a
+#: success only within these limits, as fractions of its periods: rows that used a measurement at least;
+#: measurements lost, commands the rig reported late and periods of the rig's watchdog (valve centred)
+#: at most.  Otherwise its end is ``degraded``: exit 1, one line naming the first limit exceeded.
+DONE_LIMITS = {"used": 0.9, "lost": 0.1, "late_commands": 0.1, "rig_watchdog": 0.02}
+_LIMIT_LABELS = {"lost": "measurements lost", "late_commands": "commands late at the rig",
+                 "rig_watchdog": "periods of the rig's watchdog"}
+
+
+def degraded(res: "LoopResult", n: int) -> str | None:
+    """Why a session that reached its end after ``n`` periods is not a success (:data:`DONE_LIMITS`), else None."""
+    lim = DONE_LIMITS
+    if res.used < lim["used"] * n:
+        return f"only {res.used} of {n} periods used a measurement (at least {lim['used']:.0%} needed)"
+    for what, got in (("lost", res.lost), ("late_commands", res.rig_late_commands),
+                      ("rig_watchdog", res.rig_watchdog)):
+        if got > lim[what] * n:
+            return f"{got} {_LIMIT_LABELS[what]} in {n} periods (at most {lim[what]:.0%} allowed)"
+    return None
+
+
 @dataclass
 class LoopResult:
-    reason: str = "done"   # done | duration | watchdog | rig_stopped | event | signal | no_start
+    reason: str = "done"   # done | degraded | duration | watchdog | rig_stopped | event | signal | no_start
     periods: int = 0
     used: int = 0
     lost: int = 0
@@ -415,6 +436,11 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             anchor += (arrival - guard_s) * (1.0 / 64.0)
     res.periods = j
     res.last_seq = last_seq
+    if res.reason in ("done", "duration"):
+        why = degraded(res, n_agreed if res.reason == "done" else n_max)
+        if why:
+            res.message = f"the session reached its end degraded ({res.reason}): {why}"
+            res.reason = "degraded"
     if res.reason in ("watchdog", "signal"):
         # The safe output, for the periods the rig may be in now (it applies the one matching its own).
         k_est = last_seq + 1 + int(max(0.0, clock() - t_arr) / T)
@@ -647,7 +673,7 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
     if res.reason == "watchdog":
         msg = (f"watchdog: {o.watchdog} periods in a row without a timely measurement from {o.rig}; "
                f"safe output {float(ctrl.params[CTRL_P.u_safe]):g} V sent, stopped after {res.periods} periods")
-    elif res.reason in ("rig_stopped", "no_start"):
+    elif res.reason in ("rig_stopped", "no_start", "degraded"):
         msg = res.message
     elif res.reason == "event":
         msg = "the rig reported a plant event (stroke end or divergence); the session ended"
