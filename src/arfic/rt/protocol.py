@@ -78,6 +78,7 @@ ST_WATCHDOG = 1      # the rig's watchdog centred the valve (no command for its 
 ST_HELD = 2          # the command of period k-1 was late or missing: the previous one was held
 ST_LAST = 4          # the session's last measurement
 ST_EVENT = 8         # the plant hit a stroke end or diverged: the session ends
+ST_RESENT = 16       # lockstep: no command for this measurement came in LOCK_RESEND_S; sent again
 
 #: CMD flag bits.
 CF_FAULT = 1         # the controller's fault latch is set (u is its safe output)

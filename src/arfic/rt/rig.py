@@ -119,6 +119,7 @@ class RigReport:
 
     periods: int = 0
     late_commands: int = 0
+    resent: int = 0  # lockstep: measurements sent again (their command had not come)
     stale_commands: int = 0
     nonfinite_commands: int = 0
     watchdog_periods: int = 0
@@ -128,7 +129,7 @@ class RigReport:
     refusals_sent: int = 0
     authenticated: bool = False
     event: str = "completed"
-    ended: str = "done"  # done | stopped | controller_bye | no_client
+    ended: str = "done"  # done | stopped | controller_bye | no_client | no_command
     tick_lateness_max_us: float = 0.0
     rtt_us: list = field(default_factory=list)
 
@@ -137,7 +138,7 @@ class RigReport:
         rej = ", ".join(f"{k} {v}" for k, v in sorted(self.rejected.items())) or "none"
         return (f"rig: {self.periods} periods ({self.ended}, plant {self.event}, "
                 f"{'authenticated' if self.authenticated else 'unauthenticated'}); late commands "
-                f"{self.late_commands}, watchdog {self.watchdog_trips} trips / {self.watchdog_periods} periods, "
+                f"{self.late_commands}, resent measurements {self.resent}, watchdog {self.watchdog_trips} trips / {self.watchdog_periods} periods, "
                 f"malformed packets {bad}, rejected packets {sum(self.rejected.values())} ({rej}), refusals sent "
                 f"{self.refusals_sent}, worst tick lateness {self.tick_lateness_max_us:.0f} us")
 
@@ -361,6 +362,9 @@ def _handshake(link, gate: Gate, buf, stop) -> bool:
     return False
 
 
+LOCK_RESEND_S = 0.1  # lockstep: a measurement without its command this long is sent again (ST_RESENT), s
+
+
 def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes | None = None,
           watchdog_s: float = 0.05, lockstep: bool = False, lead_s: float = 0.02, spin_s: float = 3e-4,
           stop=lambda: False, on_tick=None) -> RigReport:
@@ -402,13 +406,20 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes |
         link.send(out(_meas_packet(k, status, meas, u_applied, applied_seq, rtt_ns, report.late_commands,
                                    gate.dropped)))
         t_sent = clock()
-        status = 0
         got = False
         deadline = (t_sent + lock_timeout) if lockstep else tick + half
+        resend_at = (t_sent + LOCK_RESEND_S) if lockstep else deadline
         bye = False
         while True:
-            nb = link.recv_into(buf, deadline)
+            if lockstep and clock() >= resend_at:  # the measurement or its command was lost: again
+                link.send(out(_meas_packet(k, status | pr.ST_RESENT, meas, u_applied, applied_seq, rtt_ns,
+                                           report.late_commands, gate.dropped)))
+                report.resent += 1
+                resend_at = clock() + LOCK_RESEND_S
+            nb = link.recv_into(buf, min(deadline, resend_at))
             if not nb:
+                if clock() < deadline:
+                    continue
                 break
             a = admit(link, buf, nb, clock())
             if a is None:
@@ -427,6 +438,7 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes |
             elif kind == BYE:
                 bye = True
                 break
+        status = 0
         now = clock()
         if bye:
             report.ended = "controller_bye"
@@ -465,7 +477,8 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes |
         last = pr.ST_LAST | (pr.ST_EVENT if ev else 0) | status
         link.send(out(_meas_packet(k, last, meas, u_applied, applied_seq, rtt_ns, report.late_commands,
                                    gate.dropped)))
-    reason = {"stopped": pr.BYE_STOPPED, "controller_bye": pr.BYE_DONE}.get(report.ended, pr.BYE_DONE)
+    reason = {"stopped": pr.BYE_STOPPED, "controller_bye": pr.BYE_DONE, "no_command": pr.BYE_ERROR}.get(
+        report.ended, pr.BYE_DONE)
     if ev:
         reason = pr.BYE_EVENT
     if report.ended != "controller_bye":

@@ -241,6 +241,7 @@ class LoopResult:
     rig_late_commands: int = 0
     rig_watchdog: int = 0
     rig_rejected: int = 0
+    resent_commands: int = 0  # commands sent again for a measurement the rig resent (lockstep)
     last_seq: int = -1
     signal: int | None = None
     message: str = ""
@@ -264,7 +265,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     rows, header, cap = ring.rows, ring.header, ring.capacity
     isfinite = math.isfinite
     C_RTT = lg.C["rtt"]
-    ST_LAST, ST_HELD, ST_WD, ST_EVENT = pr.ST_LAST, pr.ST_HELD, pr.ST_WATCHDOG, pr.ST_EVENT
+    ST_LAST, ST_HELD, ST_WD, ST_EVENT, ST_RESENT = pr.ST_LAST, pr.ST_HELD, pr.ST_WATCHDOG, pr.ST_EVENT, pr.ST_RESENT
     t_arr = 0.0
     nan = math.nan
     ahead = FUTURE_PERIODS
@@ -295,7 +296,8 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     j = 0            # periods (log rows)
     last_seq = -1    # the last measurement used
     expect = 0       # the measurement due next
-    last_cmd_seq, last_cmd_row = -1, -1
+    last_cmd_seq, last_cmd_row, last_cf = -1, -1, 0
+    u = u_safe
     bad_in_row = 0
     t_heard = t_arr  # when the last measurement used came: the watchdog also counts silence by the clock
     wd_s = (watchdog + 1) * T
@@ -335,6 +337,9 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
                         elif m.status & ST_LAST and not m.status & ST_EVENT and m.seq != n_agreed:
                             res.early_last += 1
                             flags |= lg.F_EARLY_LAST
+                        elif m.status & ST_RESENT and m.seq == last_cmd_seq >= 0:  # our command was lost
+                            send(last_cmd_seq, m.t, u, last_cf)
+                            res.resent_commands += 1
                         elif m.seq <= last_seq or (best is not None and m.seq <= best.seq):
                             dropped += 1
                         else:
@@ -413,7 +418,8 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             u = u_safe
         if state[CTRL_S.fault] != 0.0:
             flags |= lg.F_FAULT
-        send(seq, best.t, u, pr.CF_FAULT if flags & lg.F_FAULT else 0)
+        last_cf = pr.CF_FAULT if flags & lg.F_FAULT else 0
+        send(seq, best.t, u, last_cf)
         t_sent = clock()
         res.used += 1
         row[0], row[1], row[2], row[3], row[4], row[5], row[6] = j, seq, D - anchor0, lateness, arrival, t_sent - t_arr, nan
@@ -513,6 +519,7 @@ def timing_summary(cols: dict[str, np.ndarray], res: LoopResult, granted: dict, 
         "future_measurements": int(res.future),
         "early_last_refused": int(res.early_last),
         "late_commands": int(res.rig_late_commands),
+        "resent_commands": int(res.resent_commands),
         "late_measurements": int(res.late_measurements),
         "empty_periods": int(res.empty_periods),
         "malformed": int(sum(malformed.values())),
