@@ -255,3 +255,25 @@ def test_nonces_of_other_key_holders_do_not_evict_a_controller_awaiting_its_chal
     s = auth.Session(key, nc, auth.check_challenge(key, bytearray(ch), len(ch), nc), controller=True)
     _feed(gate, link, s.seal(pr.encode(pr.HELLO, 0, PERIOD_NS, 0, 0)), CTRL, 11.0)
     assert gate.pinned and gate.session.sid == s.sid and link.peer == CTRL
+
+
+def test_a_symlink_a_fifo_or_an_oversized_file_is_not_a_key_file(tmp_path):
+    k = tmp_path / "rig.key"
+    auth.write_key(k)
+    link = tmp_path / "link.key"
+    link.symlink_to(k)
+    with pytest.raises(auth.KeyFileError, match="symbolic link"):
+        auth.read_key(link)
+    fifo = tmp_path / "fifo.key"
+    os.mkfifo(fifo, 0o600)
+    with pytest.raises(auth.KeyFileError, match="not a regular file"):  # and no hang waiting for a writer
+        auth.read_key(fifo)
+    big = tmp_path / "big.key"
+    big.write_text(k.read_text().strip() + " " * 200 + "\n")
+    os.chmod(big, 0o600)
+    with pytest.raises(auth.KeyFileError, match="64 hex digits, 32 random bytes"):
+        auth.read_key(big)
+    r = subprocess.run(ARFIC + ["rig", "serve", str(FIG9), "--listen", "127.0.0.1:0", "--key", str(link)],
+                       capture_output=True, text=True, timeout=120)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "symbolic link" in lines[0], r.stderr

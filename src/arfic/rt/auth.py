@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import hmac
 import os
@@ -51,25 +52,32 @@ def write_key(path: Path) -> None:
 
 
 def read_key(path: Path) -> bytes:
-    """The key of a file that only its owner can read or write (mode 0600 or 0400, owned by this user)."""
+    """The key of a file that only its owner can read or write (mode 0600 or 0400, owned by this user).
+
+    The file is opened once (not following a symbolic link, not blocking on a FIFO) and checked and read
+    through that descriptor, so what is checked is what is read.
+    """
     try:
-        st = os.stat(path)
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as e:
-        raise KeyFileError(f"{path}: cannot read the key file ({e.strerror})") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise KeyFileError(f"{path}: not a regular file")
-    if st.st_mode & 0o077 or st.st_uid != os.getuid():
-        raise KeyFileError(f"{path}: permissions {stat.S_IMODE(st.st_mode):04o} (owner uid {st.st_uid}) are too open: "
-                        f"the key file must be owned by uid {os.getuid()} and readable by its owner only "
-                        f"(chmod 600 {path})")
-    try:
-        text = Path(path).read_text(encoding="ascii").strip()
-        key = bytes.fromhex(text)
-    except (OSError, UnicodeDecodeError, ValueError):
-        key = b""
+        why = "a symbolic link (refused)" if e.errno == errno.ELOOP else e.strerror
+        raise KeyFileError(f"{path}: cannot read the key file ({why})") from None
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise KeyFileError(f"{path}: not a regular file")
+        if st.st_mode & 0o077 or st.st_uid != os.getuid():
+            raise KeyFileError(f"{path}: permissions {stat.S_IMODE(st.st_mode):04o} (owner uid {st.st_uid}) are too "
+                               f"open: the key file must be owned by uid {os.getuid()} and readable by its owner only "
+                               f"(chmod 600 {path})")
+        try:
+            text = f.read(4 * KEY_BYTES + 1)  # 64 hex digits and a newline; a larger file is not a key file
+            key = bytes.fromhex(text.decode("ascii").strip()) if len(text) <= 4 * KEY_BYTES else b""
+        except (OSError, UnicodeDecodeError, ValueError):
+            key = b""
     if len(key) != KEY_BYTES:
-        raise KeyFileError(f"{path}: not a key file: must hold {2 * KEY_BYTES} hex digits (make one with "
-                        f"`arfic rig keygen FILE`)")
+        raise KeyFileError(f"{path}: not a key file: must hold {2 * KEY_BYTES} hex digits, {KEY_BYTES} random bytes "
+                           f"(make one with `arfic rig keygen FILE`)")
     return key
 
 
