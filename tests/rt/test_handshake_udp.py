@@ -140,3 +140,40 @@ def test_forged_refusals_after_the_rig_proved_the_key_are_ignored(plant_args):
     tr, relay, reports = _session(plant_args, {"forge": True})
     assert relay.dropped >= 1 and tr.stats["rejected_refusal"] == 2
     assert reports and reports[0].periods == N
+
+
+def test_without_a_key_repeated_hellos_before_start_get_rate_limited_acks(plant_args):
+    """200 HELLOs from the pinned address before START (a forged source would aim the ACKs at it): the 52 B
+    ACK answered at most 20 times a second and one per 50 ms, not once per HELLO."""
+    sc, digest = plant_args
+    link = UDPLink.listen(HOST, 0)
+    plant = RigPlant(sc, N)
+    plant.warm()
+    t_stop = [clock() + MAX_S]
+    rig = threading.Thread(target=lambda: serve(link, plant, sc.dt, digest, stop=lambda: clock() > t_stop[0]),
+                           daemon=True)
+    rig.start()
+    c = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    c.connect(link.address)
+    c.settimeout(5.0)
+    hello = pr.encode(pr.HELLO, 0, 1_000_000, 0, 0)
+    try:
+        c.send(hello)
+        assert pr.peek(c.recv(2048))[1] == pr.ACK  # the first pins
+        t0 = clock()
+        for _ in range(200):
+            c.send(hello)
+        c.settimeout(0.5)
+        acks = 0
+        try:
+            while True:
+                acks += pr.peek(c.recv(2048))[1] == pr.ACK
+        except TimeoutError:
+            pass
+        elapsed = clock() - t0
+    finally:
+        t_stop[0] = 0.0
+        rig.join(MAX_S)
+        c.close()
+        link.close()
+    assert 1 <= acks <= 1 + elapsed / 0.05

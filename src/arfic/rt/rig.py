@@ -192,6 +192,7 @@ class Gate:
         self.seen: OrderedDict = OrderedDict()
         self.refusals = RateLimit()
         self.challenges = RateLimit(per_source_s=0.0, burst=20)
+        self.repeat_acks = RateLimit(per_source_s=0.05, burst=10)  # the pinned address's HELLOs before START
         self.dropped = 0               # everything counted and dropped (sent to the controller in MEAS)
         report.authenticated = key is not None
 
@@ -309,7 +310,10 @@ class Gate:
             self._pin(link, None, now)
         elif not self.started:  # the same controller again: it did not get the ACK
             self.t_last = now
-            link.send(self._ack())
+            if self.repeat_acks.allow(None, now):  # a forged source cannot make it a 52 B reflector
+                link.send(self._ack())
+            else:
+                self._count(self.report.rejected, "rate")
         return None
 
     def _nonce(self, link, buf, nb: int, now: float):
