@@ -9,6 +9,7 @@ from __future__ import annotations
 import select
 import socket
 import threading
+import time
 
 import pytest
 
@@ -155,11 +156,22 @@ def test_without_a_key_repeated_hellos_before_start_get_rate_limited_acks(plant_
     rig.start()
     c = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     c.connect(link.address)
-    c.settimeout(5.0)
+    c.settimeout(0.1)
     hello = pr.encode(pr.HELLO, 0, 1_000_000, 0, 0)
     try:
-        c.send(hello)
-        assert pr.peek(c.recv(2048))[1] == pr.ACK  # the first pins
+        for _ in range(200):  # as a controller does, until the rig (ready: it drops what came before) answers
+            c.send(hello)
+            try:
+                assert pr.peek(c.recv(2048))[1] == pr.ACK  # the first pins
+                break
+            except TimeoutError:
+                continue
+        time.sleep(0.1)  # the pinning HELLO's repeats, if any, answered before the burst
+        while True:
+            try:
+                c.recv(2048)
+            except TimeoutError:
+                break
         t0 = clock()
         for _ in range(200):
             c.send(hello)

@@ -138,7 +138,8 @@ class RigReport:
         rej = ", ".join(f"{k} {v}" for k, v in sorted(self.rejected.items())) or "none"
         return (f"rig: {self.periods} periods ({self.ended}, plant {self.event}, "
                 f"{'authenticated' if self.authenticated else 'unauthenticated'}); late commands "
-                f"{self.late_commands}, resent measurements {self.resent}, watchdog {self.watchdog_trips} trips / {self.watchdog_periods} periods, "
+                f"{self.late_commands}, resent measurements {self.resent}, watchdog {self.watchdog_trips} trips / "
+                f"{self.watchdog_periods} periods, "
                 f"malformed packets {bad}, rejected packets {sum(self.rejected.values())} ({rej}), refusals sent "
                 f"{self.refusals_sent}, worst tick lateness {self.tick_lateness_max_us:.0f} us")
 
