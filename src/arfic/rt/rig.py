@@ -119,6 +119,7 @@ class RigReport:
 
     periods: int = 0
     late_commands: int = 0
+    resent: int = 0  # lockstep: measurements sent again (their command had not come)
     stale_commands: int = 0
     nonfinite_commands: int = 0
     watchdog_periods: int = 0
@@ -128,7 +129,7 @@ class RigReport:
     refusals_sent: int = 0
     authenticated: bool = False
     event: str = "completed"
-    ended: str = "done"  # done | stopped | controller_bye | no_client
+    ended: str = "done"  # done | stopped | controller_bye | no_client | no_command
     tick_lateness_max_us: float = 0.0
     rtt_us: list = field(default_factory=list)
 
@@ -137,7 +138,8 @@ class RigReport:
         rej = ", ".join(f"{k} {v}" for k, v in sorted(self.rejected.items())) or "none"
         return (f"rig: {self.periods} periods ({self.ended}, plant {self.event}, "
                 f"{'authenticated' if self.authenticated else 'unauthenticated'}); late commands "
-                f"{self.late_commands}, watchdog {self.watchdog_trips} trips / {self.watchdog_periods} periods, "
+                f"{self.late_commands}, resent measurements {self.resent}, watchdog {self.watchdog_trips} trips / "
+                f"{self.watchdog_periods} periods, "
                 f"malformed packets {bad}, rejected packets {sum(self.rejected.values())} ({rej}), refusals sent "
                 f"{self.refusals_sent}, worst tick lateness {self.tick_lateness_max_us:.0f} us")
 
@@ -177,7 +179,7 @@ class Gate:
     """
 
     PIN_S = 120.0         # a session pinned but not started is released after this long silent, s
-    PENDING = 8           # challenges outstanding at most
+    PENDING = 1024        # challenges outstanding at most (replayed NONCEs must not evict a live one)
     SEEN = 4096           # controller nonces remembered (a replayed NONCE is not answered)
 
     def __init__(self, key: bytes | None, period_s: float, n: int, digest: bytes, report: RigReport) -> None:
@@ -191,6 +193,7 @@ class Gate:
         self.seen: OrderedDict = OrderedDict()
         self.refusals = RateLimit()
         self.challenges = RateLimit(per_source_s=0.0, burst=20)
+        self.repeat_acks = RateLimit(per_source_s=0.05, burst=10)  # the pinned address's HELLOs before START
         self.dropped = 0               # everything counted and dropped (sent to the controller in MEAS)
         report.authenticated = key is not None
 
@@ -308,7 +311,10 @@ class Gate:
             self._pin(link, None, now)
         elif not self.started:  # the same controller again: it did not get the ACK
             self.t_last = now
-            link.send(self._ack())
+            if self.repeat_acks.allow(None, now):  # a forged source cannot make it a 52 B reflector
+                link.send(self._ack())
+            else:
+                self._count(self.report.rejected, "rate")
         return None
 
     def _nonce(self, link, buf, nb: int, now: float):
@@ -361,6 +367,9 @@ def _handshake(link, gate: Gate, buf, stop) -> bool:
     return False
 
 
+LOCK_RESEND_S = 0.1  # lockstep: a measurement without its command this long is sent again (ST_RESENT), s
+
+
 def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes | None = None,
           watchdog_s: float = 0.05, lockstep: bool = False, lead_s: float = 0.02, spin_s: float = 3e-4,
           stop=lambda: False, on_tick=None) -> RigReport:
@@ -369,6 +378,10 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes |
     buf = bytearray(pr.MAX_SIZE + auth.TRAILER + 64)
     n = plant.n
     gate = Gate(key, period_s, n, digest, report)
+    for _ in range(4096):  # what queued while the rig was getting ready (stale NONCEs): fresh ones follow
+        if not link.recv_into(buf, 0.0):
+            break
+        gate._count(report.rejected, "before_ready")
     if not _handshake(link, gate, buf, stop):
         report.ended = "no_client"
         return report
@@ -398,13 +411,20 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes |
         link.send(out(_meas_packet(k, status, meas, u_applied, applied_seq, rtt_ns, report.late_commands,
                                    gate.dropped)))
         t_sent = clock()
-        status = 0
         got = False
         deadline = (t_sent + lock_timeout) if lockstep else tick + half
+        resend_at = (t_sent + LOCK_RESEND_S) if lockstep else deadline
         bye = False
         while True:
-            nb = link.recv_into(buf, deadline)
+            if lockstep and clock() >= resend_at:  # the measurement or its command was lost: again
+                link.send(out(_meas_packet(k, status | pr.ST_RESENT, meas, u_applied, applied_seq, rtt_ns,
+                                           report.late_commands, gate.dropped)))
+                report.resent += 1
+                resend_at = clock() + LOCK_RESEND_S
+            nb = link.recv_into(buf, min(deadline, resend_at))
             if not nb:
+                if clock() < deadline:
+                    continue
                 break
             a = admit(link, buf, nb, clock())
             if a is None:
@@ -423,6 +443,7 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes |
             elif kind == BYE:
                 bye = True
                 break
+        status = 0
         now = clock()
         if bye:
             report.ended = "controller_bye"
@@ -461,7 +482,8 @@ def serve(link, plant: RigPlant, period_s: float, digest: bytes, *, key: bytes |
         last = pr.ST_LAST | (pr.ST_EVENT if ev else 0) | status
         link.send(out(_meas_packet(k, last, meas, u_applied, applied_seq, rtt_ns, report.late_commands,
                                    gate.dropped)))
-    reason = {"stopped": pr.BYE_STOPPED, "controller_bye": pr.BYE_DONE}.get(report.ended, pr.BYE_DONE)
+    reason = {"stopped": pr.BYE_STOPPED, "controller_bye": pr.BYE_DONE, "no_command": pr.BYE_ERROR}.get(
+        report.ended, pr.BYE_DONE)
     if ev:
         reason = pr.BYE_EVENT
     if report.ended != "controller_bye":

@@ -205,9 +205,30 @@ def freeze_compilation(dispatchers, frozen: bool) -> None:
         d.disable_compile(frozen)
 
 
+#: A session that reached its end (the rig's agreed length: ``done``, or --duration: ``duration``) is a
+#: success only within these limits, as fractions of its periods: rows that used a measurement at least;
+#: measurements lost, commands the rig reported late and periods of the rig's watchdog (valve centred)
+#: at most.  Otherwise its end is ``degraded``: exit 1, one line naming the first limit exceeded.
+DONE_LIMITS = {"used": 0.9, "lost": 0.1, "late_commands": 0.1, "rig_watchdog": 0.02}
+_LIMIT_LABELS = {"lost": "measurements lost", "late_commands": "commands late at the rig",
+                 "rig_watchdog": "periods of the rig's watchdog"}
+
+
+def degraded(res: "LoopResult", n: int) -> str | None:
+    """Why a session that reached its end after ``n`` periods is not a success (:data:`DONE_LIMITS`), else None."""
+    lim = DONE_LIMITS
+    if res.used < lim["used"] * n:
+        return f"only {res.used} of {n} periods used a measurement (at least {lim['used']:.0%} needed)"
+    for what, got in (("lost", res.lost), ("late_commands", res.rig_late_commands),
+                      ("rig_watchdog", res.rig_watchdog)):
+        if got > lim[what] * n:
+            return f"{got} {_LIMIT_LABELS[what]} in {n} periods (at most {lim[what]:.0%} allowed)"
+    return None
+
+
 @dataclass
 class LoopResult:
-    reason: str = "done"   # done | duration | watchdog | rig_stopped | event | signal | no_start
+    reason: str = "done"   # done | degraded | duration | watchdog | rig_stopped | event | signal | no_start
     periods: int = 0
     used: int = 0
     lost: int = 0
@@ -220,6 +241,7 @@ class LoopResult:
     rig_late_commands: int = 0
     rig_watchdog: int = 0
     rig_rejected: int = 0
+    resent_commands: int = 0  # commands sent again for a measurement the rig resent (lockstep)
     last_seq: int = -1
     signal: int | None = None
     message: str = ""
@@ -243,7 +265,7 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     rows, header, cap = ring.rows, ring.header, ring.capacity
     isfinite = math.isfinite
     C_RTT = lg.C["rtt"]
-    ST_LAST, ST_HELD, ST_WD, ST_EVENT = pr.ST_LAST, pr.ST_HELD, pr.ST_WATCHDOG, pr.ST_EVENT
+    ST_LAST, ST_HELD, ST_WD, ST_EVENT, ST_RESENT = pr.ST_LAST, pr.ST_HELD, pr.ST_WATCHDOG, pr.ST_EVENT, pr.ST_RESENT
     t_arr = 0.0
     nan = math.nan
     ahead = FUTURE_PERIODS
@@ -274,7 +296,8 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
     j = 0            # periods (log rows)
     last_seq = -1    # the last measurement used
     expect = 0       # the measurement due next
-    last_cmd_seq, last_cmd_row = -1, -1
+    last_cmd_seq, last_cmd_row, last_cf = -1, -1, 0
+    u = u_safe
     bad_in_row = 0
     t_heard = t_arr  # when the last measurement used came: the watchdog also counts silence by the clock
     wd_s = (watchdog + 1) * T
@@ -314,6 +337,9 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
                         elif m.status & ST_LAST and not m.status & ST_EVENT and m.seq != n_agreed:
                             res.early_last += 1
                             flags |= lg.F_EARLY_LAST
+                        elif m.status & ST_RESENT and m.seq == last_cmd_seq >= 0:  # our command was lost
+                            send(last_cmd_seq, m.t, u, last_cf)
+                            res.resent_commands += 1
                         elif m.seq <= last_seq or (best is not None and m.seq <= best.seq):
                             dropped += 1
                         else:
@@ -392,7 +418,8 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             u = u_safe
         if state[CTRL_S.fault] != 0.0:
             flags |= lg.F_FAULT
-        send(seq, best.t, u, pr.CF_FAULT if flags & lg.F_FAULT else 0)
+        last_cf = pr.CF_FAULT if flags & lg.F_FAULT else 0
+        send(seq, best.t, u, last_cf)
         t_sent = clock()
         res.used += 1
         row[0], row[1], row[2], row[3], row[4], row[5], row[6] = j, seq, D - anchor0, lateness, arrival, t_sent - t_arr, nan
@@ -415,6 +442,11 @@ def control_loop(tr, comp: Compiled, dt: float, n_max: int, ring: lg.LogRing, *,
             anchor += (arrival - guard_s) * (1.0 / 64.0)
     res.periods = j
     res.last_seq = last_seq
+    if res.reason in ("done", "duration"):
+        why = degraded(res, n_agreed if res.reason == "done" else n_max)
+        if why:
+            res.message = f"the session reached its end degraded ({res.reason}): {why}"
+            res.reason = "degraded"
     if res.reason in ("watchdog", "signal"):
         # The safe output, for the periods the rig may be in now (it applies the one matching its own).
         k_est = last_seq + 1 + int(max(0.0, clock() - t_arr) / T)
@@ -487,6 +519,8 @@ def timing_summary(cols: dict[str, np.ndarray], res: LoopResult, granted: dict, 
         "future_measurements": int(res.future),
         "early_last_refused": int(res.early_last),
         "late_commands": int(res.rig_late_commands),
+        "resent_commands": int(res.resent_commands),
+        "handshake_retries": int(stats.get("handshake_retries", 0)),
         "late_measurements": int(res.late_measurements),
         "empty_periods": int(res.empty_periods),
         "malformed": int(sum(malformed.values())),
@@ -647,7 +681,7 @@ def _run_session(o: ControlOptions, sc, transport, info, start: str, stop: list,
     if res.reason == "watchdog":
         msg = (f"watchdog: {o.watchdog} periods in a row without a timely measurement from {o.rig}; "
                f"safe output {float(ctrl.params[CTRL_P.u_safe]):g} V sent, stopped after {res.periods} periods")
-    elif res.reason in ("rig_stopped", "no_start"):
+    elif res.reason in ("rig_stopped", "no_start", "degraded"):
         msg = res.message
     elif res.reason == "event":
         msg = "the rig reported a plant event (stroke end or divergence); the session ended"
