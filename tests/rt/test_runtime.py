@@ -332,7 +332,8 @@ def test_silence_trips_the_watchdog_period_by_period(tmp_path):
     out = tmp_path / "out"
     assert run_control(_opts(scen, out, 2.0, watchdog=15), transport=tr, say=lambda s: None) == 1
     _ends_by_the_watchdog_row_by_row(out, 120, 15)
-    assert len(rig.commands) <= 121
+    regular, safe = rig.commands[:-4], rig.commands[-4:]  # on the watchdog: u_safe for the periods the rig may be in
+    assert len(regular) <= 121 and all(u == 0.0 for _, u in safe)
 
 
 def test_an_early_last_measurement_is_refused(tmp_path):
