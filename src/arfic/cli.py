@@ -508,6 +508,26 @@ def export() -> None:
     """The controller (and plant) as code for other tools: C libraries and FMI units (docs/export.md)."""
 
 
+def _export_scenario(scenario: Path):
+    """The parsed scenario an ``export`` command writes out (one line and exit 2 if it is invalid)."""
+    from arfic.io.bounded import read_toml
+    from arfic.simulation.scenario import parse_scenario
+
+    data = read_toml(scenario)
+    try:
+        return parse_scenario(data, name=scenario.stem)
+    except ConfigError as e:
+        _fail(f"{scenario}: {e}")
+
+
+def _export_folder(command: str, scenario: Path, sc, out: Path, force: bool, **identity):
+    """The result folder of an ``export`` command (its manifest names the scenario and ``identity``)."""
+    from arfic.io import ResultFolder, digest, input_identity
+
+    return ResultFolder(out, command=command, args=sys.argv[3:], force=force, scenario_digest=digest(sc.source),
+                        identity={"scenario": input_identity(scenario), **identity})
+
+
 @export.command("c")
 @import_option
 @click.argument("scenario", type=ScenarioFile())
@@ -516,19 +536,10 @@ def export() -> None:
 @click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
 def export_c(scenario: Path, out: Path, force: bool) -> None:
     """Write SCENARIO's controller as a self-contained C99 library: init, reset, step, safety shell."""
-    from arfic.io import ResultFolder, digest, input_identity
-    from arfic.io.bounded import read_toml
-    from arfic.simulation.scenario import parse_scenario
-
-    data = read_toml(scenario)
-    try:
-        sc = parse_scenario(data, name=scenario.stem)
-    except ConfigError as e:
-        _fail(f"{scenario}: {e}")
+    sc = _export_scenario(scenario)
     from arfic.export.c import write_c
 
-    folder = ResultFolder(out, command="export c", args=sys.argv[3:], identity={"scenario": input_identity(scenario)},
-                          force=force, scenario_digest=digest(sc.source))
+    folder = _export_folder("export c", scenario, sc, out, force)
     _imported()
     ctrl = sc.resolve().make_controller()  # F_Ln calibrated where the scenario asks, as `arfic run` does
     with folder:
@@ -545,21 +556,11 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
 @click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
 def export_plant(scenario: Path, out: Path, force: bool) -> None:
     """Write SCENARIO's true plant as C99 (no allocation, no globals): the simulator's step bit for bit."""
-    from arfic.io import ResultFolder, digest, input_identity
-    from arfic.io.bounded import read_toml
-    from arfic.simulation.scenario import parse_scenario
-
-    data = read_toml(scenario)
-    try:
-        sc = parse_scenario(data, name=scenario.stem)
-    except ConfigError as e:
-        _fail(f"{scenario}: {e}")
+    sc = _export_scenario(scenario)
     from arfic.export.plant_c import check_load, plant_sources
 
     check_load(sc.actuator())
-    folder = ResultFolder(out, command="export plant", args=sys.argv[3:],
-                          identity={"scenario": input_identity(scenario)}, force=force,
-                          scenario_digest=digest(sc.source))
+    folder = _export_folder("export plant", scenario, sc, out, force)
     _imported()
     resolved = sc.resolve()  # the start state set where the scenario asks, as `arfic run` does
     with folder:
@@ -585,15 +586,7 @@ def export_plant(scenario: Path, out: Path, force: bool) -> None:
 @click.option("--force", is_flag=True, help="Replace --out even if another command or program wrote it.")
 def export_fmu_cmd(scenario: Path, part: str, out: Path, fmi: str, cc: str | None, force: bool) -> None:
     """Write SCENARIO's controller or plant as an FMI co-simulation unit: C sources, build description, binary."""
-    from arfic.io import ResultFolder, digest, input_identity
-    from arfic.io.bounded import read_toml
-    from arfic.simulation.scenario import parse_scenario
-
-    data = read_toml(scenario)
-    try:
-        sc = parse_scenario(data, name=scenario.stem)
-    except ConfigError as e:
-        _fail(f"{scenario}: {e}")
+    sc = _export_scenario(scenario)
     from arfic.export.build import compiler
     from arfic.export.fmu import export_fmu, fmi_headers
     from arfic.export.plant_c import check_load
@@ -601,9 +594,7 @@ def export_fmu_cmd(scenario: Path, part: str, out: Path, fmi: str, cc: str | Non
     check_load(sc.actuator(), unit=part == "plant")
     fmi_headers()
     compiler(cc)
-    folder = ResultFolder(out, command="export fmu", args=sys.argv[3:],
-                          identity={"scenario": input_identity(scenario), "part": part}, force=force,
-                          scenario_digest=digest(sc.source))
+    folder = _export_folder("export fmu", scenario, sc, out, force, part=part)
     _imported()
     resolved = sc.resolve()  # F_Ln calibrated and the start state set where the scenario asks, as `arfic run` does
     if sc.sensors.profile != "ideal":
