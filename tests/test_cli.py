@@ -304,3 +304,12 @@ def test_version_names_the_commit():
     r = CliRunner().invoke(main, ["--version"])
     commit, _ = git_commit()
     assert r.exit_code == 0 and r.output.startswith("arfic ") and f"(commit {commit}" in r.output
+
+
+def test_a_reader_that_leaves_early_gets_no_error_line():
+    """`arfic scenarios list | head -1` printed `arfic: error: Broken pipe`."""
+    p = subprocess.Popen([sys.executable, "-m", "arfic.cli", "scenarios", "list"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    p.stdout.close()  # the reader is gone before the command writes
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 141 and err == "", err

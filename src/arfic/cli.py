@@ -98,6 +98,9 @@ class _Group(click.Group):
                 click.echo(message("error", "terminated (SIGTERM); finished results kept, unfinished ones removed"),
                            err=True)
             raise
+        except BrokenPipeError:  # the reader of our output left (`arfic scenarios list | head`): stop quietly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            sys.exit(128 + signal.SIGPIPE)
         except OSError as e:
             click.echo(message("error", describe_error(e)), err=True)
             sys.exit(1)
