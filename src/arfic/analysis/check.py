@@ -55,7 +55,7 @@ from arfic.analysis.closed_loop import (
     drift_path,
     noise_response,
 )
-from arfic.core.cache import entry
+from arfic.core.cache import entry, njit
 from arfic.control.arc import ARC_P, ARC_S, alpha2_terms
 from arfic.core.errors import ConfigError
 from arfic.plant.loads import PrescribedForce, SpringDamper, ThrottlingCylinder
@@ -107,13 +107,7 @@ def positions(sc) -> list[float]:
     start = _position(sc)
     if isinstance(sc.load, SpringDamper):
         return [start]
-    ref, out = sc.reference.pack(), np.zeros(3)
-    n = int(round(sc.duration / sc.dt))
-    x, lo, hi = start, start, start
-    for k in range(n):
-        reference_eval(ref, k * sc.dt, out)
-        x += out[0] * sc.dt
-        lo, hi = min(lo, x), max(hi, x)
+    lo, hi = entry(_travel)(sc.reference.pack(), int(round(sc.duration / sc.dt)), sc.dt, start)
     p = sc.true_plant
     lo, hi = max(lo, p.x_min + TRAVEL_MIN), min(hi, p.x_max - TRAVEL_MIN)
     chamber = isinstance(sc.load, ThrottlingCylinder)
@@ -128,6 +122,21 @@ def positions(sc) -> list[float]:
         if all(abs(xp - q) >= TRAVEL_MIN for q in out):
             out.append(float(xp))
     return out
+
+
+@njit(cache=True)
+def _travel(ref: np.ndarray, n: int, dt: float, start: float) -> tuple[float, float]:
+    """The lowest and highest position [m] of ``start + Σ ẋ_d(k·dt)·dt`` over the ``n`` control periods."""
+    out = np.zeros(3)
+    x, lo, hi = start, start, start
+    for k in range(n):
+        reference_eval(ref, k * dt, out)
+        x += out[0] * dt
+        if x < lo:
+            lo = x
+        if x > hi:
+            hi = x
+    return lo, hi
 
 
 def _load_text(unit: str, w: float) -> str:

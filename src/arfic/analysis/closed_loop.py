@@ -248,45 +248,31 @@ class PeriodMap:
         (``tests/analysis``).  Where the probe does not reproduce them, :meth:`step` row by row.
         """
         Z = np.ascontiguousarray(Z, dtype=np.float64).reshape(-1, self.n)
-        maps = None if self.valve or self.n_held else self._maps()  # the compiled rows: no rig dynamics
-        if maps is None:
+        rows = self._rows()
+        if rows is None:
             rows = [self.step(z) for z in Z]
             return np.array([r[0] for r in rows]).reshape(len(Z), -1), np.array([r[1] for r in rows])
-        zmap, zcoef, omap, ocoef = maps
-        # the bases and offsets for the state0 of now: a caller may hold other estimates there (drift_path)
+        kernel, n_out, bound = rows
+        out, U = np.empty((Z.shape[0], n_out)), np.empty(Z.shape[0])
+        plant = (self.t, self.p, self.load, (float(self.exo[0]), float(self.exo[1])), self.sp, self._noise)
+        kernel(Z, out, U, *bound, *plant, self.params, self.fuzzy, self.ref, self.dt / self.n_sub, self.n_sub)
+        return out, U
+
+    def _rows(self):
+        """``(kernel, outputs, first arguments)`` of :meth:`step_many`'s compiled call (the affine maps and
+        the bases for the ``state0`` of now: a caller may hold other estimates there, drift_path), or None."""
+        maps = None if self.valve or self.n_held else self._maps()  # the compiled rows: no rig dynamics
+        if maps is None:
+            return None
         key = self.state0.tobytes()
-        if self.__dict__.get("_bases_key") != key:
+        if self.__dict__.get("_rows_key") != key:
+            zmap, zcoef, omap, ocoef = maps
             x0, s0, c0 = (np.ascontiguousarray(a, dtype=np.float64) for a in self._parts(np.zeros(self.n)))
             ooff = self._pack(np.zeros_like(x0), np.zeros_like(s0), np.zeros_like(c0))
-            self.__dict__.update(_bases_key=key, _bases=(x0, s0, c0, ooff))
-        x0, s0, c0, ooff = self.__dict__["_bases"]
-        n_out = len(ooff)
-        out, U = np.empty((Z.shape[0], n_out)), np.empty(Z.shape[0])
-        _period_kernel(type(self.ctrl).kernel, type(self.actuator.load))(
-            Z,
-            out,
-            U,
-            x0,
-            s0,
-            c0,
-            zmap,
-            zcoef,
-            ooff,
-            omap,
-            ocoef,
-            self.t,
-            self.p,
-            self.load,
-            (float(self.exo[0]), float(self.exo[1])),
-            self.sp,
-            self._noise,
-            self.params,
-            self.fuzzy,
-            self.ref,
-            self.dt / self.n_sub,
-            self.n_sub,
-        )
-        return out, U
+            kernel = _period_kernel(type(self.ctrl).kernel, type(self.actuator.load))
+            bound = (x0, s0, c0, zmap, zcoef, ooff, omap, ocoef)
+            self.__dict__.update(_rows_key=key, _rows_bound=(kernel, len(ooff), bound))
+        return self.__dict__["_rows_bound"]
 
     def _maps(self):
         """The affine entries of :meth:`_unpack` and :meth:`_pack` (see :meth:`step_many`), or None."""
