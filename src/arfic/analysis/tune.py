@@ -29,8 +29,11 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib
 import math
+import queue
 import time
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -97,44 +100,69 @@ def evaluate(
     ``corners``: the check also runs on the 16 corner plants (m, b, F_fc0, β_e × 0.7 or × 1.3)
     of every scenario, so the tuned gains keep the conditions on a plant 30 % off.
     """
+    got = _prepare(sources, values, check_first, corners)
+    if isinstance(got, dict):
+        return got
+    return _combine([_run(sc, seed) for sc in got for seed in seeds])
+
+
+def _prepare(sources, values, check_first: bool = True, corners: bool = False):
+    """The scenarios with ``values``, each calibrated once (for the check and for the runs), or the
+    candidate's result when the check fails (:func:`evaluate`)."""
     from arfic.analysis.check import check
     from arfic.simulation.scenario import parse_scenario
 
     scs = [parse_scenario(with_gains(s, values), name=str(s.get("name", "scenario"))) for s in sources]
-    resolved: list = [None] * len(scs)  # each scenario's calibration once: for the check and for the runs
-    if check_first:
-        fails = 0
-        checked: list = list(enumerate(scs))
-        if corners:
-            checked += [
-                (None, parse_scenario(dict(with_gains(s, values), plant_scale=c))) for s in sources for c in CORNERS
-            ]
-        for k, sc in checked:
-            try:
-                if k is not None:
-                    sc = resolved[k] = sc.resolve()
-                r = check(sc)
-                fails += sum(not c.holds for c in (r.eq18, r.eq26) if c is not None)
-                fails += sum(not s.stable for s in r.stability) + len(r.failures)
-            except ConfigError:
-                fails += 1
-        if fails:
-            return {"J": CHECK_FAIL_COST * (1 + fails), **_NO_TERMS, "check_failures": float(fails)}
-    rows = []
-    for sc, base in zip(scs, resolved):
-        base = sc.resolve() if base is None else base
-        for seed in seeds:
-            s = dataclasses.replace(base, seed=int(seed))
-            rows.append(cost_terms(s.run()[1]))
+    if not check_first:
+        return [sc.resolve() for sc in scs]
+    resolved: list = [None] * len(scs)
+    fails = 0
+    checked: list = list(enumerate(scs))
+    if corners:
+        checked += [
+            (None, parse_scenario(dict(with_gains(s, values), plant_scale=c))) for s in sources for c in CORNERS
+        ]
+    for k, sc in checked:
+        try:
+            if k is not None:
+                sc = resolved[k] = sc.resolve()
+            r = check(sc)
+            fails += sum(not c.holds for c in (r.eq18, r.eq26) if c is not None)
+            fails += sum(not s.stable for s in r.stability) + len(r.failures)
+        except ConfigError:
+            fails += 1
+    if fails:
+        return {"J": CHECK_FAIL_COST * (1 + fails), **_NO_TERMS, "check_failures": float(fails)}
+    return resolved
+
+
+def _run(sc, seed: int) -> dict[str, float]:
+    """The cost terms of one run of the calibrated scenario ``sc`` at ``seed``."""
+    return cost_terms(dataclasses.replace(sc, seed=int(seed)).run()[1])
+
+
+def _combine(rows: list[dict]) -> dict[str, float]:
+    """A candidate's result: the mean of its runs' cost terms (scenario by scenario, seed by seed)."""
     out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
     out["check_failures"] = 0.0
     return out
 
 
-def _work(sources, values, seeds, corners) -> dict[str, float]:
-    """:func:`evaluate` in a worker: a candidate that cannot run is a bad candidate, not a crash."""
+def _work(sources, values, seeds, corners) -> dict[str, Any]:
+    """A candidate's check and calibrations in a worker: its result when the check fails, else its runs
+    (``{"runs": [(calibrated scenario, seed), ...]}``, each for :func:`_work_run`).  A candidate that
+    cannot run is a bad candidate, not a crash."""
     try:
-        return evaluate(sources, values, seeds, corners=corners)
+        got = _prepare(sources, values, corners=corners)
+    except Exception as e:
+        return _failed(f"{type(e).__name__}: {e}")
+    return got if isinstance(got, dict) else {"runs": [(sc, int(seed)) for sc in got for seed in seeds]}
+
+
+def _work_run(sc, seed: int) -> dict[str, Any]:
+    """:func:`_run` in a worker (a run that raises is the candidate's failure)."""
+    try:
+        return _run(sc, seed)
     except Exception as e:
         return _failed(f"{type(e).__name__}: {e}")
 
@@ -215,8 +243,6 @@ def tune(
     Candidates are evaluated on the sweep engine's warm workers (:class:`arfic.sweep.engine.LocalEngine`,
     or :class:`~arfic.sweep.engine.DaskEngine` with ``executor="dask"``).
     """
-    cma = _import_cma()
-
     from arfic.io import LongRunFolder, PartWriter, consolidate, digest, read_parts, read_table
     from arfic.io.files import atomic_write_text, write_json
     from arfic.analysis.check import check
@@ -257,7 +283,6 @@ def tune(
         }
         if popsize:
             opts["popsize"] = popsize
-        es = cma.CMAEvolutionStrategy(x0, sigma0, opts)
         units = {"J": "", "e_rms": "m/s", "chatter": "V", "u_rms": "V", "F_rms": "N"}
         pw = PartWriter(hist_dir, units, rows_per_part=10_000)
         history = []
@@ -269,46 +294,61 @@ def tune(
             except ConfigError:
                 pass  # the starting gains' own result says so
         engine = DaskEngine(jobs, warm, scheduler=scheduler) if executor == "dask" else LocalEngine(jobs, warm)
+
+        def task(x) -> tuple:
+            return (list(sources), dict(zip(names, np.exp(x))), list(seeds), corners)
+
         with engine:
-            for g in range(generations):
-                X = es.ask()
-                # generation -1 is the starting gains, evaluated with the first generation
-                todo = [(-1, 0, x0)] if g == 0 and (-1, 0) not in done else []
-                todo += [(g, i, np.asarray(x)) for i, x in enumerate(X) if (g, i) not in done]
-                results = _evaluate_all(
-                    engine, [(list(sources), dict(zip(names, np.exp(x))), list(seeds), corners) for _, _, x in todo]
-                )
-                for (gg, i, x), r in zip(todo, results):
-                    row = {
-                        "generation": gg,
-                        "index": i,
-                        **{f"log_{n}": float(v) for n, v in zip(names, x)},
-                        **{n: float(math.exp(v)) for n, v in zip(names, x)},
-                        **{
-                            k: r.get(k, math.nan) for k in ("J", "e_rms", "chatter", "u_rms", "F_rms", "check_failures")
-                        },
-                    }
-                    done[(gg, i)] = row
-                    pw.append(row)
-                pw.flush()
-                lf.update()
-                for i, x in enumerate(X):
-                    stored_x = np.array([done[(g, i)][f"log_{n}"] for n in names])
-                    if not np.allclose(stored_x, x, rtol=0, atol=1e-9):
-                        raise ConfigError(
-                            "--out",
-                            str(out),
-                            "",
-                            "a folder of this same search (its stored candidates "
-                            "differ from what the seeded search asks now)",
-                        )
-                J = [done[(g, i)]["J"] for i in range(len(X))]
-                es.tell(X, J)
-                best = min(done.values(), key=lambda r: r["J"])
-                history.append((g, min(J), float(np.median(J)), best["J"]))
-                progress(f"tune: generation {g + 1}/{generations}: best J {min(J):.4g} (overall {best['J']:.4g})")
-                if es.stop() and "maxiter" not in es.stop():
-                    break
+            ev = _Evaluations(engine)
+            # generation -1 is the starting gains, evaluated with the first generation (started while
+            # cma loads here)
+            first = [] if (-1, 0) in done else [(-1, 0, x0)]
+            for gg, i, x in first:
+                ev.add((gg, i), task(x))
+            es = _import_cma().CMAEvolutionStrategy(x0, sigma0, opts)
+            try:
+                for g in range(generations):
+                    X = es.ask()
+                    todo = [(g, i, np.asarray(x)) for i, x in enumerate(X) if (g, i) not in done]
+                    for gg, i, x in todo:
+                        ev.add((gg, i), task(x))
+                    todo = (first if g == 0 else []) + todo
+                    # while the workers run: the previous generation's part file and manifest, and before
+                    # the last one the plot's matplotlib (the search's end would wait for them)
+                    if pw.flush() is not None:
+                        lf.update()
+                    if g == generations - 1:
+                        importlib.import_module("matplotlib.figure")
+                    for (gg, i, x), r in zip(todo, ev.wait([(gg, i) for gg, i, _ in todo])):
+                        row = {
+                            "generation": gg,
+                            "index": i,
+                            **{f"log_{n}": float(v) for n, v in zip(names, x)},
+                            **{n: float(math.exp(v)) for n, v in zip(names, x)},
+                            **{k: r.get(k, math.nan) for k in ("J", "e_rms", "chatter", "u_rms", "F_rms")},
+                            "check_failures": r.get("check_failures", math.nan),
+                        }
+                        done[(gg, i)] = row
+                        pw.append(row)
+                    for i, x in enumerate(X):
+                        stored_x = np.array([done[(g, i)][f"log_{n}"] for n in names])
+                        if not np.allclose(stored_x, x, rtol=0, atol=1e-9):
+                            raise ConfigError(
+                                "--out",
+                                str(out),
+                                "",
+                                "a folder of this same search (its stored candidates "
+                                "differ from what the seeded search asks now)",
+                            )
+                    J = [done[(g, i)]["J"] for i in range(len(X))]
+                    es.tell(X, J)
+                    best = min(done.values(), key=lambda r: r["J"])
+                    history.append((g, min(J), float(np.median(J)), best["J"]))
+                    progress(f"tune: generation {g + 1}/{generations}: best J {min(J):.4g} (overall {best['J']:.4g})")
+                    if es.stop() and "maxiter" not in es.stop():
+                        break
+            finally:
+                pw.flush()  # the finished generations, also when interrupted
         pw.close()
         consolidate(hist_dir, lf.path / "history.parquet")
         start = done[(-1, 0)]
@@ -369,39 +409,100 @@ def _import_cma():
                 del sys.modules[m]
 
 
-def _evaluate_all(engine, tasks: list[tuple]) -> list[dict[str, Any]]:
-    """:func:`_work` of every task on ``engine``'s workers.
+class _Evaluations:
+    """Candidates evaluated on ``engine``'s workers, in tasks of two kinds: a candidate's check and
+    calibrations (:func:`_work`), then each of its runs (:func:`_work_run`), submitted as soon as its
+    check is done.  The workers stay busy to a generation's end whatever the population size: its last
+    tasks are runs, not whole candidates (7 candidates of 2 runs on 2 workers: at most a run's time idle,
+    not a candidate's).  Each candidate's result is the same whichever worker ran what.
 
-    A worker that dies takes the pool's other running candidates with it: those without a result
+    A worker that dies takes the pool's other running tasks with it: the candidates without a result
     run again one at a time on a fresh pool, so that only a candidate that kills its worker alone
     gets the failure as its result.
     """
-    from concurrent.futures.process import BrokenProcessPool
 
-    out: list[dict[str, Any] | None] = [None] * len(tasks)
-    futs, broken = [], False
-    for k, task in enumerate(tasks):
-        try:
-            futs.append((k, engine.call(_work, *task)))
-        except BrokenProcessPool:  # a worker died while the generation was being submitted
-            broken = True
-            break
-    for k, f in futs:
-        try:
-            out[k] = f.result()
-        except BrokenProcessPool:
-            broken = True
-        except Exception as e:  # a Dask worker lost on every attempt (KilledWorker)
-            out[k] = _failed(f"{type(e).__name__}: {e}")
-    if broken:
-        engine.restart()
-        for k in [k for k, r in enumerate(out) if r is None]:
+    def __init__(self, engine) -> None:
+        self.engine = engine
+        self.tasks: dict = {}  # key -> (sources, values, seeds, corners), until its result is taken
+        self._results: dict = {}
+        self._runs: dict = {}  # key -> its runs' rows, None until each is done
+        self._events: queue.SimpleQueue = queue.SimpleQueue()  # (key, run index or None, future), when done
+        self._broken = False
+
+    def add(self, key, task: tuple) -> None:
+        """Start evaluating the candidate ``task`` (the arguments of :func:`_work`) under ``key``."""
+        self.tasks[key] = task
+        if not self._broken:
             try:
-                out[k] = engine.call(_work, *tasks[k]).result()
+                self._submit(_work, task, key, None)
+            except BrokenProcessPool:  # a worker died while the generation was being submitted
+                self._broken = True
+
+    def wait(self, keys: list) -> list[dict[str, Any]]:
+        """The results of ``keys`` (each added before), when all are done."""
+        try:
+            while not self._broken and any(k not in self._results for k in keys):
+                self._take(*self._events.get())
+        except BrokenProcessPool:
+            self._broken = True
+        if self._broken:
+            self._alone()
+        out = [self._results.pop(k) for k in keys]
+        for k in keys:
+            del self.tasks[k]
+        return out
+
+    def _submit(self, fn, args: tuple, key, j) -> None:
+        events = self._events
+        self.engine.call(fn, *args).add_done_callback(lambda f: events.put((key, j, f)))
+
+    def _take(self, key, j, f) -> None:
+        if key in self._results:  # a candidate with a failed run already
+            return
+        try:
+            r = f.result()
+        except BrokenProcessPool:
+            raise
+        except Exception as e:  # a Dask worker lost on every attempt (KilledWorker)
+            self._results[key] = _failed(f"{type(e).__name__}: {e}")
+            return
+        if j is None:
+            if "runs" not in r:  # the check failed, or the candidate could not run
+                self._results[key] = r
+                return
+            self._runs[key] = [None] * len(r["runs"])
+            for jj, run in enumerate(r["runs"]):
+                self._submit(_work_run, run, key, jj)
+            return
+        rows = self._runs[key]
+        rows[j] = r
+        if all(x is not None for x in rows):
+            errors = [x for x in rows if "error" in x]
+            self._results[key] = errors[0] if errors else _combine(rows)
+            del self._runs[key]
+
+    def _alone(self) -> None:
+        """Every added candidate without a result, again, one at a time on a fresh pool."""
+        self.engine.restart()
+        for key in [k for k in self.tasks if k not in self._results]:
+            self._events, self._broken = queue.SimpleQueue(), False  # the dead pool's events are dropped
+            self._runs.pop(key, None)
+            try:
+                self._submit(_work, self.tasks[key], key, None)
+                while key not in self._results:
+                    self._take(*self._events.get())
             except BrokenProcessPool:
-                out[k] = _failed("the worker evaluating this candidate died, also when it ran alone")
-                engine.restart()
-    return out  # type: ignore[return-value]
+                self._results[key] = _failed("the worker evaluating this candidate died, also when it ran alone")
+                self.engine.restart()
+        self._events, self._broken = queue.SimpleQueue(), False
+
+
+def _evaluate_all(engine, tasks: list[tuple]) -> list[dict[str, Any]]:
+    """Every task (the arguments of :func:`_work`) evaluated on ``engine``'s workers (:class:`_Evaluations`)."""
+    ev = _Evaluations(engine)
+    for k, task in enumerate(tasks):
+        ev.add(k, task)
+    return ev.wait(list(range(len(tasks))))
 
 
 def _plot(path: Path, hist) -> None:
