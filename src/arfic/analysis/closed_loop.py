@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
+import sys
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -377,10 +379,10 @@ _MAPS: dict = {}
 
 def _reproduces(pm: PeriodMap, maps) -> bool:
     """Whether ``maps`` applied as :func:`_period_rows` applies them give ``pm``'s _unpack and _pack exactly
-    on a state near its guess."""
+    on a test state (every entry non-zero, of its typical size, no two alike)."""
     zmap, zcoef, omap, ocoef = maps
     bases = [np.array(b, dtype=np.float64) for b in pm._parts(np.zeros(pm.n))]
-    z = pm.guess() * (1.0 + 1e-3 * np.random.default_rng(0).standard_normal(pm.n))
+    z = pm.scale * np.linspace(0.7, 1.3, pm.n)
     got = [b.copy() for b in bases]
     for (j, a, i), c in zip(zmap, zcoef):
         got[a][i] = bases[a][i] + c * z[j]
@@ -439,6 +441,9 @@ def _period_kernel(kernel, load_cls: type):
 
 
 _STEADY_MOTION: dict = {}
+#: MINPACK's forward-difference step for a function exact to the machine precision (fdjac1: √max(epsfcn, ε),
+#: scipy's default epsfcn = ε).
+_FD_STEP = math.sqrt(sys.float_info.epsilon)
 
 
 def _steady_motion(v_ref: float, load_input: float, actuator, x_p: float) -> tuple[np.ndarray, float]:
@@ -488,8 +493,24 @@ def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
         except ZeroDivisionError:  # an iterate outside the plant's domain (a chamber below vacuum)
             return np.full(pm.n, np.nan)
 
+    def jac(y):
+        # the Jacobian hybrd takes by forward differences (MINPACK's fdjac1: the same steps, points and
+        # quotients), its n + 1 periods in one compiled call: hybrj then follows hybrd's iterates exactly
+        h = _FD_STEP * np.abs(y)
+        h[h == 0.0] = _FD_STEP
+        Y = np.tile(y, (pm.n + 1, 1))
+        Y[1:][np.diag_indices(pm.n)] = y + h
+        Z = Y * s
+        try:
+            P = pm.step_many(Z)[0]
+        except ZeroDivisionError:
+            P = np.array([phi(z) for z in Z])
+        F = (P - Z) / s
+        return ((F[1:] - F[0]) / h[:, None]).T
+
     def solve(start):
-        sol = root(lambda y: (phi(y * s) - y * s) / s, start / s, method="hybr", options={"xtol": 1e-13})
+        options = {"xtol": 1e-13, "maxfev": 200 * (pm.n + 1)}  # hybrd's default budget
+        sol = root(lambda y: (phi(y * s) - y * s) / s, start / s, jac=jac, method="hybr", options=options)
         z = sol.x * s
         return sol, z, np.abs(phi(z) - z) / s
 
