@@ -24,7 +24,9 @@
   :func:`arfic.analysis.tune.tune` on every core ("tiny": 2 generations of 4), wall time against its
   loops on every core: the candidates that passed the check times the loops of one candidate
   (calibration and two runs) plus those that failed times a calibration's, measured here
-  (:func:`_timed_loops`) on candidates near the start, divided by the cores.
+  (:func:`_timed_loops`) on candidates near the start, divided by the cores.  Beside it the search's
+  CPU time (this process's and its workers') against the same loops' CPU time, which other jobs on
+  the machine do not stretch, and one candidate's wall time in this process against its loops.
 * ``lanes``: whether advancing several runs together pays (:func:`bench_lanes`).
 * ``expand_us_per_point``: :func:`arfic.sweep.expand` of a Monte Carlo sweep of ``n_expand`` points
   (two sampled keys), µs per point, median of 3.
@@ -145,17 +147,19 @@ def _sweep_wall(plan, jobs: int, executor: str = "local") -> tuple[float, dict[s
 @contextlib.contextmanager
 def _timed_loops():
     """While the body runs, the wall time [s] spent in the compiled loops of :mod:`arfic.simulation.simulate`
-    (the closed loop and its open-loop inputs) accumulates in the yielded one-element list."""
+    (the closed loop and its open-loop inputs) accumulates in the yielded list's first entry, their CPU
+    time (this thread's) in its second."""
     S = sys.modules["arfic.simulation.simulate"]  # the package's ``simulate`` name is the function
-    spent = [0.0]
+    spent = [0.0, 0.0]
 
     def timed(f):
         def call(*a):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 return f(*a)
             finally:
                 spent[0] += time.perf_counter() - t0
+                spent[1] += time.thread_time() - c0
 
         call.signatures = f.signatures  # simulate_chunks asks whether the loop is compiled
         return call
@@ -417,31 +421,41 @@ def bench_tune(cfg: dict, cores: int) -> dict[str, Any]:
     src["name"] = "fig09_arfic"
     start = parse_gains("k1,k2s1,k3s1", parse_scenario(src))
     evaluate([src], start, (0, 1))  # compiled, imported
-    passed, cal = [], []
+    passed, cal, one = [], [], []
     for k in range(3):  # gains near the start, each new to the calibration cache
         near = {n: v * (1.0 + 1e-3 * (k + 1)) for n, v in start.items()}
         with _timed_loops() as spent:
+            t0 = time.perf_counter()
             evaluate([src], near, (0, 1))
-        passed.append(spent[0])
+            one.append((time.perf_counter() - t0) / spent[0])
+        passed.append(spent)
         with _timed_loops() as spent:
             parse_scenario(with_gains(src, {n: v * (1.0 + 2e-3 * (k + 1)) for n, v in start.items()})).resolve()
-        cal.append(spent[0])
+        cal.append(spent)
     with tempfile.TemporaryDirectory(prefix="arfic-bench-tune-") as d:
-        t0 = time.perf_counter()
+        cpu0, t0 = _children_cpu() + time.process_time(), time.perf_counter()
         tune([src], start, Path(d) / "t", jobs=cores, progress=lambda m: None, **cfg["tune"])
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, _children_cpu() + time.process_time() - cpu0
         fails = read_table(Path(d) / "t" / "history.parquet")["check_failures"]
     n_fail = int(sum(1 for f in fails if f != 0))  # NaN: a candidate that could not run (a calibration)
     n_pass = len(fails) - n_fail
-    loops = n_pass * statistics.median(passed) + n_fail * statistics.median(cal)
+
+    def loops(i: int) -> float:  # of the whole search: 0 wall, 1 CPU
+        return n_pass * statistics.median(p[i] for p in passed) + n_fail * statistics.median(c[i] for c in cal)
+
     return {
         "candidates": len(fails),
         "checked_out": n_fail,
         "wall_s": wall,
-        "loops_s_per_candidate": statistics.median(passed),
-        "loops_s_per_calibration": statistics.median(cal),
-        "loops_on_every_core_s": loops / cores,
-        "vs_loops": wall / (loops / cores),
+        "loops_s_per_candidate": statistics.median(p[0] for p in passed),
+        "loops_s_per_calibration": statistics.median(c[0] for c in cal),
+        "loops_on_every_core_s": loops(0) / cores,
+        "vs_loops": wall / (loops(0) / cores),
+        # the same work as CPU time (the parent's and its workers'), which other jobs on the machine
+        # do not stretch: what the search costs beyond its loops, and one candidate's in this process
+        "cpu_s": cpu,
+        "cpu_vs_loops": cpu / loops(1),
+        "one_candidate_vs_loops": statistics.median(one),
     }
 
 
@@ -550,6 +564,14 @@ def rows(sw: dict[str, Any], tg: dict[str, dict[str, Any]], g: Callable[..., str
             f"wall / loops on {c} cores",
             f"{g(tu['wall_s'])} / {g(tu['loops_on_every_core_s'])} s = {g(tu['vs_loops'])}x",
             *met("tune_vs_loops"),
+        )
+    )
+    out.append(
+        (
+            "README tune: CPU (parent and workers) / the loops' CPU; one candidate in one process, wall / loops",
+            f"{g(tu['cpu_vs_loops'])}x; {g(tu['one_candidate_vs_loops'])}x",
+            "",
+            "",
         )
     )
     out.append(
