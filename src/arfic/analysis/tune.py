@@ -148,8 +148,8 @@ def _combine(rows: list[dict]) -> dict[str, float]:
     return out
 
 
-def _work(sources, values, seeds, corners) -> dict[str, Any]:
-    """A candidate's check and calibrations in a worker: its result when the check fails, else its runs
+def _checked(sources, values, seeds, corners) -> dict[str, Any]:
+    """A candidate's check and calibrations: its result when the check fails, else its runs
     (``{"runs": [(calibrated scenario, seed), ...]}``, each for :func:`_work_run`).  A candidate that
     cannot run is a bad candidate, not a crash."""
     try:
@@ -157,6 +157,11 @@ def _work(sources, values, seeds, corners) -> dict[str, Any]:
     except Exception as e:
         return _failed(f"{type(e).__name__}: {e}")
     return got if isinstance(got, dict) else {"runs": [(sc, int(seed)) for sc in got for seed in seeds]}
+
+
+def _work(sources, values, seeds, corners) -> dict[str, Any]:
+    """:func:`_checked` in a worker."""
+    return _checked(sources, values, seeds, corners)
 
 
 def _work_run(sc, seed: int) -> dict[str, Any]:
@@ -286,25 +291,27 @@ def tune(
         units = {"J": "", "e_rms": "m/s", "chatter": "V", "u_rms": "V", "F_rms": "N"}
         pw = PartWriter(hist_dir, units, rows_per_part=10_000)
         history = []
+
+        def task(x) -> tuple:
+            return (list(sources), dict(zip(names, np.exp(x))), list(seeds), corners)
+
+        # generation -1 is the starting gains, evaluated with the first generation: its check and
+        # calibrations here, which also compiles the check's parts before the workers start (with the
+        # corners' 16 checks: on a worker, like any candidate)
+        first = [] if (-1, 0) in done else [(-1, 0, x0)]
+        start_checked = _checked(*task(x0)) if first and not corners else None
         # warm workers of the sweep engine: each scenario's loops compiled once, here, before they start
         warm = [with_gains(src, names_values) for src in sources]
-        for w in warm:  # and the check's compiled parts (its steady-state runs)
+        for w in warm if start_checked is None else ():  # and the check's compiled parts
             try:
                 check(parse_scenario(w))
             except ConfigError:
                 pass  # the starting gains' own result says so
         engine = DaskEngine(jobs, warm, scheduler=scheduler) if executor == "dask" else LocalEngine(jobs, warm)
-
-        def task(x) -> tuple:
-            return (list(sources), dict(zip(names, np.exp(x))), list(seeds), corners)
-
         with engine:
             ev = _Evaluations(engine)
-            # generation -1 is the starting gains, evaluated with the first generation (started while
-            # cma loads here)
-            first = [] if (-1, 0) in done else [(-1, 0, x0)]
-            for gg, i, x in first:
-                ev.add((gg, i), task(x))
+            for gg, i, x in first:  # its runs started while cma loads here
+                ev.add((gg, i), task(x), checked=start_checked)
             es = _import_cma().CMAEvolutionStrategy(x0, sigma0, opts)
             try:
                 for g in range(generations):
@@ -429,12 +436,16 @@ class _Evaluations:
         self._events: queue.SimpleQueue = queue.SimpleQueue()  # (key, run index or None, future), when done
         self._broken = False
 
-    def add(self, key, task: tuple) -> None:
-        """Start evaluating the candidate ``task`` (the arguments of :func:`_work`) under ``key``."""
+    def add(self, key, task: tuple, checked: dict | None = None) -> None:
+        """Start evaluating the candidate ``task`` (the arguments of :func:`_work`) under ``key``; ``checked``:
+        its :func:`_checked` done already (its runs go to the workers)."""
         self.tasks[key] = task
         if not self._broken:
             try:
-                self._submit(_work, task, key, None)
+                if checked is None:
+                    self._submit(_work, task, key, None)
+                else:
+                    self._checked(key, checked)
             except BrokenProcessPool:  # a worker died while the generation was being submitted
                 self._broken = True
 
@@ -467,12 +478,7 @@ class _Evaluations:
             self._results[key] = _failed(f"{type(e).__name__}: {e}")
             return
         if j is None:
-            if "runs" not in r:  # the check failed, or the candidate could not run
-                self._results[key] = r
-                return
-            self._runs[key] = [None] * len(r["runs"])
-            for jj, run in enumerate(r["runs"]):
-                self._submit(_work_run, run, key, jj)
+            self._checked(key, r)
             return
         rows = self._runs[key]
         rows[j] = r
@@ -480,6 +486,14 @@ class _Evaluations:
             errors = [x for x in rows if "error" in x]
             self._results[key] = errors[0] if errors else _combine(rows)
             del self._runs[key]
+
+    def _checked(self, key, r: dict[str, Any]) -> None:
+        if "runs" not in r:  # the check failed, or the candidate could not run
+            self._results[key] = r
+            return
+        self._runs[key] = [None] * len(r["runs"])
+        for j, run in enumerate(r["runs"]):
+            self._submit(_work_run, run, key, j)
 
     def _alone(self) -> None:
         """Every added candidate without a result, again, one at a time on a fresh pool."""
