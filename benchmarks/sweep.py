@@ -22,11 +22,12 @@
   process's compiled code shipped to the workers (:mod:`arfic.sweep.ship`) and without.
 * ``tune``: the README's ``arfic tune scenarios/paper/fig09_arfic.toml --gains k1,k2s1,k3s1`` through
   :func:`arfic.analysis.tune.tune` on every core ("tiny": 2 generations of 4), wall time against its
-  loops on every core: the candidates that passed the check times the loops of one candidate
-  (calibration and two runs) plus those that failed times a calibration's, measured here
-  (:func:`_timed_loops`) on candidates near the start, divided by the cores.  Beside it the search's
-  CPU time (this process's and its workers') against the same loops' CPU time, which other jobs on
-  the machine do not stretch, and one candidate's wall time in this process against its loops.
+  loops on every core: the search's own compiled loops, timed (:func:`_timed_loops`) in its forked
+  workers and in this process during the same run, divided by the cores (with ``spawn``, not Linux:
+  the candidates that passed the check times the loops of one candidate, calibration and two runs,
+  plus those that failed times a calibration's, measured here on candidates near the start).  Beside
+  it the search's CPU time (this process's and its workers') against its loops' CPU time, and one
+  candidate's wall time in this process against its loops.
 * ``lanes``: whether advancing several runs together pays (:func:`bench_lanes`).
 * ``expand_us_per_point``: :func:`arfic.sweep.expand` of a Monte Carlo sweep of ``n_expand`` points
   (two sampled keys), µs per point, median of 3.
@@ -145,10 +146,11 @@ def _sweep_wall(plan, jobs: int, executor: str = "local") -> tuple[float, dict[s
 
 
 @contextlib.contextmanager
-def _timed_loops():
+def _timed_loops(shared=None):
     """While the body runs, the wall time [s] spent in the compiled loops of :mod:`arfic.simulation.simulate`
     (the closed loop and its open-loop inputs) accumulates in the yielded list's first entry, their CPU
-    time (this thread's) in its second."""
+    time (this thread's) in its second; with ``shared`` (a ``multiprocessing`` Array of 2 doubles) also
+    there, by this process and the workers it forks meanwhile."""
     S = sys.modules["arfic.simulation.simulate"]  # the package's ``simulate`` name is the function
     spent = [0.0, 0.0]
 
@@ -158,8 +160,13 @@ def _timed_loops():
             try:
                 return f(*a)
             finally:
-                spent[0] += time.perf_counter() - t0
-                spent[1] += time.thread_time() - c0
+                dw, dc = time.perf_counter() - t0, time.thread_time() - c0
+                spent[0] += dw
+                spent[1] += dc
+                if shared is not None:
+                    with shared.get_lock():
+                        shared[0] += dw
+                        shared[1] += dc
 
         call.signatures = f.signatures  # simulate_chunks asks whether the loop is compiled
         return call
@@ -411,10 +418,13 @@ def bench_dask_cold(base: dict, ship: bool) -> dict[str, Any]:
 
 def bench_tune(cfg: dict, cores: int) -> dict[str, Any]:
     """The README's tune against its loops (see the module docstring)."""
+    import multiprocessing
+
     from arfic.analysis.tune import evaluate, parse_gains, tune, with_gains
     from arfic.io import read_table
     from arfic.io.bounded import read_toml
     from arfic.simulation.scenario import parse_scenario
+    from arfic.sweep.engine import default_start_method
 
     root = Path(__file__).resolve().parents[1]
     src = read_toml(root / "scenarios" / "paper" / "fig09_arfic.toml", what="scenario")
@@ -428,33 +438,37 @@ def bench_tune(cfg: dict, cores: int) -> dict[str, Any]:
             t0 = time.perf_counter()
             evaluate([src], near, (0, 1))
             one.append((time.perf_counter() - t0) / spent[0])
-        passed.append(spent)
+        passed.append(spent[0])
         with _timed_loops() as spent:
             parse_scenario(with_gains(src, {n: v * (1.0 + 2e-3 * (k + 1)) for n, v in start.items()})).resolve()
-        cal.append(spent)
-    with tempfile.TemporaryDirectory(prefix="arfic-bench-tune-") as d:
+        cal.append(spent[0])
+    # the search's own loops, timed in its forked workers (and here), in the same run as its wall time
+    shared = multiprocessing.get_context("fork").Array("d", 2) if default_start_method() == "fork" else None
+    with tempfile.TemporaryDirectory(prefix="arfic-bench-tune-") as d, _timed_loops(shared):
         cpu0, t0 = _children_cpu() + time.process_time(), time.perf_counter()
         tune([src], start, Path(d) / "t", jobs=cores, progress=lambda m: None, **cfg["tune"])
         wall, cpu = time.perf_counter() - t0, _children_cpu() + time.process_time() - cpu0
         fails = read_table(Path(d) / "t" / "history.parquet")["check_failures"]
     n_fail = int(sum(1 for f in fails if f != 0))  # NaN: a candidate that could not run (a calibration)
     n_pass = len(fails) - n_fail
-
-    def loops(i: int) -> float:  # of the whole search: 0 wall, 1 CPU
-        return n_pass * statistics.median(p[i] for p in passed) + n_fail * statistics.median(c[i] for c in cal)
-
+    estimate = n_pass * statistics.median(passed) + n_fail * statistics.median(cal)
+    loops, loops_cpu = (shared[0], shared[1]) if shared is not None else (estimate, math.nan)
     return {
         "candidates": len(fails),
         "checked_out": n_fail,
         "wall_s": wall,
-        "loops_s_per_candidate": statistics.median(p[0] for p in passed),
-        "loops_s_per_calibration": statistics.median(c[0] for c in cal),
-        "loops_on_every_core_s": loops(0) / cores,
-        "vs_loops": wall / (loops(0) / cores),
-        # the same work as CPU time (the parent's and its workers'), which other jobs on the machine
-        # do not stretch: what the search costs beyond its loops, and one candidate's in this process
+        "loops_s_per_candidate": statistics.median(passed),
+        "loops_s_per_calibration": statistics.median(cal),
+        "loops_s": loops,
+        "loops_on_every_core_s": loops / cores,
+        "vs_loops": wall / (loops / cores),
+        # the loops timed in the search against those of its candidates run one after another here: how
+        # much the workers' loops were stretched (other jobs on the machine, two workers on two cores)
+        "loops_vs_serial": loops / estimate,
+        # the same work as CPU time (this process's and its workers'), which other jobs on the machine
+        # do not stretch, and one candidate's wall time in this process against its loops
         "cpu_s": cpu,
-        "cpu_vs_loops": cpu / loops(1),
+        "cpu_vs_loops": cpu / loops_cpu,
         "one_candidate_vs_loops": statistics.median(one),
     }
 

@@ -495,7 +495,7 @@ def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
 
     def jac(y):
         # the Jacobian hybrd takes by forward differences (MINPACK's fdjac1: the same steps, points and
-        # quotients), its n + 1 periods in one compiled call: hybrj then follows hybrd's iterates exactly
+        # quotients), its n + 1 periods in one compiled call: hybrj then follows hybrd's iterates exactly ([D34])
         h = _FD_STEP * np.abs(y)
         h[h == 0.0] = _FD_STEP
         Y = np.tile(y, (pm.n + 1, 1))

@@ -421,7 +421,7 @@ class _Evaluations:
     calibrations (:func:`_work`), then each of its runs (:func:`_work_run`), submitted as soon as its
     check is done.  The workers stay busy to a generation's end whatever the population size: its last
     tasks are runs, not whole candidates (7 candidates of 2 runs on 2 workers: at most a run's time idle,
-    not a candidate's).  Each candidate's result is the same whichever worker ran what.
+    not a candidate's).  Each candidate's result is the same whichever worker ran what ([D34]).
 
     A worker that dies takes the pool's other running tasks with it: the candidates without a result
     run again one at a time on a fresh pool, so that only a candidate that kills its worker alone
