@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tomllib
@@ -347,3 +348,35 @@ def test_a_reader_that_leaves_early_gets_no_error_line():
     p.stdout.close()  # the reader is gone before the command writes
     err = p.stderr.read().decode()
     assert p.wait(timeout=60) == 141 and err == "", err
+
+
+@pytest.mark.parametrize(
+    "key,text,value,core",
+    [
+        (
+            "valve.frequency",
+            "-100.0",
+            "-100",
+            "valve.frequency = -100.0 Hz: must be a finite number within [1, 2000] Hz",
+        ),
+        ("valve.frequency", "'x'", "x", "valve.frequency = 'x': must be a number, in Hz"),
+        ("valve.damping", "-1.0", "-1", "valve.damping = -1.0: must be a finite number within [0.05, 5] (a spool"),
+        ("plant_scale.m", "-0.7", "-0.7", "plant_scale.m = -0.7: must be a number > 0"),
+    ],
+)
+def test_sweep_and_run_name_a_bad_value_alike(tmp_path, key, text, value, core):
+    # run's message for the value in the file; a sweep's is the same, then the point (the unit followed the
+    # point's parenthesis: "must be a number (sweep point 0: ...), in Hz"; an empty unit left two spaces)
+    section, field = key.split(".")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f"duration = 2.0\n[{section}]\n{field} = {text}\n")
+    r = CliRunner().invoke(main, ["run", str(bad), "--out", str(tmp_path / "o")])
+    (line,) = r.output.strip().splitlines()
+    assert r.exit_code == 2 and line.startswith(f"arfic: error: {bad}: {core}"), line
+    ok = tmp_path / "ok.toml"
+    ok.write_text("duration = 2.0\n")
+    r = CliRunner().invoke(main, ["sweep", str(ok), "--vary", f"{key}={value}", "--out", str(tmp_path / "s")])
+    (line,) = r.output.strip().splitlines()
+    assert r.exit_code == 2 and line.startswith(f"arfic: error: {ok}: {core}"), line
+    shown = repr(value) if value == "x" else value
+    assert re.search(rf" \(sweep point 0: {re.escape(key)}={re.escape(shown)}, seed=\d+\)$", line), line

@@ -192,7 +192,8 @@ def _check_number(path: str, v: Any, p: Param, i: int | None = None) -> float:
 
 def _within_phrase(p: Param) -> str:
     lo, hi = p.within
-    return f"within [{lo:g}, {hi:g}] {p.unit_of()}" + (f" ({p.why})" if p.why else "")
+    unit = f" {p.unit_of()}" if p.unit_of() else ""
+    return f"within [{lo:g}, {hi:g}]{unit}" + (f" ({p.why})" if p.why else "")
 
 
 def _check_within(path: str, v: Any, p: Param) -> None:

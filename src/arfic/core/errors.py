@@ -29,14 +29,18 @@ class ConfigError(ValueError):
     """A configuration value is invalid.
 
     The message names the field, the value, its unit and what is allowed, so a
-    user can fix a scenario file without reading the source.
+    user can fix a scenario file without reading the source: ``[SOURCE: ]FIELD = VALUE UNIT: must be
+    ALLOWED[ (CONTEXT)]``, ``source`` the file the value came from, ``context`` where in it (a sweep's
+    point and its inputs).
     """
 
-    def __init__(self, field: str, value: Any, unit: str, allowed: str) -> None:
+    def __init__(self, field: str, value: Any, unit: str, allowed: str, *, source: str = "", context: str = "") -> None:
         self.field = field
         self.value = value
         self.unit = unit
         self.allowed = allowed
+        self.source = source
+        self.context = context
         if type(value).__module__ == "numpy" and getattr(value, "ndim", None) == 0:
             value = value.item()  # 2.5, not np.float64(2.5)
         text = repr(value)
@@ -48,6 +52,10 @@ class ConfigError(ValueError):
             msg = f"{field} = {text} {unit}: must be {allowed}"
         else:  # the unit belongs to the number asked for, not to a string, a table, true/false...
             msg = f"{field} = {text}: must be {allowed}, in {unit}"
+        if context:  # after the unit, which belongs to the value
+            msg += f" ({context})"
+        if source:
+            msg = f"{source}: {msg}"
         super().__init__(msg)
 
 

@@ -279,7 +279,15 @@ def sweep_command(
         raise ConfigError("--jobs", jobs, "", "an integer >= 1")
     reqs = parse_require(require, sorted(METRIC_UNITS))
     check_executor(executor, scheduler)
-    plan = expand(load_base(scenario), parse_vary(vary), parse_sample(sample), n=n, seed=seed, name=Path(scenario).stem)
+    plan = expand(
+        load_base(scenario),
+        parse_vary(vary),
+        parse_sample(sample),
+        n=n,
+        seed=seed,
+        name=Path(scenario).stem,
+        source=str(scenario),
+    )
     for note in plan.notices:
         echo(message("note", f"{note}"), err=True)
     res = run_plan(

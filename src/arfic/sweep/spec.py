@@ -601,8 +601,12 @@ def expand(
     seed: int | None = None,
     name: str = "scenario",
     validate: bool = True,
+    source: str = "",
 ) -> Plan:
     """Every point of the sweep, each a full scenario mapping, validated before this returns.
+
+    ``source``: the file ``base`` was read from, named first in the messages about its values (as
+    ``arfic run`` names it).
 
     Raises
     ------
@@ -628,7 +632,9 @@ def expand(
     try:
         defaults = parse_scenario(base, name=name).resolved()
     except ConfigError as e:
-        raise ConfigError(e.field, e.value, e.unit, f"{e.allowed} (the scenario itself)") from None
+        raise ConfigError(
+            e.field, e.value, e.unit, e.allowed, source=source, context="" if source else "the scenario itself"
+        ) from None
     n_points = n * math.prod(len(v.values) for v in vary)
     if n_points > MAX_POINTS:
         raise ConfigError(
@@ -658,5 +664,7 @@ def expand(
                 parse_scenario(data, name=name)
             except ConfigError as e:
                 where = ", ".join(f"{k}={v!r}" for k, v in plan.inputs[i].items())
-                raise ConfigError(e.field, e.value, e.unit, f"{e.allowed} (sweep point {i}: {where})") from None
+                raise ConfigError(
+                    e.field, e.value, e.unit, e.allowed, source=source, context=f"sweep point {i}: {where}"
+                ) from None
     return plan
