@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
 import signal
@@ -683,6 +684,17 @@ def _export_scenario(scenario: Path):
         _fail(f"{scenario}: {e}")
 
 
+@contextlib.contextmanager
+def _in_file(scenario: Path):
+    """A refusal of one of ``scenario``'s values names the file first, as the scenario's other errors do."""
+    try:
+        yield
+    except ConfigError as e:
+        if e.source:
+            raise
+        raise ConfigError(e.field, e.value, e.unit, e.allowed, source=str(scenario), context=e.context) from None
+
+
 def _export_folder(command: str, scenario: Path, sc, out: Path, force: bool, **identity):
     """The result folder of an ``export`` command (its manifest names the scenario and ``identity``)."""
     from arfic.io import ResultFolder, digest, input_identity
@@ -716,7 +728,7 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
     folder = _export_folder("export c", scenario, sc, out, force)
     _imported()
     ctrl = sc.resolve().make_controller()  # F_Ln calibrated where the scenario asks, as `arfic run` does
-    with folder:
+    with _in_file(scenario), folder:
         folder.extra["controller"] = write_c(ctrl, folder.path, source=scenario.name)
     click.echo(f"{sc.name}: {ctrl.kind} controller, {len(ctrl.params)} parameters, {len(ctrl.initial_state)} states")
     _wrote(folder.out, folder.written + ["manifest.json"])
@@ -738,8 +750,9 @@ def export_plant(scenario: Path, out: Path, force: bool) -> None:
     sc = _export_scenario(scenario)
     from arfic.export.plant_c import check_load, check_rig, plant_sources
 
-    check_load(sc.actuator())
-    check_rig(sc.actuator(), sc.daq.delay)
+    with _in_file(scenario):
+        check_load(sc.actuator())
+        check_rig(sc.actuator(), sc.daq.delay)
     folder = _export_folder("export plant", scenario, sc, out, force)
     _imported()
     resolved = sc.resolve()  # the start state set where the scenario asks, as `arfic run` does
@@ -783,9 +796,10 @@ def export_fmu_cmd(scenario: Path, part: str, out: Path, fmi: str, cc: str | Non
     from arfic.export.fmu import export_fmu, fmi_headers
     from arfic.export.plant_c import check_load, check_rig
 
-    check_load(sc.actuator(), unit=part == "plant")
-    if part == "plant":
-        check_rig(sc.actuator(), sc.daq.delay)
+    with _in_file(scenario):
+        check_load(sc.actuator(), unit=part == "plant")
+        if part == "plant":
+            check_rig(sc.actuator(), sc.daq.delay)
     fmi_headers()
     compiler(cc)
     folder = _export_folder("export fmu", scenario, sc, out, force, part=part)

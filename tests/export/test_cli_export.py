@@ -101,3 +101,21 @@ def test_shipped_name_and_extension_kind(tmp_path):
     man = json.loads((tmp_path / "ext" / "manifest.json").read_text())
     assert man["controller"] == {**man["controller"], "kind": "p_ff", "kernel": "custom"}
     assert "p_ff_step" in (tmp_path / "ext" / "arfic_ctrl.c").read_text()
+
+
+@pytest.mark.parametrize(
+    "text,line",
+    [
+        ("[valve]\nkind = 'second_order'\n", "valve.kind = 'second_order': must be 'ideal' (a servo valve with spool"),
+        ("[end_stops]\nkind = 'contact'\n", "end_stops.kind = 'contact': must be 'event' (contact stops are not"),
+        ("[daq]\ndelay = 2\n", "daq.delay = 2.0 periods: must be 0 (an I/O delay is not part of the exported C"),
+    ],
+)
+@pytest.mark.parametrize("command", [["export", "plant"], ["export", "fmu", "--part", "plant"]])
+def test_a_rig_section_the_c_plant_lacks_is_refused_naming_the_file(tmp_path, text, line, command):
+    # the refusal lacked the "FILE: " the scenario's other errors carry
+    sc = tmp_path / "rig.toml"
+    sc.write_text(text)
+    r = CliRunner().invoke(main, [*command, str(sc), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and r.output.startswith(f"arfic: error: {sc}: {line}"), r.output
+    assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "o").exists()

@@ -34,14 +34,15 @@ def check_rig(actuator: Actuator, delay: float = 0.0) -> None:
     """Refuse, before any work, the rig's parts ([D25]) the C plant does not have yet: its state is the
     paper plant's five entries and its period one RK4 stretch, so a servo valve with dynamics, contact
     stops or a ``delay`` [control periods] would be dropped."""
-    why = "not part of the exported C plant yet (it has the paper plant's five states, one period per call)"
-    for field, value, off in (
-        ("valve.kind", actuator.valve.kind, "ideal"),
-        ("end_stops.kind", actuator.end_stops.kind, "event"),
-        ("daq.delay", delay, 0.0),
+    why = "not part of the exported C plant yet: it has the paper plant's five states, one period per call"
+    for field, value, unit, off, what in (
+        ("valve.kind", actuator.valve.kind, "", "ideal", "a servo valve with spool dynamics is"),
+        ("end_stops.kind", actuator.end_stops.kind, "", "event", "contact stops are"),
+        ("daq.delay", delay, "periods", 0.0, "an I/O delay is"),
     ):
         if value != off:
-            raise ConfigError(field, value, "periods" if field == "daq.delay" else "", f"{off!r}: the rig's {why}")
+            shown = repr(off) if isinstance(off, str) else f"{off:g}"
+            raise ConfigError(field, value, unit, f"{shown} ({what} {why})")
 
 
 def check_load(actuator: Actuator, unit: bool = False) -> None:
