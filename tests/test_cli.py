@@ -380,3 +380,21 @@ def test_sweep_and_run_name_a_bad_value_alike(tmp_path, key, text, value, core):
     assert r.exit_code == 2 and line.startswith(f"arfic: error: {ok}: {core}"), line
     shown = repr(value) if value == "x" else value
     assert re.search(rf" \(sweep point 0: {re.escape(key)}={re.escape(shown)}, seed=\d+\)$", line), line
+
+
+def test_metrics_json_has_the_first_end_stop_contact(tmp_path):
+    # contact stops ([D25]) end no run: metrics.json says when the piston first met one (null: never), as the
+    # manifest's end_stop_contact_s did alone
+    sc = tmp_path / "stop.toml"
+    sc.write_text(
+        "duration = 2.0\n[plant]\nstroke = 0.2\nx_start = 0.15\n[load]\nkind = 'force'\nforce = 0.0\n"
+        "[controller]\nkind = 'open_loop'\nschedule = 5.0\n[end_stops]\nkind = 'contact'\n"
+    )
+    r = CliRunner().invoke(main, ["run", str(sc), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    man = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    assert 0.2 < m["contact_time"] < 0.6 and m["contact_time"] == man["end_stop_contact_s"]
+    sc.write_text(sc.read_text().replace("schedule = 5.0", "schedule = 0.1"))
+    r = CliRunner().invoke(main, ["run", str(sc), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0 and json.loads((tmp_path / "o" / "metrics.json").read_text())["contact_time"] is None

@@ -219,9 +219,11 @@ def run(
         t3 = time.perf_counter()
         clock["simulate_and_record_s"] = t3 - t2
         from arfic.io.files import write_json
+        from arfic.simulation.metrics import outcome_metrics
 
         write_json(
-            folder.path / "metrics.json", {**metrics, "provenance": {k: v for k, v in prov.items() if k != "scenario"}}
+            folder.path / "metrics.json",
+            {**metrics, **outcome_metrics(res), "provenance": {k: v for k, v in prov.items() if k != "scenario"}},
         )
         (folder.path / "scenario.toml").write_text(tomli_w.dumps(res.metadata), encoding="utf-8")
         clock["write_s"] = time.perf_counter() - t3

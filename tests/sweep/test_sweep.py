@@ -345,6 +345,25 @@ def test_early_end_is_a_row_not_a_crash(tmp_path):
     assert [r["event"] for r in res.rows] == ["stroke_end"] * 2 and all("stop" in r["error"] for r in res.rows)
 
 
+def test_the_first_end_stop_contact_is_a_column_in_seconds(tmp_path):
+    # contact stops ([D25]): the run goes on on the stop; when it met it was only in the manifest of `arfic run`
+    base = {
+        "duration": 1.0,
+        "plant": {"stroke": 0.2, "x_start": 0.15},
+        "load": {"kind": "force", "force": 0.0},
+        "controller": {"kind": "open_loop", "schedule": 5.0},
+        "end_stops": {"kind": "contact"},
+        "metrics": {"settle_time": 0.0},
+    }
+    res = run_plan(expand(base, parse_vary(["controller.schedule=5.0,0.1"])), tmp_path / "o", jobs=1, progress=False)
+    assert [r["event"] for r in res.rows] == ["completed"] * 2
+    t = read_table(tmp_path / "o" / "results.parquet")
+    hit, miss = t["contact_time"]
+    assert 0.2 < hit < 0.6 and hit == pytest.approx(round(hit, 3), abs=1e-12) and math.isnan(miss)  # a period
+    assert t.units["contact_time"] == "s"
+    assert run_point(tiny_base())["contact_time"] is None  # event stops (the default): never a contact
+
+
 def test_a_point_that_cannot_run_is_a_row_even_as_the_first_of_its_kind(tmp_path):
     # point 0 starts 10 µm from the rod end: its calibration ends at the stop in its first periods, so
     # its warm-up fails too; the next point of the same structure warms the loops up and point 0 becomes

@@ -54,6 +54,13 @@ def compute_metrics(
     return acc.result(res.event, res.event_time)
 
 
+def outcome_metrics(res: SimulationResult) -> dict[str, float | None]:
+    """What a run's reports (``arfic run``'s metrics.json, a sweep's rows) add to the metrics:
+    ``contact_time``, the start of the first period in which the piston met a contact end stop, s
+    ([D25]; None without one).  Apart from :func:`compute_metrics`, whose names the golden runs record."""
+    return {"contact_time": res.contact_time}
+
+
 class MetricsAccumulator:
     """:func:`compute_metrics` over a run handed over chunk by chunk (every control period).
 

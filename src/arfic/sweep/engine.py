@@ -60,6 +60,7 @@ def run_point(data: Mapping[str, Any], name: str = "scenario", timeseries: str |
     ``timeseries``: a path to write the run's signals to (Parquet, one column
     per signal, units in the field metadata).
     """
+    from arfic.simulation.metrics import outcome_metrics
     from arfic.simulation.scenario import parse_scenario
 
     try:
@@ -69,7 +70,7 @@ def run_point(data: Mapping[str, Any], name: str = "scenario", timeseries: str |
         return {"event": "config_error", "error": str(e)}
     except Exception as e:  # a bug or a numerical failure: a row that says what, not a traceback
         return {"event": "error", "error": f"{type(e).__name__}: {e}"}
-    row = dict(metrics)
+    row = {**metrics, **outcome_metrics(res)}
     row["error"] = res.message
     if timeseries is not None:
         from arfic.sweep.store import write_timeseries
@@ -105,6 +106,7 @@ def warm_up(points: Sequence[Mapping[str, Any]], name: str = "scenario") -> tupl
     WarmUpError
         A warm-up run failed (the message names the point's controller and why).
     """
+    from arfic.simulation.metrics import outcome_metrics
     from arfic.simulation.scenario import parse_scenario
 
     t0 = time.perf_counter()
@@ -118,7 +120,7 @@ def warm_up(points: Sequence[Mapping[str, Any]], name: str = "scenario") -> tupl
             raise WarmUpError(
                 f"the warm-up run (20 control periods of a {kind} point) failed: {type(e).__name__}: {e}"
             ) from e
-        rows.append({**metrics, "error": res.message})
+        rows.append({**metrics, **outcome_metrics(res), "error": res.message})
     return time.perf_counter() - t0, rows
 
 

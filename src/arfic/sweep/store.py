@@ -45,6 +45,7 @@ METRIC_UNITS: dict[str, str] = {
     "theta2_final": "N/kg",
     "theta3_final": "Pa",
     "event_time": "s",
+    "contact_time": "s",
     "simulated_time": "s",
 }
 PARTS = "results"
