@@ -398,3 +398,23 @@ def test_metrics_json_has_the_first_end_stop_contact(tmp_path):
     sc.write_text(sc.read_text().replace("schedule = 5.0", "schedule = 0.1"))
     r = CliRunner().invoke(main, ["run", str(sc), "--out", str(tmp_path / "o")])
     assert r.exit_code == 0 and json.loads((tmp_path / "o" / "metrics.json").read_text())["contact_time"] is None
+
+
+def test_help_lists_the_exit_statuses_and_the_readme_agrees():
+    # run's and sweep's --help said nothing about 1 (an early end, a fault, a missed yield) against 2 (bad input)
+    for command, one in (
+        ("run", "ended early (a stroke end, a diverged state)"),
+        ("sweep", "a yield below --min-yield"),
+    ):
+        r = CliRunner().invoke(main, [command, "--help"])
+        text = " ".join(r.output.split())
+        assert r.exit_code == 0 and "Exit status: 0 " in text and one in text, r.output
+        for code in (" 1 ", " 2 bad input", " 130 interrupted (SIGINT); 143: terminated (SIGTERM)"):
+            assert code in text, (command, code)
+    readme = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
+    assert (
+        "`arfic run` exits 0 when the run completed, 1 when it ended early (a stroke end, a diverged state), "
+        "the controller latched a fault or writing failed, 2 on bad input, 130/143 after SIGINT/SIGTERM"
+    ) in readme
+    sweeps = " ".join((ROOT / "docs" / "sweeps.md").read_text(encoding="utf-8").split())
+    assert "2 for bad input before any work (and a resumed folder whose rows no longer reproduce); 130/143" in sweeps

@@ -151,7 +151,18 @@ def _wrote(out: Path, files: list[str]) -> None:
     click.echo(f"wrote {', '.join(files)} to {out}")
 
 
-@main.command()
+#: ``arfic run --help``'s list of exit statuses (``\b``: Click keeps the lines as they are).
+RUN_EXIT = """\b
+Exit status:
+  0    the run completed (also one that went on on a contact end stop)
+  1    it ended early (a stroke end, a diverged state) or the controller
+       latched a fault; or writing failed (full disk, permissions)
+  2    bad input (the scenario, an option, --out), before any work
+  130  interrupted (SIGINT); 143: terminated (SIGTERM)
+On 1 for writing, 2, 130 and 143 a previous --out is left as it was."""
+
+
+@main.command(epilog=RUN_EXIT)
 @import_option
 @click.argument("scenario", type=ScenarioFile())
 @click.option(
@@ -360,7 +371,20 @@ def bench(json_path: Path | None, size: str, only: str | None, check: bool, md_p
         sys.exit(1)
 
 
-@main.command()
+#: ``arfic sweep --help``'s list of exit statuses.
+SWEEP_EXIT = """\b
+Exit status:
+  0    every requirement's yield is at least --min-yield (without --require:
+       every point completed)
+  1    a yield below --min-yield; without --require, a point that did not
+       complete (the event column); no point could run; or writing failed
+  2    bad input (the scenario, a --vary/--sample value, an option, --out),
+       before any work; or a resumed folder's rows no longer reproduce
+  130  interrupted (SIGINT); 143: terminated (SIGTERM): finished rows kept,
+       the same command resumes"""
+
+
+@main.command(epilog=SWEEP_EXIT)
 @import_option
 @click.argument("scenario", type=ScenarioFile())
 @click.option(
