@@ -210,7 +210,7 @@ def run(
     except ConfigError as e:
         _fail(f"{scenario}: {e}")
     _imported()
-    signals = kind_signals(sc.controller_kind, sc.load)
+    signals = kind_signals(sc.controller_kind, sc.load, sc.valve)
     names = record_names(record, [s.name for s in signals])
     every = record_stride(record_every, sc.dt)
     folder = ResultFolder(

@@ -206,3 +206,20 @@ def test_without_state_modes_the_check_takes_the_states_jacobian(m, k, c):
     if m == 0.05:
         with pytest.raises(ConfigError, match="the load's own states"):
             simulate(p_feedforward.PFeedForward(), Sine(), actuator=Actuator(load=load), duration=0.01)
+
+
+def test_a_valve_with_dynamics_records_its_states_before_the_loads():
+    # the record's last columns are the state array's last entries: the spool's (u_v, u_v_dot), then the load's
+    from arfic.plant.rig import ServoValve
+
+    act = Actuator(load=LOAD, valve=ServoValve(kind="second_order"))
+    a, b = (
+        simulate(
+            p_feedforward.PFeedForward(), Sine(amplitude=0.05, frequency=2.0), actuator=act, duration=0.1, compiled=c
+        )
+        for c in (True, False)
+    )
+    assert list(a.signals)[-4:] == ["u_v", "u_v_dot", "x_L", "v_L"] == list(act.state_names[5:])
+    for name in a.signals:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert np.max(np.abs(a["u_v"])) > 0.0 and a["x_L"][0] == 0.0 and np.max(np.abs(a["x_L"])) > 0.0

@@ -264,3 +264,40 @@ def test_a_run_on_a_contact_stop_says_when_it_met_it(tmp_path):
     assert "completed (the piston met an end stop in the period starting at t = 0.3" in r.output
     manifest = json.loads((tmp_path / "o" / "manifest.json").read_text())
     assert 0.3 < manifest["end_stop_contact_s"] < 0.4
+
+
+def test_a_valve_with_dynamics_records_its_spool_states():
+    # u_v and u_v_dot were not recordable; they are columns of the record when the valve has dynamics, and only then
+    ctrl = OpenLoop(Schedule.constant(1.0, name="u"), dt=DT)
+    act = Actuator(plant=PlantParams(bulk_model="constant"), load=PrescribedForce(), valve=VALVE)
+    runs = [simulate(ctrl, Constant(0.0), actuator=act, duration=0.05, compiled=c) for c in (True, False)]
+    x, rig = act.initial_state(), DAQ().state()
+    want = []
+    for _ in range(50):  # the record samples each period's start
+        want.append(x[[X_UV, X_UVD]].copy())
+        assert _advance(act, x, 1.0, rig) == 0
+    for res in runs:
+        assert list(res.signals)[-2:] == ["u_v", "u_v_dot"] and (res.units["u_v"], res.units["u_v_dot"]) == ("V", "V/s")
+        np.testing.assert_array_equal(np.stack([res["u_v"], res["u_v_dot"]], axis=1), np.array(want))
+    assert 0.99 < runs[0]["u_v"][-1] < 1.01  # settled on the 1 V command (ζ = 0.7, 100 Hz: within 1 % by 10 ms)
+    plain = simulate(ctrl, Constant(0.0), actuator=Actuator(load=PrescribedForce()), duration=0.05)
+    assert "u_v" not in plain.signals and "u_v_dot" not in plain.signals
+
+
+def test_arfic_run_records_the_spool_states_with_their_units(tmp_path):
+    from click.testing import CliRunner
+
+    from arfic.cli import main
+    from arfic.io import read_table
+
+    sc = tmp_path / "valve.toml"
+    sc.write_text("duration = 2.0\n[valve]\nkind = 'second_order'\n")
+    r = CliRunner().invoke(main, ["run", str(sc), "--out", str(tmp_path / "o"), "--record", "u,u_v,u_v_dot"])
+    assert r.exit_code == 0, r.output
+    t = read_table(tmp_path / "o" / "timeseries.parquet")
+    assert list(t.columns) == ["t", "u", "u_v", "u_v_dot"] and t.units["u_v"] == "V" and t.units["u_v_dot"] == "V/s"
+    assert t["u_v"][0] == 0.0  # the spool starts centred, then follows the command (3.2e-5 V after 1 s)
+    assert np.max(np.abs(t["u_v"] - t["u"])[t["t"] >= 1.0]) < 1e-4
+    sc.write_text("duration = 2.0\n")
+    r = CliRunner().invoke(main, ["run", str(sc), "--out", str(tmp_path / "p"), "--record", "u_v"])
+    assert r.exit_code == 2 and "--record = 'u_v': must be signal names from: t, x_p" in r.output, r.output

@@ -869,7 +869,8 @@ class Translator:
             if bt == "shape":
                 if self._const_int(f, e.slice) != 0:
                     raise self._err(f, e, "shape[0] only")
-                return f"{self._expr(e.value.value)}.n"
+                rows = "n0" if self.type_of(f, e.value.value) == A2 else "n"  # a 2-D array: its rows
+                return f"{self._expr(e.value.value)}.{rows}"
             base = self._expr(e.value)
             if isinstance(e.slice, ast.Slice) and isinstance(bt, Tup):  # a new tuple of the members
                 self._check_pure(e.value)

@@ -25,10 +25,15 @@ from arfic.simulation.result import record_signals
 from arfic.simulation.simulate import COLUMNS, PERIOD_RTOL
 
 
-def kind_signals(kind: str, load=None) -> tuple[Signal, ...]:
-    """The record's signals for controller kind ``kind`` (its declared diagnostics included) and, with
-    ``load`` (a load model), the load's own states."""
-    return record_signals(diagnostics_of(CONTROLLERS[kind]), None if load is None else load_states(type(load)))
+def kind_signals(kind: str, load=None, valve=None) -> tuple[Signal, ...]:
+    """The record's signals for controller kind ``kind`` (its declared diagnostics included), with
+    ``valve`` (a :class:`~arfic.plant.rig.ServoValve`) with spool dynamics its two states and, with ``load``
+    (a load model), the load's own states."""
+    return record_signals(
+        diagnostics_of(CONTROLLERS[kind]),
+        None if load is None else load_states(type(load)),
+        valve is not None and valve.on,
+    )
 
 
 def record_names(names: str | Iterable[str] | None, columns: Iterable[str] = COLUMNS) -> list[str]:

@@ -10,6 +10,7 @@ import numpy as np
 from arfic.core.declare import Signal, signal, signals
 from arfic.core.layout import DIAG, MEAS, OUT, REF
 from arfic.plant.dynamics import INPUTS, OUTPUTS, STATE
+from arfic.plant.rig import VALVE_STATE
 
 #: The record's own column.
 RECORD = signals("RECORD", __name__, "simulation record", signal("t", "s", "Time"))
@@ -19,13 +20,17 @@ def _measured(s: Signal) -> Signal:
     return Signal("meas_" + s.name, s.unit, s.doc, s.eq)
 
 
-def record_signals(diagnostics=DIAG, load_states=None) -> tuple[Signal, ...]:
+def record_signals(diagnostics=DIAG, load_states=None, valve_states: bool = False) -> tuple[Signal, ...]:
     """The signals of the simulation record, one column each in this order, for a controller whose
     diagnostics are ``diagnostics`` (:data:`~arfic.core.layout.DIAG` and the kind's own after them):
     time, the plant state, F_L, u, u_L, the measurement (``meas_NAME``: NAME measured), the
-    reference, the diagnostics and a load's own states (``load_states``, its declared ``states``).
-    Every name, unit and meaning comes from its component's declaration."""
+    reference, the diagnostics, with ``valve_states`` the servo valve's (u_v, u_v_dot: a valve with
+    spool dynamics, [D25]) and a load's own states (``load_states``, its declared ``states``): the
+    state array's entries after the plant's, in its order.  Every name, unit and meaning comes from its
+    component's declaration."""
     sigs = _record_signals(diagnostics)
+    if valve_states:
+        sigs = (*sigs, *VALVE_STATE.signals)
     if load_states is None:
         return sigs
     taken = sorted({s.name for s in sigs} & set(load_states._fields))

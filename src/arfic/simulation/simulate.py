@@ -39,9 +39,8 @@ from arfic.plant.dynamics import (
     plant_kernels,
     valve_mode,
 )
-from arfic.plant.loads import X_LQ
 from arfic.plant.params import PLANT
-from arfic.plant.rig import DAQ, RIG
+from arfic.plant.rig import DAQ, RIG, VALVE_STATE
 from arfic.plant.sensors import N_SENSOR_STATE, SensorParams, sense
 from arfic.simulation.references import Reference, Sine, reference_eval
 from arfic.simulation.result import SimulationResult, record_signals
@@ -58,9 +57,10 @@ N_COLUMNS = len(COLUMNS)
 
 def record_columns(controller, actuator: Actuator | None = None) -> tuple[str, ...]:
     """The record's columns for ``controller``: :data:`COLUMNS`, then the diagnostics its kind adds, then
-    the own states of the ``actuator``'s load."""
-    lq = None if actuator is None else actuator.load_states
-    return tuple(s.name for s in record_signals(diagnostics_of(controller), lq))
+    the ``actuator``'s servo-valve states (with spool dynamics) and its load's own states."""
+    if actuator is None:
+        return tuple(s.name for s in record_signals(diagnostics_of(controller)))
+    return tuple(s.name for s in record_signals(diagnostics_of(controller), actuator.load_states, actuator.valve.on))
 
 
 EVENTS = {0: "completed", 1: "stroke_end", 2: "diverged"}
@@ -105,8 +105,11 @@ def _record(rec, k, x, FL, u, meas, diag):
         rec[_C_DIAG + i, k] = diag[i]
     for i in range(N_DIAG, len(diag)):  # the diagnostics the controller kind adds after DIAG
         rec[_C_DIAG + i, k] = diag[i]
-    for i in range(len(x) - X_LQ):  # a load's own states, after the valve's (none for the paper's loads)
-        rec[_C_DIAG + len(diag) + i, k] = x[X_LQ + i]
+    # the state array's last entries the record has rows for: the valve's states (with spool dynamics, [D25])
+    # and a load's own (none for the paper's loads, nor in a record without those rows)
+    n_own = rec.shape[0] - _C_DIAG - len(diag)
+    for i in range(n_own):
+        rec[_C_DIAG + len(diag) + i, k] = x[len(x) - n_own + i]
 
 
 # The controller step of the template loop; each compiled loop has its kind's (:func:`compiled_loop`).
@@ -210,9 +213,10 @@ class _Inputs:
         self.R = np.empty((chunk, N_REF))
         self.E = np.empty((chunk, N_EXO))
         # every entry of rows < the chunk length is written; the diagnostics are the controller kind's,
-        # then the load's own states
+        # then the valve's states (with spool dynamics) and the load's own: the state array's last entries
         lq = actuator.load_states
-        self.rec = np.empty((_C_DIAG + n_diag + (0 if lq is None else len(lq)), chunk))
+        own = (len(VALVE_STATE) if actuator.valve.on else 0) + (0 if lq is None else len(lq))
+        self.rec = np.empty((_C_DIAG + n_diag + own, chunk))
 
     def fill(self, k0: int, m: int) -> tuple[np.ndarray, ...]:
         """``(R, E, noise, rec)`` for periods ``k0 … k0 + m - 1`` (views of the buffers)."""
@@ -486,7 +490,7 @@ def simulate_chunks(
         raise TypeError("compiled=True needs a built-in (CompiledController) controller")
     chunk = n if chunk_periods is None else max(1, min(int(chunk_periods), n))
     n_diag = len(record_signals(diagnostics_of(controller))) - _C_DIAG
-    signals = record_signals(diagnostics_of(controller), actuator.load_states)
+    signals = record_signals(diagnostics_of(controller), actuator.load_states, actuator.valve.on)
     inp = _Inputs(reference, actuator, sensors, chunk, dt, seed, n_diag)
     p, load, sp = inp.p, inp.load, inp.sp
     x = actuator.initial_state()
