@@ -418,3 +418,15 @@ def test_help_lists_the_exit_statuses_and_the_readme_agrees():
     ) in readme
     sweeps = " ".join((ROOT / "docs" / "sweeps.md").read_text(encoding="utf-8").split())
     assert "2 for bad input before any work (and a resumed folder whose rows no longer reproduce); 130/143" in sweeps
+
+
+def test_a_calibration_that_fails_names_the_file(tmp_path):
+    # F_Ln's calibration run ends at the rod end in its first periods: exit 2, one line that starts with the file
+    # (the refusal came without it, unlike the scenario's other errors)
+    sc = tmp_path / "cal.toml"
+    sc.write_text(FIG9.read_text().replace("seed = 0\n", "seed = 0\n[plant]\nx_start = 0.99999\n", 1))
+    for command in (["run"], ["export", "c"], ["export", "plant"]):
+        r = CliRunner().invoke(main, [*command, str(sc), "--out", str(tmp_path / "o")])
+        (line,) = r.output.strip().splitlines()
+        assert r.exit_code == 2 and line.startswith(f"arfic: error: {sc}: calibration = "), (command, line)
+        assert "ended early: the piston reached the rod-end stop" in line and not (tmp_path / "o").exists()

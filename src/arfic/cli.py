@@ -41,6 +41,17 @@ def _fail(msg: str) -> None:
     sys.exit(2)
 
 
+@contextlib.contextmanager
+def _in_file(scenario: Path):
+    """A refusal of one of ``scenario``'s values names the file first, as the scenario's other errors do."""
+    try:
+        yield
+    except ConfigError as e:
+        if e.source:
+            raise
+        raise ConfigError(e.field, e.value, e.unit, e.allowed, source=str(scenario), context=e.context) from None
+
+
 def _terminate(signum, frame) -> None:
     # SIGTERM as an exception, so half-written temporary files are removed on the way out.
     raise SystemExit(128 + signum)
@@ -157,7 +168,8 @@ Exit status:
   0    the run completed (also one that went on on a contact end stop)
   1    it ended early (a stroke end, a diverged state) or the controller
        latched a fault; or writing failed (full disk, permissions)
-  2    bad input (the scenario, an option, --out), before any work
+  2    bad input (the scenario, an option, --out), before any work, or a
+       calibration the scenario asks for that fails its check, before the run
   130  interrupted (SIGINT); 143: terminated (SIGTERM)
 On 1 for writing, 2, 130 and 143 a previous --out is left as it was."""
 
@@ -219,7 +231,8 @@ def run(
     t1 = time.perf_counter()
     clock["load_s"] = t1 - t0
     with folder:
-        resolved = sc.resolve()
+        with _in_file(scenario):  # a calibration that fails its check names the file
+            resolved = sc.resolve()
         t2 = time.perf_counter()
         clock["resolve_s"] = t2 - t1
         prov = provenance(seed=resolved.seed, scenario=resolved.resolved(), start=folder.start)
@@ -710,17 +723,6 @@ def _export_scenario(scenario: Path):
         _fail(f"{scenario}: {e}")
 
 
-@contextlib.contextmanager
-def _in_file(scenario: Path):
-    """A refusal of one of ``scenario``'s values names the file first, as the scenario's other errors do."""
-    try:
-        yield
-    except ConfigError as e:
-        if e.source:
-            raise
-        raise ConfigError(e.field, e.value, e.unit, e.allowed, source=str(scenario), context=e.context) from None
-
-
 def _export_folder(command: str, scenario: Path, sc, out: Path, force: bool, **identity):
     """The result folder of an ``export`` command (its manifest names the scenario and ``identity``)."""
     from arfic.io import ResultFolder, digest, input_identity
@@ -753,7 +755,8 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
 
     folder = _export_folder("export c", scenario, sc, out, force)
     _imported()
-    ctrl = sc.resolve().make_controller()  # F_Ln calibrated where the scenario asks, as `arfic run` does
+    with _in_file(scenario):
+        ctrl = sc.resolve().make_controller()  # F_Ln calibrated where the scenario asks, as `arfic run` does
     with _in_file(scenario), folder:
         folder.extra["controller"] = write_c(ctrl, folder.path, source=scenario.name)
     click.echo(f"{sc.name}: {ctrl.kind} controller, {len(ctrl.params)} parameters, {len(ctrl.initial_state)} states")
@@ -781,7 +784,8 @@ def export_plant(scenario: Path, out: Path, force: bool) -> None:
         check_rig(sc.actuator(), sc.daq.delay)
     folder = _export_folder("export plant", scenario, sc, out, force)
     _imported()
-    resolved = sc.resolve()  # the start state set where the scenario asks, as `arfic run` does
+    with _in_file(scenario):
+        resolved = sc.resolve()  # the start state set where the scenario asks, as `arfic run` does
     with folder:
         for name, text in plant_sources(resolved.actuator(), resolved.dt, resolved.substeps, scenario.name).items():
             (folder.path / name).write_text(text, encoding="utf-8")
@@ -830,7 +834,8 @@ def export_fmu_cmd(scenario: Path, part: str, out: Path, fmi: str, cc: str | Non
     compiler(cc)
     folder = _export_folder("export fmu", scenario, sc, out, force, part=part)
     _imported()
-    resolved = sc.resolve()  # F_Ln calibrated and the start state set where the scenario asks, as `arfic run` does
+    with _in_file(scenario):
+        resolved = sc.resolve()  # F_Ln calibrated and the start state set where the scenario asks, as `arfic run` does
     if sc.sensors.profile != "ideal":
         click.echo(
             f"arfic: note: the {sc.sensors.profile} sensors of {scenario.name} are not part of the units: "
