@@ -427,8 +427,8 @@ def bench_tune(cfg: dict, cores: int) -> dict[str, Any]:
     from arfic.sweep.engine import default_start_method
 
     root = Path(__file__).resolve().parents[1]
-    src = read_toml(root / "scenarios" / "paper" / "fig09_arfic.toml", what="scenario")
-    src["name"] = "fig09_arfic"
+    src = read_toml(root / "scenarios" / "arfic_realistic_perturbed.toml", what="scenario")
+    src["name"] = "arfic_realistic_perturbed"
     start = parse_gains("k1,k2s1,k3s1", parse_scenario(src))
     evaluate([src], start, (0, 1))  # compiled, imported
     passed, cal, one = [], [], []

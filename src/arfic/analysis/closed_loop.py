@@ -260,6 +260,29 @@ class PeriodMap:
         kernel(Z, out, U, *bound, *plant, self.params, self.fuzzy, self.ref, self.dt / self.n_sub, self.n_sub)
         return out, U
 
+    def iterate(self, z: np.ndarray, periods: int) -> np.ndarray:
+        """The reduced state after ``periods`` periods of the closed loop from ``z`` (:meth:`step_many` fed
+        back, in one compiled call), or after the first period that leaves a non-finite entry; NaN from a
+        period outside the plant's domain (a chamber below vacuum)."""
+        rows = self._rows()
+        y = np.array(z, dtype=np.float64).reshape(1, self.n)
+        try:
+            if rows is None:
+                for _ in range(periods):
+                    y = self.step_many(y)[0]
+                    if not np.all(np.isfinite(y)):
+                        break
+                return y[0]
+            kernel, n_out, bound = rows
+            out, U = np.empty((1, n_out)), np.empty(1)
+            plant = (self.t, self.p, self.load, (float(self.exo[0]), float(self.exo[1])), self.sp, self._noise)
+            _steps_kernel(type(self.ctrl).kernel, type(self.actuator.load))(
+                y, periods, out, U, *bound, *plant, self.params, self.fuzzy, self.ref, self.dt / self.n_sub, self.n_sub
+            )
+        except ZeroDivisionError:
+            return np.full(self.n, np.nan)
+        return y[0]
+
     def _rows(self):
         """``(kernel, outputs, first arguments)`` of :meth:`step_many`'s compiled call (the affine maps and
         the bases for the ``state0`` of now: a caller may hold other estimates there, drift_path), or None."""
@@ -440,6 +463,75 @@ def _period_kernel(kernel, load_cls: type):
     return variant(_period_rows, tag, {"STEP": step_for(kernel), "_sense": sense_v, "rk4_advance": rk4})
 
 
+ROWS = _period_rows  # the template's period map: each compiled copy has its kind's (:func:`_steps_kernel`)
+
+
+@njit(cache=True, nogil=True)
+def _period_steps(
+    Z,
+    periods,
+    out,
+    U,
+    x0,
+    s0,
+    c0,
+    zmap,
+    zcoef,
+    ooff,
+    omap,
+    ocoef,
+    t,
+    p,
+    load,
+    exo,
+    sp,
+    noise,
+    params,
+    fuzzy,
+    ref,
+    h,
+    n_sub,
+):
+    """:func:`_period_rows` on the one row of ``Z`` ``periods`` times, each result fed back into ``Z``,
+    stopping after the first period that leaves a non-finite entry (:meth:`PeriodMap.iterate`)."""
+    for _ in range(periods):
+        ROWS(
+            Z,
+            out,
+            U,
+            x0,
+            s0,
+            c0,
+            zmap,
+            zcoef,
+            ooff,
+            omap,
+            ocoef,
+            t,
+            p,
+            load,
+            exo,
+            sp,
+            noise,
+            params,
+            fuzzy,
+            ref,
+            h,
+            n_sub,
+        )
+        Z[0, :] = out[0, :]
+        for i in range(out.shape[1]):
+            if not np.isfinite(out[0, i]):
+                return
+
+
+@functools.lru_cache(maxsize=None)
+def _steps_kernel(kernel, load_cls: type):
+    """:func:`_period_steps` compiled for one controller kernel and load model."""
+    tag = f"{kernel_tag(kernel)}--{load_cls.__module__}.{load_cls.__qualname__}"
+    return variant(_period_steps, tag, {"ROWS": _period_kernel(kernel, load_cls)})
+
+
 _STEADY_MOTION: dict = {}
 #: MINPACK's forward-difference step for a function exact to the machine precision (fdjac1: √max(epsfcn, ε),
 #: scipy's default epsfcn = ε).
@@ -518,11 +610,7 @@ def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
     if not (np.all(np.isfinite(r)) and r.max() < 1e-6):
         # Newton lost its way from the plant's steady motion: run the closed loop itself for a few
         # seconds at the operating point (a stable loop converges to its steady point) and restart there
-        y = z0.copy()
-        for _ in range(int(round(3.0 / pm.dt))):
-            y = phi(y)
-            if not np.all(np.isfinite(y)):
-                break
+        y = pm.iterate(z0, int(round(3.0 / pm.dt)))
         if np.all(np.isfinite(y)):
             sol, z, r = solve(y)
     if not (np.all(np.isfinite(r)) and r.max() < 1e-6):
