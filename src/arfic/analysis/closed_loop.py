@@ -254,11 +254,35 @@ class PeriodMap:
         if rows is None:
             rows = [self.step(z) for z in Z]
             return np.array([r[0] for r in rows]).reshape(len(Z), -1), np.array([r[1] for r in rows])
-        kernel, n_out, bound = rows
+        kernel, n_out, bound, none = rows
         out, U = np.empty((Z.shape[0], n_out)), np.empty(Z.shape[0])
         plant = (self.t, self.p, self.load, (float(self.exo[0]), float(self.exo[1])), self.sp, self._noise)
-        kernel(Z, out, U, *bound, *plant, self.params, self.fuzzy, self.ref, self.dt / self.n_sub, self.n_sub)
+        kernel(Z, out, U, *bound, *plant, self.params, self.fuzzy, self.ref, self.dt / self.n_sub, self.n_sub, *none)
         return out, U
+
+    def step_noisy(self, Z: np.ndarray, W: np.ndarray, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Φ, u, controller state)`` of every row of ``Z``, row r with the sensor noise draws ``W[r]`` and
+        the sensor parameters ``sp``: :meth:`step` with ``sp`` and ``W[r]`` in place of its own, in one
+        compiled call (row by row where :meth:`step_many` has none)."""
+        Z = np.ascontiguousarray(Z, dtype=np.float64).reshape(-1, self.n)
+        W = np.ascontiguousarray(W, dtype=np.float64).reshape(Z.shape[0], N_NOISE)
+        rows = self._rows()
+        if rows is None:
+            sp0, self.sp = self.sp, sp
+            got = []
+            try:
+                for z, w in zip(Z, W):
+                    self._noise[:] = w
+                    got.append((*self.step(z), self.ctrl.get_state()))
+            finally:
+                self.sp = sp0
+                self._noise[:] = 0.0
+            return tuple(np.array([r[k] for r in got]) for k in range(3))  # type: ignore[return-value]
+        kernel, n_out, bound, _ = rows
+        out, U, C = np.empty((Z.shape[0], n_out)), np.empty(Z.shape[0]), np.empty((Z.shape[0], len(bound[2])))
+        plant = (self.t, self.p, self.load, (float(self.exo[0]), float(self.exo[1])), sp, np.zeros(N_NOISE))
+        kernel(Z, out, U, *bound, *plant, self.params, self.fuzzy, self.ref, self.dt / self.n_sub, self.n_sub, W, C)
+        return out, U, C
 
     def iterate(self, z: np.ndarray, periods: int) -> np.ndarray:
         """The reduced state after ``periods`` periods of the closed loop from ``z`` (:meth:`step_many` fed
@@ -273,11 +297,22 @@ class PeriodMap:
                     if not np.all(np.isfinite(y)):
                         break
                 return y[0]
-            kernel, n_out, bound = rows
+            kernel, n_out, bound, none = rows
             out, U = np.empty((1, n_out)), np.empty(1)
             plant = (self.t, self.p, self.load, (float(self.exo[0]), float(self.exo[1])), self.sp, self._noise)
             _steps_kernel(type(self.ctrl).kernel, type(self.actuator.load))(
-                y, periods, out, U, *bound, *plant, self.params, self.fuzzy, self.ref, self.dt / self.n_sub, self.n_sub
+                y,
+                periods,
+                out,
+                U,
+                *bound,
+                *plant,
+                self.params,
+                self.fuzzy,
+                self.ref,
+                self.dt / self.n_sub,
+                self.n_sub,
+                *none,
             )
         except ZeroDivisionError:
             return np.full(self.n, np.nan)
@@ -296,7 +331,8 @@ class PeriodMap:
             ooff = self._pack(np.zeros_like(x0), np.zeros_like(s0), np.zeros_like(c0))
             kernel = _period_kernel(type(self.ctrl).kernel, type(self.actuator.load))
             bound = (x0, s0, c0, zmap, zcoef, ooff, omap, ocoef)
-            self.__dict__.update(_rows_key=key, _rows_bound=(kernel, len(ooff), bound))
+            none = (np.empty((0, N_NOISE)), np.empty((0, len(c0))))  # no noise rows, no state rows
+            self.__dict__.update(_rows_key=key, _rows_bound=(kernel, len(ooff), bound, none))
         return self.__dict__["_rows_bound"]
 
     def _maps(self):
@@ -425,13 +461,40 @@ STEP, _sense = controller_step, None
 
 @njit(cache=True, nogil=True)
 def _period_rows(
-    Z, out, U, x0, s0, c0, zmap, zcoef, ooff, omap, ocoef, t, p, load, exo, sp, noise, params, fuzzy, ref, h, n_sub
+    Z,
+    out,
+    U,
+    x0,
+    s0,
+    c0,
+    zmap,
+    zcoef,
+    ooff,
+    omap,
+    ocoef,
+    t,
+    p,
+    load,
+    exo,
+    sp,
+    noise,
+    params,
+    fuzzy,
+    ref,
+    h,
+    n_sub,
+    W,
+    C,
 ):
     """:meth:`PeriodMap.step` of every row of ``Z``: the reduced state unpacked, the sensors, the
-    controller's step in its shell and RK4 over the period (the simulator's functions), packed again."""
+    controller's step in its shell and RK4 over the period (the simulator's functions), packed again.
+    With rows in ``W``, row r's sensor noise is ``W[r]`` (written into ``noise``); with rows in ``C``,
+    ``C[r]`` is the controller's state after row r's step."""
     x, s, c = np.empty_like(x0), np.empty_like(s0), np.empty_like(c0)
     meas, diag = np.zeros(N_MEAS), np.full(N_DIAG, np.nan)
     for r in range(Z.shape[0]):
+        if W.shape[0] > 0:
+            noise[:] = W[r]
         x[:] = x0
         s[:] = s0
         c[:] = c0
@@ -447,6 +510,8 @@ def _period_rows(
         meas[:] = 0.0
         _sense(t, x, p, load, exo, sp, noise, s, meas)
         U[r] = STEP(params, c, fuzzy, meas, ref, diag)
+        if C.shape[0] > 0:
+            C[r, :] = c
         rk4_advance(x, U[r], exo, h, n_sub, p, load)
         out[r, :] = ooff
         for k in range(omap.shape[0]):
@@ -491,6 +556,8 @@ def _period_steps(
     ref,
     h,
     n_sub,
+    W,
+    C,
 ):
     """:func:`_period_rows` on the one row of ``Z`` ``periods`` times, each result fed back into ``Z``,
     stopping after the first period that leaves a non-finite entry (:meth:`PeriodMap.iterate`)."""
@@ -518,6 +585,8 @@ def _period_steps(
             ref,
             h,
             n_sub,
+            W,
+            C,
         )
         Z[0, :] = out[0, :]
         for i in range(out.shape[1]):
@@ -715,28 +784,23 @@ def noise_response(pm: PeriodMap, z: np.ndarray, A: np.ndarray | None = None) ->
     spn[SENSOR_P.sigma_p] = full[SENSOR_P.sigma_p]
     adaptive = pm.kind != "pi"
 
-    def g(dz: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-        sp0, pm.sp = pm.sp, spn
-        pm._noise[:] = w
-        try:
-            f, u = pm.step(z + dz)
-        finally:
-            pm.sp = sp0
-            pm._noise[:] = 0.0
-        th = pm.ctrl.get_state()[list(_THETA)] if adaptive else np.zeros(3)
-        return f, u, th
+    def g(dz: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Φ, u, θ̂)`` of the period from ``z + dz[r]`` with the noise draws ``w[r]``, every row r."""
+        f, u, c = pm.step_noisy(z + dz, w, spn)
+        return f, u, (c[:, list(_THETA)] if adaptive else np.zeros((len(u), 3)))
 
     n, m = pm.n, N_NOISE
     A = jacobian(pm, z) if A is None else A
-    # linear maps of the state and the noise to the next state and to u
+    # linear maps of the state and the noise to the next state and to u: ±h along each, one batch
+    D2 = np.zeros((2 * (n + m), n + m))
+    for i in range(n + m):
+        D2[2 * i, i] = (1e-5 * pm.scale[i]) if i < n else 1e-3
+        D2[2 * i + 1] = -D2[2 * i]
+    f, u, _ = g(D2[:, :n], D2[:, n:])
     M = np.zeros((n + 1, n + m))
     for i in range(n + m):
-        h = (1e-5 * pm.scale[i]) if i < n else 1e-3
-        d = np.zeros(n + m)
-        d[i] = h
-        fp, up, _ = g(d[:n], d[n:])
-        fm, um, _ = g(-d[:n], -d[n:])
-        M[:n, i], M[n, i] = (fp - fm) / (2 * h), (up - um) / (2 * h)
+        h = D2[2 * i, i]
+        M[:n, i], M[n, i] = (f[2 * i] - f[2 * i + 1]) / (2 * h), (u[2 * i] - u[2 * i + 1]) / (2 * h)
     B, Cu, Du = M[:n, n:], M[n, :n], M[n, n:]
     D = pm.scale  # solved in the states' typical sizes: pascals and metres in one matrix are ill-conditioned
     Bs = B / D[:, None]
@@ -748,12 +812,12 @@ def noise_response(pm: PeriodMap, z: np.ndarray, A: np.ndarray | None = None) ->
     rate = np.zeros(3)
     t_bound = np.inf
     if adaptive:
-        th0 = g(np.zeros(n), np.zeros(m))[2]
         lam, vec = np.linalg.eigh(S)
-        for l_, v_ in zip(lam, vec.T):
-            if l_ > 0.0:
-                d = v_ * np.sqrt(l_)
-                rate += 0.5 * (g(d[:n], d[n:])[2] + g(-d[:n], -d[n:])[2] - 2.0 * th0)
+        axes = [v_ * np.sqrt(l_) for l_, v_ in zip(lam, vec.T) if l_ > 0.0]
+        D2 = np.array([np.zeros(n + m)] + [e for d in axes for e in (d, -d)]).reshape(-1, n + m)
+        th = g(D2[:, :n], D2[:, n:])[2]  # at z, then ± each axis
+        for k in range(len(axes)):
+            rate += 0.5 * (th[1 + 2 * k] + th[2 + 2 * k] - 2.0 * th[0])
         rate /= pm.dt
         ap = pm.ctrl.arc_params
         lo, hi = np.asarray(ap.theta_min, float), np.asarray(ap.theta_max, float)
