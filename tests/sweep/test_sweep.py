@@ -182,6 +182,33 @@ def test_compiled_seeds_and_draws_are_numpys_bit_for_bit():
         assert u.tobytes() == np.array(want).tobytes(), root
 
 
+_EXPAND_COMPILES = """
+from numba.core import event
+n = [0]
+class Count(event.Listener):
+    def on_start(self, ev): pass
+    def on_end(self, ev): n[0] += 1
+event.register("numba:compile", Count())
+from arfic.sweep import expand, parse_sample
+expand({"duration": 2.0}, [], parse_sample(["plant_scale.m=uniform(0.9,1.1)"]), n=3, seed=1)
+print(n[0])
+"""
+
+
+def test_expanding_in_a_warm_process_compiles_nothing(tmp_path):
+    # the seeds' kernel is a cached entry point: a second process loads it (it compiled for ~1.5 s per sweep)
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    runs = [
+        subprocess.run([sys.executable, "-c", _EXPAND_COMPILES], capture_output=True, text=True, env=env, timeout=300)
+        for _ in range(2)
+    ]
+    assert [r.returncode for r in runs] == [0, 0], runs[0].stderr[-2000:]
+    assert int(runs[0].stdout) > 0 and int(runs[1].stdout) == 0
+
+
 def test_a_large_sweep_checks_every_value_and_the_extreme_draws(monkeypatch):
     from arfic.sweep import spec
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from arfic.core.cache import njit
+from arfic.core.cache import entry, njit
 
 _U = np.uint64  # every constant unsigned: numba turns uint64 mixed with int64 into float64
 _M32 = _U(0xFFFFFFFF)
@@ -140,5 +140,6 @@ def seeds_and_uniforms(root: int, points: np.ndarray, n_keys: int) -> tuple[np.n
         raise ValueError("point indices must be below 2**32")
     seeds = np.empty(points.shape[0], np.uint64)
     u = np.empty((points.shape[0], n_keys))
-    _seeds_and_uniforms(entropy_words(int(root)), points, int(n_keys), seeds, u)
+    # through its cached entry point: a sweep's process loads it instead of compiling it (about 1.5 s)
+    entry(_seeds_and_uniforms)(entropy_words(int(root)), points, int(n_keys), seeds, u)
     return seeds.astype(np.int64), u
