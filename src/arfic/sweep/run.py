@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -193,7 +194,10 @@ def run_plan(
             bar = None
             try:
                 if progress:
-                    from tqdm.auto import tqdm
+                    if "IPython" in sys.modules:  # a notebook's widget
+                        from tqdm.auto import tqdm
+                    else:  # tqdm.auto's choice outside a notebook, without its asyncio import (0.03-0.06 s)
+                        from tqdm import tqdm
 
                     tqdm.monitor_interval = 0  # no monitor thread: workers may be forked again after a death
                     bar = tqdm(total=len(plan), initial=len(stored), desc="sweep", unit="run")

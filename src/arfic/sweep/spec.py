@@ -167,11 +167,11 @@ def ppf(dist: str, p: tuple[float, ...], u: np.ndarray) -> np.ndarray:
     CPU (AVX-512 has its own) and may round differently, and the samples must be the same bytes on
     every machine ([D22]).  No scipy.stats import (a second of start-up).
     """
-    from scipy.special import log_ndtr, ndtri, ndtri_exp
-
     u = np.asarray(u, dtype=np.float64)
     if dist == "uniform":
         return p[0] + (p[1] - p[0]) * u
+    from scipy.special import log_ndtr, ndtri, ndtri_exp  # not for uniform: 0.05-0.1 s of a sweep's start
+
     if dist in ("normal", "lognormal"):
         z = p[0] + p[1] * ndtri(u)
         return z if dist == "normal" else _each(math.exp, z)
