@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import ctypes
+import itertools
 import multiprocessing
 import os
 import shutil
@@ -420,13 +421,20 @@ class LocalEngine:
         ``"worker_died"``).  Closing the generator (or an exception in the
         caller, e.g. KeyboardInterrupt) stops the workers.
         """
-        queue = list(items)[::-1]
+        source = iter(items)  # taken as points are sent: a point's scenario is built when it goes out
+        queue: list[tuple[int, dict, str | None]] = []  # points to run again, the next last
         attempts: dict[int, int] = {}
         notes: dict[int, str] = {}
         inflight: dict[Future, int] = {}
         by_index = {}
         limit = 2 * self.jobs
+
+        def refill() -> None:
+            if not queue:
+                queue.extend(itertools.islice(source, 1))
+
         try:
+            refill()
             while queue or inflight:
                 broken = False
                 while queue and len(inflight) < limit:
@@ -437,6 +445,7 @@ class LocalEngine:
                         broken = True
                         break
                     queue.pop()
+                    refill()
                     by_index[idx] = (idx, data, ts)
                     attempts[idx] = attempts.get(idx, 0) + 1
                     inflight[fut] = idx
@@ -481,6 +490,7 @@ class LocalEngine:
                             attempts[idx] -= 1  # not its fault: run again without counting
                         retry.append(by_index[idx])
                     queue.extend(retry[::-1])
+                    refill()
                     if queue:
                         self._start()
         finally:

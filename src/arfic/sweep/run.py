@@ -191,6 +191,15 @@ def run_plan(
             lf.extra["compiled"]["workers"] = sorted(getattr(engine, "worker_compiles", {}).values())
             lf.extra.update(executor=executor, jobs=engine.jobs)
             pw = PartWriter(out / PARTS, cols.units, prov, rows_per_part=10**9)
+            unwritten: list[dict[str, Any]] = []  # finished rows not in a part file yet
+
+            def write_part() -> None:
+                """The unwritten rows as the next part file (typed columns at once: the same file as row by row)."""
+                if unwritten:
+                    pw.append(cols.columns(unwritten))
+                    unwritten.clear()
+                pw.flush()
+
             bar = None
             try:
                 if progress:
@@ -212,15 +221,15 @@ def run_plan(
                     if "first_result_s" not in timings:
                         timings["first_result_s"] = time.perf_counter() - t0
                         lf.extra["first_result_unix_s"] = time.time()
-                    row = cols.row({"point": i, "grid": i // plan.n, "sample": i % plan.n, **plan.inputs[i], **r})
+                    row = cols.row({"point": i, "grid": i // plan.n, "sample": i % plan.n, **every[i], **r})
                     rows[i] = row
-                    pw.append(row)
+                    unwritten.append(row)
                     if on_row is not None:
                         on_row(i, row)
                     if bar is not None:
                         bar.update(1)
                     if time.monotonic() - last >= flush_s:
-                        pw.flush()
+                        write_part()
                         last = time.monotonic()
                 timings["run_s"] = time.perf_counter() - t_run
                 lf.extra["worker_restarts"] = engine.restarts
@@ -228,7 +237,7 @@ def run_plan(
                 if bar is not None:
                     bar.close()
                 engine.close()
-                pw.flush()  # on an interruption too: every finished row stays
+                write_part()  # on an interruption too: every finished row stays
         ordered = [rows[i] for i in sorted(rows)]
         write_results(out, cols, ordered, prov)
         summary = write_summary(
