@@ -209,6 +209,22 @@ def test_expanding_in_a_warm_process_compiles_nothing(tmp_path):
     assert int(runs[0].stdout) > 0 and int(runs[1].stdout) == 0
 
 
+def test_points_share_the_tables_they_do_not_vary_and_bad_ones_are_refused_every_time():
+    from arfic.simulation.scenario import parse_scenario
+
+    a = parse_scenario({**tiny_base(), "plant_scale": {"m": 1.1}, "plant": {"P_s": 2.0e7}})
+    b = parse_scenario({**tiny_base(), "plant_scale": {"m": 1.2}, "plant": {"P_s": 2.0e7}})
+    c = parse_scenario({**tiny_base(), "plant": {"P_s": 2.1e7}})
+    assert a.plant is b.plant and a.sensors is b.sensors and a.controller_args["model"] is b.controller_args["model"]
+    assert a.true_plant.m != b.true_plant.m and c.plant.P_s == 2.1e7 and c.plant is not a.plant
+    assert parse_scenario({**tiny_base(), "plant": {"P_s": 2}}).plant.P_s == 2.0  # an int: its own table
+    for _ in range(2):  # a bad table or controller argument is refused every time, not remembered
+        with pytest.raises(ConfigError, match="plant.P_s"):
+            parse_scenario({**tiny_base(), "plant": {"P_s": -1.0}})
+        with pytest.raises(ConfigError, match="controller.u_max"):
+            parse_scenario({**tiny_base(), "controller": {"kind": "arc", "u_max": -1.0}})
+
+
 def test_a_large_sweep_checks_every_value_and_the_extreme_draws(monkeypatch):
     from arfic.sweep import spec
 

@@ -65,6 +65,7 @@ F_Ln calibrated ([D12]), ideal sensors, the paper's plant (``tests/simulation/te
 
 from __future__ import annotations
 
+import collections.abc
 import contextlib
 import math
 import dataclasses
@@ -525,6 +526,42 @@ class Scenario:
         return out
 
 
+#: Tables built by :func:`_built`, by class, place and contents (bounded: cleared when full).
+_BUILT: dict = {}
+#: Controller arguments (kind, dt, arguments) a controller was built from without error in this process.
+_VALID_CONTROLLERS: set = set()
+
+
+def _frozen_key(v: Any) -> Any:
+    """``v`` (plain TOML data) as a hashable key that tells 1, 1.0 and True apart; TypeError if it cannot."""
+    t = type(v)
+    if t in (float, int, str, bool) or v is None:
+        return (t, v)
+    if t is dict or isinstance(v, collections.abc.Mapping):
+        return ("{}", tuple((k, _frozen_key(x)) for k, x in v.items()))
+    if t is list or t is tuple:
+        return (t.__name__, tuple(_frozen_key(x) for x in v))
+    hash(v)
+    return (t, v)
+
+
+def _built(cls: type, data: Any, path: str, units: Mapping[str, str] | None = None, **fixed: Any) -> Any:
+    """:func:`~arfic.simulation.config.build`, once per process for each frozen table's contents: a sweep's
+    points share every table but those they vary, so a worker validates each once ([D33])."""
+    if not getattr(getattr(cls, "__dataclass_params__", None), "frozen", False):
+        return build(cls, data, path, units, **fixed)
+    try:
+        key = (cls, path, _frozen_key(data), _frozen_key(units), _frozen_key(fixed))
+    except TypeError:  # something that is not plain data: built every time
+        return build(cls, data, path, units, **fixed)
+    got = _BUILT.get(key)
+    if got is None:
+        if len(_BUILT) >= 512:
+            _BUILT.clear()
+        got = _BUILT[key] = build(cls, data, path, units, **fixed)
+    return got
+
+
 def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     """Validate a scenario given as a mapping (a parsed TOML file)."""
     _check_keys("", data, TOP_KEYS)
@@ -546,7 +583,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         )
     whole_periods("duration", duration, dt, " = 1/control_rate")
 
-    plant = build(PlantParams, data.get("plant"), "plant", PLANT_UNITS)
+    plant = _built(PlantParams, data.get("plant"), "plant", PLANT_UNITS)
     scale_tbl = data.get("plant_scale", {})
     _check_keys(
         "plant_scale", scale_tbl, {f.name for f in dataclasses.fields(PlantParams) if f.type in ("float", float)}
@@ -602,7 +639,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             if key in ctrl:
                 args[key] = _number(f"controller.{key}", ctrl[key], "V", positive=key == "u_max")
         elif key == "model":
-            args["model"] = build(
+            args["model"] = _built(
                 PlantParams,
                 {**to_plain(plant), **_table("controller.model", ctrl.get("model", {}))},
                 "controller.model",
@@ -614,9 +651,9 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             F_cal = imp.get("F_Ln", "calibrate") == "calibrate"
             if F_cal:
                 imp.pop("F_Ln", None)
-            args["impedance"] = build(ImpedanceParams, imp, "controller.impedance")
+            args["impedance"] = _built(ImpedanceParams, imp, "controller.impedance")
         elif dataclasses.is_dataclass(hint):
-            args[key] = build(hint, ctrl.get(key), f"controller.{key}")
+            args[key] = _built(hint, ctrl.get(key), f"controller.{key}")
         elif key in ctrl:
             args[key] = ctrl[key]
     faults = data.get("faults", [])
@@ -624,20 +661,20 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         raise ConfigError("faults", faults, "", "a list of [[faults]] tables (channel, kind, time, duration, value)")
     if len(faults) > MAX_FAULTS:
         raise ConfigError("faults", len(faults), "", f"at most {MAX_FAULTS} [[faults]] tables")
-    fault_objs = tuple(build(Fault, f, f"faults[{i}]") for i, f in enumerate(faults))
-    sensors = build(SensorParams, data.get("sensors"), "sensors", faults=fault_objs)
+    fault_objs = tuple(_built(Fault, f, f"faults[{i}]") for i, f in enumerate(faults))
+    sensors = _built(SensorParams, data.get("sensors"), "sensors", faults=fault_objs)
     sensors.pack(dt)  # validates the velocity filter against the control rate
     params = args.get("params")
     if isinstance(params, ARCParams) and "sensor_noise" not in _table("controller.params", ctrl.get("params", {})):
         # the robust law's observers are designed for the declared sensors (ARCParams.sensor_noise)
         args["params"] = dataclasses.replace(params, sensor_noise=sensors.noise_sigmas())
-    cal = build(Calibration, data.get("calibration"), "calibration")
+    cal = _built(Calibration, data.get("calibration"), "calibration")
     if F_cal:
         whole_periods("calibration.duration", cal.duration, dt, " = 1/control_rate")
-    metrics = build(MetricsSpec, data.get("metrics"), "metrics", {"settle_time": "s", "force_reference": "N"})
-    valve = build(ServoValve, data.get("valve"), "valve")
-    end_stops = build(EndStops, data.get("end_stops"), "end_stops")
-    daq = build(DAQ, data.get("daq"), "daq")
+    metrics = _built(MetricsSpec, data.get("metrics"), "metrics", {"settle_time": "s", "force_reference": "N"})
+    valve = _built(ServoValve, data.get("valve"), "valve")
+    end_stops = _built(EndStops, data.get("end_stops"), "end_stops")
+    daq = _built(DAQ, data.get("daq"), "daq")
     if metrics.settle_time >= duration:
         raise ConfigError("metrics.settle_time", metrics.settle_time, "s", f"shorter than duration = {duration} s")
     for key in ("name", "description"):
@@ -670,11 +707,20 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     _check_forces(sc)
     _check_step(sc, data, rate)
     try:
-        make_controller(kind, dt=dt, **args)  # validates the combination
-    except ConfigError as e:
-        if e.field.startswith("controller."):
-            raise
-        raise ConfigError(f"controller.{e.field}", e.value, e.unit, e.allowed) from None  # a keyword: u_safe
+        key = (kind, dt, _frozen_key(args))
+    except TypeError:  # an argument that is not hashable: validated every time
+        key = None
+    if key is None or key not in _VALID_CONTROLLERS:
+        try:
+            make_controller(kind, dt=dt, **args)  # validates the combination
+        except ConfigError as e:
+            if e.field.startswith("controller."):
+                raise
+            raise ConfigError(f"controller.{e.field}", e.value, e.unit, e.allowed) from None  # a keyword: u_safe
+        if key is not None:
+            if len(_VALID_CONTROLLERS) >= 512:
+                _VALID_CONTROLLERS.clear()
+            _VALID_CONTROLLERS.add(key)
     return sc
 
 

@@ -589,10 +589,18 @@ def _index_path(dispatcher) -> str | None:
     return getattr(getattr(getattr(dispatcher, "_cache", None), "_cache_file", None), "_index_path", None)
 
 
+_CACHED: set = set()  # dispatchers found compiled or cached: they stay so (asked before every run)
+
+
 def is_cached(dispatcher) -> bool:
     """Whether ``dispatcher`` is compiled in this process or on disk (its first call compiles nothing)."""
+    if dispatcher in _CACHED:
+        return True
     index = _index_path(dispatcher)
-    return bool(dispatcher.signatures) or index is None or os.path.exists(index)
+    got = bool(dispatcher.signatures) or index is None or os.path.exists(index)
+    if got:
+        _CACHED.add(dispatcher)
+    return got
 
 
 def quiet_compiles() -> None:
