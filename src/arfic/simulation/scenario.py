@@ -306,7 +306,8 @@ class Scenario:
         args = {k: v for k, v in self.controller_args.items() if k in ("model", "u_max", "u_safe")}
         params = self.controller_args.get("params")
         ctrl = ARC(params=params if isinstance(params, ARCParams) else ARCParams(), dt=self.dt, **args)
-        act, sensors = self.actuator(load=load), dataclasses.replace(self.sensors, faults=())
+        sensors = dataclasses.replace(self.sensors, faults=()) if self.sensors.faults else self.sensors
+        act = self.actuator(load=load)
         # everything the run and the checks below read: scenarios that differ only after the calibration
         # (a sweep's impedance or metrics points, a tuning's seeds) share one calibration per process
         key = (
@@ -436,7 +437,9 @@ class Scenario:
             true_plant=true_plant,
             plant=plant,
             metrics=dataclasses.replace(self.metrics, force_reference="none" if fr is None else fr),
-            calibration=dataclasses.replace(self.calibration, start_at_nominal_force=False),
+            calibration=dataclasses.replace(self.calibration, start_at_nominal_force=False)
+            if self.calibration.start_at_nominal_force
+            else self.calibration,
         )
 
     def make_controller(self) -> CompiledController:
