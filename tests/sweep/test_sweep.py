@@ -196,7 +196,7 @@ print(n[0])
 
 
 def test_expanding_in_a_warm_process_compiles_nothing(tmp_path):
-    # the seeds' kernel is a cached entry point: a second process loads it (it compiled for ~1.5 s per sweep)
+    # the seeds' kernel is a cached entry point: a second process loads it (it compiled for 1.8 s of CPU per sweep)
     import subprocess
     import sys
 

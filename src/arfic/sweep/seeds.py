@@ -140,6 +140,6 @@ def seeds_and_uniforms(root: int, points: np.ndarray, n_keys: int) -> tuple[np.n
         raise ValueError("point indices must be below 2**32")
     seeds = np.empty(points.shape[0], np.uint64)
     u = np.empty((points.shape[0], n_keys))
-    # through its cached entry point: a sweep's process loads it instead of compiling it (about 1.5 s)
+    # through its cached entry point: a sweep's process loads it instead of compiling it (1.8 s of CPU)
     entry(_seeds_and_uniforms)(entropy_words(int(root)), points, int(n_keys), seeds, u)
     return seeds.astype(np.int64), u
