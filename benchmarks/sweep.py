@@ -20,7 +20,7 @@
 * ``dask_cold``: a 2-worker LocalCluster whose workers start with an empty numba cache: the time from
   the cluster's start to the first finished point and the signatures each worker compiled, with this
   process's compiled code shipped to the workers (:mod:`arfic.sweep.ship`) and without.
-* ``tune``: the README's ``arfic tune scenarios/paper/fig09_arfic.toml --gains k1,k2s1,k3s1`` through
+* ``tune``: the README's ``arfic tune scenarios/arfic_realistic_perturbed.toml --gains k1,k2s1,k3s1`` through
   :func:`arfic.analysis.tune.tune` on every core ("tiny": 2 generations of 4), wall time against its
   loops on every core: the search's own compiled loops, timed (:func:`_timed_loops`) in its forked
   workers and in this process during the same run, divided by the cores (with ``spawn``, not Linux:
