@@ -635,6 +635,19 @@ def _steady_motion(v_ref: float, load_input: float, actuator, x_p: float) -> tup
     return x.copy(), u
 
 
+def _last_call(fn):
+    """``fn`` of one array, its last result kept for a call with the same argument again (a copy each time)."""
+    last: list = [None, None]
+
+    def call(y):
+        key = np.asarray(y, dtype=np.float64).tobytes()
+        if last[0] != key:
+            last[0], last[1] = key, fn(y)
+        return last[1].copy()
+
+    return call
+
+
 def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
     """The fixed point z* = Φ(z*) (steady motion under the controller), by scipy's ``root``.
 
@@ -671,7 +684,8 @@ def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
 
     def solve(start):
         options = {"xtol": 1e-13, "maxfev": 200 * (pm.n + 1)}  # hybrd's default budget
-        sol = root(lambda y: (phi(y * s) - y * s) / s, start / s, jac=jac, method="hybr", options=options)
+        fun = _last_call(lambda y: (phi(y * s) - y * s) / s)  # scipy's shape check, then hybrj: at the start twice
+        sol = root(fun, start / s, jac=_last_call(jac), method="hybr", options=options)
         z = sol.x * s
         return sol, z, np.abs(phi(z) - z) / s
 
