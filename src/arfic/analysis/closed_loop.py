@@ -701,7 +701,7 @@ def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
             "operating point",
             f"v = {pm.v_ref} m/s, load {pm.load_input}",
             "",
-            f"a steady point of the closed loop (none found: {sol.message.strip()})",
+            f"a steady point of the closed loop (none found: {' '.join(sol.message.split())})",
         )
     return z
 
@@ -747,7 +747,16 @@ def discrete_stability(pm: PeriodMap) -> tuple[Stability, np.ndarray]:
     """Spectral radius of the linearised sampled closed loop at ``pm``'s steady point; also returns z*."""
     z = steady_point(pm)
     u = pm.step(z)[1]
-    J = jacobian(pm, z)
+    try:
+        J = jacobian(pm, z)
+    except ZeroDivisionError:  # the steady point sits at the plant domain's edge (a chamber at vacuum)
+        raise ConfigError(
+            "operating point",
+            f"v = {pm.v_ref} m/s, load {pm.load_input}",
+            "",
+            "a steady point where the loop can be linearised (the one found has a chamber at vacuum: "
+            "periods perturbed about it leave the domain, so the loop cannot be linearised there)",
+        ) from None
     eig = np.linalg.eigvals(J)
     umax = float(pm.params[CTRL_P.u_max])
     return Stability(

@@ -257,7 +257,8 @@ def tune(
     import tomli_w
 
     names = list(names_values)
-    x0 = np.log(np.array([names_values[n] for n in names]))
+    # libm per gain, not numpy's CPU-dispatched array exp/log: the same candidates on any CPU
+    x0 = np.array([math.log(names_values[n]) for n in names])
     identity = {
         "scenarios": digest(list(sources)),
         "gains": names,
@@ -293,7 +294,7 @@ def tune(
         history = []
 
         def task(x) -> tuple:
-            return (list(sources), dict(zip(names, np.exp(x))), list(seeds), corners)
+            return (list(sources), {n: math.exp(float(xi)) for n, xi in zip(names, x)}, list(seeds), corners)
 
         # generation -1 is the starting gains, evaluated with the first generation: its check and
         # calibrations here, which also compiles the check's parts before the workers start (with the
