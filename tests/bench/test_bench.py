@@ -37,6 +37,8 @@ KEYS = [
     "sweep.point_cost.overhead",
     "sweep.mc_200_vs_loops",
     "sweep.fixed_cost_s",
+    "sweep.tune.vs_loops",
+    "sweep.tune.cpu_vs_loops",
     *[
         f"export_c.{c}.{k}_{p}_ns"
         for c in ("pid", "arc", "arfic")
