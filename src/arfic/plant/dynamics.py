@@ -157,7 +157,13 @@ def plant_numbers(exo: np.ndarray | tuple, p: np.ndarray, load: np.ndarray) -> P
 
 @njit(cache=True, inline="always", error_model="numpy")
 def derivatives(
-    s: tuple, u: float, c: PlantNumbers, content: bool = False, guess: tuple = (0.0, 0.0, 0.0), q: tuple = (0.0,)
+    s: tuple,
+    u: float,
+    c: PlantNumbers,
+    valve: bool,
+    content: bool = False,
+    guess: tuple = (0.0, 0.0, 0.0),
+    q: tuple = (0.0,),
 ) -> tuple:
     """ẋ as a tuple for the state tuple ``s = (x_p, ẋ_p, P1, P2, P_L, u_v, u̇_v)`` with valve voltage ``u`` [V].
 
@@ -167,8 +173,8 @@ def derivatives(
     contents M = V/(e + g) [m³] instead of pressures, each pressure is solved from V/M
     (:func:`~arfic.plant.physics.mixture_pressure`, Newton from ``guess``) and the rates returned for
     them are Ṁ = (M/V)·(net inflow), the same Eqs 2–3 (d(V/(e+g))/dt = Q/(e+g) since β = (e+g)/−d(e+g)/dP).
-    With the servo valve on ([D25]) the orifices see the spool's clip(u_v, ±u_sat) and u_v follows u
-    (second order); else u itself and the spool's rates are 0.  With contact stops, beyond an end of
+    With the servo valve on (``valve``: ``c.valve != 0``, [D25]) the orifices see the spool's clip(u_v, ±u_sat)
+    and u_v follows u (second order); else u itself and the spool's rates are 0.  With contact stops, beyond an end of
     the stroke the stop's force max(0, k·δ + c·ẋ_p) (δ the penetration) acts on the mass.
     Returns the seven rates and the three pressures it used (the next solve's guesses).
     Only scalars, no arrays: an array in use across a branch costs numba two
@@ -202,7 +208,7 @@ def derivatives(
             F_stop = min(c.k_stop * (xp - c.x_min) + c.c_stop * v, 0.0)
         acc -= F_stop * c.inv_m
     u_o, duv, duvd = u, 0.0, 0.0
-    if c.valve != 0.0:  # the spool's second order; the orifices see its position within its travel ([D25])
+    if valve:  # the spool's second order; the orifices see its position within its travel ([D25])
         u_o = min(max(uv, -c.u_sat), c.u_sat)
         duv, duvd = uvd, c.w_v * (c.w_v * (u - uv) - 2.0 * c.zeta_v * uvd)
     # Eqs 2–3: chamber pressures, dP/dt = β(P)/V · (net inflow).
@@ -240,7 +246,7 @@ def _rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.
     s = (x[0], x[1], x[2], x[3], x[4], x[X_UV] if valve else 0.0, x[X_UVD] if valve else 0.0)
     c = plant_numbers(exo, p, load)
     q = LOAD_STATES(x)
-    d = derivatives(s, u, c, False, (0.0, 0.0, 0.0), q)
+    d = derivatives(s, u, c, valve, False, (0.0, 0.0, 0.0), q)
     dx[0], dx[1], dx[2], dx[3], dx[4] = d[:5]
     if valve:
         dx[X_UV], dx[X_UVD] = d[5], d[6]
@@ -248,16 +254,16 @@ def _rhs_into(x: np.ndarray, u: float, exo: np.ndarray, p: np.ndarray, load: np.
 
 
 @njit(cache=True, inline="always")
-def _add(s: tuple, a: float, k: tuple) -> tuple:
-    """``s + a·k`` for 7-tuples."""
+def _add(s: tuple, a: float, k: tuple, valve: bool) -> tuple:
+    """``s + a·k`` for 7-tuples; without the servo valve its two entries of ``s`` as they are (its rates are 0)."""
     return (
         s[0] + a * k[0],
         s[1] + a * k[1],
         s[2] + a * k[2],
         s[3] + a * k[3],
         s[4] + a * k[4],
-        s[5] + a * k[5],
-        s[6] + a * k[6],
+        s[5] + a * k[5] if valve else s[5],
+        s[6] + a * k[6] if valve else s[6],
     )
 
 
@@ -270,27 +276,30 @@ def _rk4_steps(
     h: float,
     n: int,
     content: bool,
+    valve: bool,
     guess: tuple,
     x_min: float,
     x_max: float,
 ) -> tuple:
     """The ``n`` RK4 steps of :func:`rk4_advance` from ``s`` and the load's states ``q`` (``content``: oil
-    contents, [D23]): ``(s, q, guess, event, touched)``."""
+    contents, [D23]; ``valve``: the servo valve's dynamics, [D25]): ``(s, q, guess, event, touched)``."""
     event, step, touched = 0, 0, False
+    if not valve:  # the spool's entries: zeros that no stage moves, constants in this copy of the steps
+        s = (s[0], s[1], s[2], s[3], s[4], 0.0, 0.0)
     while event == 0 and step < n:
         step += 1
         # the four stages in one loop, so that numba inlines derivatives() once, not four times;
         # the sum is accumulated as k1 + 2 k2 + 2 k3 + k4, left to right, as written out
         y, acc, qy, qacc = s, s, q, q
         for j in range(4):
-            d = derivatives(y, u, c, content, guess, qy)
+            d = derivatives(y, u, c, valve, content, guess, qy)
             k, guess = d[:7], d[7:]
             kq = LOAD_RATES(y[0], y[1], qy, c.u_L, c.lp)
-            acc = k if j == 0 else _add(acc, 1.0 if j == 3 else 2.0, k)
+            acc = k if j == 0 else _add(acc, 1.0 if j == 3 else 2.0, k, valve)
             qacc = kq if j == 0 else LOAD_ADD(qacc, 1.0 if j == 3 else 2.0, kq)
-            y = _add(s, h if j == 2 else 0.5 * h, k)
+            y = _add(s, h if j == 2 else 0.5 * h, k, valve)
             qy = LOAD_ADD(q, h if j == 2 else 0.5 * h, kq)
-        s = _add(s, h / 6.0, acc)
+        s = _add(s, h / 6.0, acc, valve)
         q = LOAD_ADD(q, h / 6.0, qacc)
         for i in range(N_STATE + 2):
             if not math.isfinite(s[i]):
@@ -319,7 +328,8 @@ def rk4_advance(
     scalars and the loop has one exit, so numba's reference counting stays out of it.
     """
     c = plant_numbers(exo, p, load)
-    s = (x[0], x[1], x[2], x[3], x[4], x[X_UV] if c.valve != 0.0 else 0.0, x[X_UVD] if c.valve != 0.0 else 0.0)
+    valve = c.valve != 0.0
+    s = (x[0], x[1], x[2], x[3], x[4], x[X_UV] if valve else 0.0, x[X_UVD] if valve else 0.0)
     x_min, x_max = p[PLANT.x_min], p[PLANT.x_max]
     content, cylinder = c.air != 0.0, LOAD_CHAMBER
     guess = (x[2], x[3], x[4])
@@ -337,11 +347,16 @@ def rk4_advance(
             s[5],
             s[6],
         )
-    # the bulk model a constant in each copy of the steps: the constant-β plant's stages test nothing of the air's
-    if content:
-        s, q, guess, event, touched = _rk4_steps(s, q, u, c, h, n, True, guess, x_min, x_max)
+    # the bulk model and the valve's presence constants in each copy of the steps: the constant-β plant's stages
+    # test nothing of the air's, and without the valve's dynamics they carry no arithmetic for its two states
+    if content and valve:
+        s, q, guess, event, touched = _rk4_steps(s, q, u, c, h, n, True, True, guess, x_min, x_max)
+    elif content:
+        s, q, guess, event, touched = _rk4_steps(s, q, u, c, h, n, True, False, guess, x_min, x_max)
+    elif valve:
+        s, q, guess, event, touched = _rk4_steps(s, q, u, c, h, n, False, True, guess, x_min, x_max)
     else:
-        s, q, guess, event, touched = _rk4_steps(s, q, u, c, h, n, False, guess, x_min, x_max)
+        s, q, guess, event, touched = _rk4_steps(s, q, u, c, h, n, False, False, guess, x_min, x_max)
     if content:
         V1, V2 = chamber_volumes(c.V01, c.V02, c.A1, c.A2, s[0])
         VL = c.V_L0 - c.A3 * s[0] if cylinder else 1.0
@@ -358,7 +373,7 @@ def rk4_advance(
         if event == 0 and not (math.isfinite(s[2]) and math.isfinite(s[3]) and math.isfinite(s[4])):
             event = 2
     x[0], x[1], x[2], x[3], x[4] = s[:5]
-    if c.valve != 0.0:
+    if valve:
         x[X_UV], x[X_UVD] = s[5], s[6]
     LOAD_STORE(x, q)
     return 3 if event == 0 and touched else event
