@@ -288,17 +288,22 @@ def _rk4_steps(
         s = (s[0], s[1], s[2], s[3], s[4], 0.0, 0.0)
     while event == 0 and step < n:
         step += 1
-        # the four stages in one loop, so that numba inlines derivatives() once, not four times;
-        # the sum is accumulated as k1 + 2 k2 + 2 k3 + k4, left to right, as written out
-        y, acc, qy, qacc = s, s, q, q
-        for j in range(4):
-            d = derivatives(y, u, c, valve, content, guess, qy)
-            k, guess = d[:7], d[7:]
-            kq = LOAD_RATES(y[0], y[1], qy, c.u_L, c.lp)
-            acc = k if j == 0 else _add(acc, 1.0 if j == 3 else 2.0, k, valve)
-            qacc = kq if j == 0 else LOAD_ADD(qacc, 1.0 if j == 3 else 2.0, kq)
-            y = _add(s, h if j == 2 else 0.5 * h, k, valve)
-            qy = LOAD_ADD(q, h if j == 2 else 0.5 * h, kq)
+        # the four stages written out: derivatives() is compiled once and inlined by LLVM at each (forceinline,
+        # plant_kernels), not copied by numba; the sum is k1 + 2 k2 + 2 k3 + k4, left to right
+        d = derivatives(s, u, c, valve, content, guess, q)
+        k1, kq1 = d[:7], LOAD_RATES(s[0], s[1], q, c.u_L, c.lp)
+        y, qy = _add(s, 0.5 * h, k1, valve), LOAD_ADD(q, 0.5 * h, kq1)
+        d = derivatives(y, u, c, valve, content, d[7:], qy)
+        k2, kq2 = d[:7], LOAD_RATES(y[0], y[1], qy, c.u_L, c.lp)
+        y, qy = _add(s, 0.5 * h, k2, valve), LOAD_ADD(q, 0.5 * h, kq2)
+        d = derivatives(y, u, c, valve, content, d[7:], qy)
+        k3, kq3 = d[:7], LOAD_RATES(y[0], y[1], qy, c.u_L, c.lp)
+        y, qy = _add(s, h, k3, valve), LOAD_ADD(q, h, kq3)
+        d = derivatives(y, u, c, valve, content, d[7:], qy)
+        k4, kq4 = d[:7], LOAD_RATES(y[0], y[1], qy, c.u_L, c.lp)
+        guess = d[7:]
+        acc = _add(_add(_add(k1, 2.0, k2, valve), 2.0, k3, valve), 1.0, k4, valve)
+        qacc = LOAD_ADD(LOAD_ADD(LOAD_ADD(kq1, 2.0, kq2), 2.0, kq3), 1.0, kq4)
         s = _add(s, h / 6.0, acc, valve)
         q = LOAD_ADD(q, h / 6.0, qacc)
         for i in range(N_STATE + 2):
@@ -489,8 +494,10 @@ def plant_kernels(load_cls: type) -> PlantKernels:
     tag = f"{load_cls.__module__}.{load_cls.__qualname__}"
     own = load_bindings(load_cls)
     pn = variant(plant_numbers, tag, own)
-    der = variant(derivatives, tag, own)
-    steps = variant(_rk4_steps, tag, {**own, "derivatives": der})
+    # derivatives and the RK4 steps compiled once each and inlined by LLVM (forceinline) where they are called
+    # (four stages in each of rk4_advance's four copies of the steps), not copied by numba into each call site
+    der = variant(derivatives, tag, own, inline="never", forceinline=True)
+    steps = variant(_rk4_steps, tag, {**own, "derivatives": der}, inline="never", forceinline=True)
     parts = {**own, "plant_numbers": pn, "derivatives": der, "_rk4_steps": steps}
     # rk4_advance is compiled once per process and inlined by LLVM (forceinline), not copied by numba into
     # every loop: the loops of all controller kinds share it, and a loop compiled second loads it from the cache
