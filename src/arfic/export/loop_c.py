@@ -4,8 +4,9 @@
 :func:`arfic.simulation.simulate._run_compiled`, with everything it calls for one controller kernel and
 one load kind: the load force, the sensors (:func:`arfic.plant.sensors.sense`), the controller in its
 shell (the default ARC law, ARFIC's fuzzy layer), the record and the plant's RK4 step (the entrained-air
-model included); a C entry point ``arfic_loop`` wraps the caller's arrays in views.  Built with
-``gcc -O2 -ffp-contract=off`` (no fast-math), it computes the compiled loop's numbers bit for bit
+model included), each function numba inlines ``always_inline`` in C too (gcc then folds the RK4 steps'
+literal bulk model and valve as LLVM does); a C entry point ``arfic_loop`` wraps the caller's arrays in
+views.  Built with ``gcc -O2 -ffp-contract=off`` (no fast-math), it computes the compiled loop's numbers bit for bit
 (``tests/export/test_loop_c.py``); ``arfic bench`` times both on the Fig 9 run (:mod:`benchmarks.loop`).
 
 Injected sensor faults are not ported (their noise draws 64-bit unsigned integers): a profile with
@@ -83,7 +84,7 @@ def loop_source(kernel, load_cls: type) -> str:
     """The C99 of the closed loop of controller ``kernel`` (e.g. ``ARFIC.kernel``) and load kind ``load_cls``."""
     refuse_load_states(load_cls)
     own = {"KERNEL": kernel, **load_bindings(load_cls, compiled=False), "apply_faults": _no_faults}
-    t = Translator({**_LAYOUTS, "ARFIC_PLANT_P": PLANT}, {**own, "STEP": controller_step}, copy_max="64")
+    t = Translator({**_LAYOUTS, "ARFIC_PLANT_P": PLANT}, {**own, "STEP": controller_step}, "64", inline_as_numba=True)
     run = t.function(_run_compiled, (A, A, A, A2, A2, A, A2, A, A, A, I, I, I, D, A2, A, A, A, A))
     subs = {
         "RET": t.ctype(run.ret),

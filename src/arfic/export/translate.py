@@ -178,18 +178,26 @@ class _Func:
     aliases: dict = field(default_factory=dict)
     impure: bool = False
     assigned: set = field(default_factory=set)
+    inline: bool = False  # numba inlines it (inline="always" or forceinline)
 
 
 class Translator:
     """Translate ``root`` (a numba dispatcher) and its callees; ``replace`` swaps globals (the shell's KERNEL),
-    ``layouts`` maps slot tuples to their C names, ``copy_max`` is the C length bound of ``.copy()``."""
+    ``layouts`` maps slot tuples to their C names, ``copy_max`` is the C length bound of ``.copy()``;
+    ``inline_as_numba``: a function numba inlines (``inline="always"``, ``forceinline``) is ``always_inline``
+    in C too, so that gcc folds its constant arguments as LLVM does."""
 
     def __init__(
-        self, layouts: Mapping[str, Any], replace: Mapping[str, Any] | None = None, copy_max: str = "ARFIC_CTRL_N_STATE"
+        self,
+        layouts: Mapping[str, Any],
+        replace: Mapping[str, Any] | None = None,
+        copy_max: str = "ARFIC_CTRL_N_STATE",
+        inline_as_numba: bool = False,
     ) -> None:
         self.layouts = {id(v): k for k, v in layouts.items()}
         self.replace = dict(replace or {})
         self.copy_max = copy_max
+        self.inline_as_numba = inline_as_numba
         self.funcs: dict[tuple, _Func] = {}
         self.order: list[_Func] = []
         self.tuples: list[Tup] = []
@@ -205,6 +213,8 @@ class Translator:
         n = self._names.get(base, 0)
         self._names[base] = n + 1
         f = _Func(py, args, f"ax_{base}" + (f"_{n + 1}" if n else ""))
+        opts = disp.targetoptions if isinstance(disp, CPUDispatcher) else {}
+        f.inline = opts.get("inline") == "always" or bool(opts.get("forceinline"))
         self.funcs[key] = f
         src = textwrap.dedent(inspect.getsource(py))
         f.tree = next(n for n in ast.parse(src).body if isinstance(n, ast.FunctionDef))
@@ -605,7 +615,8 @@ class Translator:
     def _proto(self, f: _Func) -> str:
         params = [a.arg for a in f.tree.args.args]
         args = ", ".join(f"{self.ctype(t)} {self._name(p)}" for p, t in zip(params, f.args))
-        return f"static {self.ctype(f.ret) if f.ret is not None else 'void'} {f.cname}({args or 'void'})"
+        static = "static inline __attribute__((always_inline))" if self.inline_as_numba and f.inline else "static"
+        return f"{static} {self.ctype(f.ret) if f.ret is not None else 'void'} {f.cname}({args or 'void'})"
 
     def _emit_func(self, f: _Func) -> str:
         self._f = f
