@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tomllib
@@ -347,3 +348,85 @@ def test_a_reader_that_leaves_early_gets_no_error_line():
     p.stdout.close()  # the reader is gone before the command writes
     err = p.stderr.read().decode()
     assert p.wait(timeout=60) == 141 and err == "", err
+
+
+@pytest.mark.parametrize(
+    "key,text,value,core",
+    [
+        (
+            "valve.frequency",
+            "-100.0",
+            "-100",
+            "valve.frequency = -100.0 Hz: must be a finite number within [1, 2000] Hz",
+        ),
+        ("valve.frequency", "'x'", "x", "valve.frequency = 'x': must be a number, in Hz"),
+        ("valve.damping", "-1.0", "-1", "valve.damping = -1.0: must be a finite number within [0.05, 5] (a spool"),
+        ("plant_scale.m", "-0.7", "-0.7", "plant_scale.m = -0.7: must be a number > 0"),
+    ],
+)
+def test_sweep_and_run_name_a_bad_value_alike(tmp_path, key, text, value, core):
+    # run's message for the value in the file; a sweep's is the same, then the point (the unit followed the
+    # point's parenthesis: "must be a number (sweep point 0: ...), in Hz"; an empty unit left two spaces)
+    section, field = key.split(".")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f"duration = 2.0\n[{section}]\n{field} = {text}\n")
+    r = CliRunner().invoke(main, ["run", str(bad), "--out", str(tmp_path / "o")])
+    (line,) = r.output.strip().splitlines()
+    assert r.exit_code == 2 and line.startswith(f"arfic: error: {bad}: {core}"), line
+    ok = tmp_path / "ok.toml"
+    ok.write_text("duration = 2.0\n")
+    r = CliRunner().invoke(main, ["sweep", str(ok), "--vary", f"{key}={value}", "--out", str(tmp_path / "s")])
+    (line,) = r.output.strip().splitlines()
+    assert r.exit_code == 2 and line.startswith(f"arfic: error: {ok}: {core}"), line
+    shown = repr(value) if value == "x" else value
+    assert re.search(rf" \(sweep point 0: {re.escape(key)}={re.escape(shown)}, seed=\d+\)$", line), line
+
+
+def test_metrics_json_has_the_first_end_stop_contact(tmp_path):
+    # contact stops ([D25]) end no run: metrics.json says when the piston first met one (null: never), as the
+    # manifest's end_stop_contact_s did alone
+    sc = tmp_path / "stop.toml"
+    sc.write_text(
+        "duration = 2.0\n[plant]\nstroke = 0.2\nx_start = 0.15\n[load]\nkind = 'force'\nforce = 0.0\n"
+        "[controller]\nkind = 'open_loop'\nschedule = 5.0\n[end_stops]\nkind = 'contact'\n"
+    )
+    r = CliRunner().invoke(main, ["run", str(sc), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    man = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    assert 0.2 < m["contact_time"] < 0.6 and m["contact_time"] == man["end_stop_contact_s"]
+    sc.write_text(sc.read_text().replace("schedule = 5.0", "schedule = 0.1"))
+    r = CliRunner().invoke(main, ["run", str(sc), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0 and json.loads((tmp_path / "o" / "metrics.json").read_text())["contact_time"] is None
+
+
+def test_help_lists_the_exit_statuses_and_the_readme_agrees():
+    # run's and sweep's --help said nothing about 1 (an early end, a fault, a missed yield) against 2 (bad input)
+    for command, one in (
+        ("run", "ended early (a stroke end, a diverged state)"),
+        ("sweep", "a yield below --min-yield"),
+    ):
+        r = CliRunner().invoke(main, [command, "--help"])
+        text = " ".join(r.output.split())
+        assert r.exit_code == 0 and "Exit status: 0 " in text and one in text, r.output
+        for code in (" 1 ", " 2 bad input", " 130 interrupted (SIGINT); 143: terminated (SIGTERM)"):
+            assert code in text, (command, code)
+    readme = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
+    assert (
+        "`arfic run` exits 0 when the run completed, 1 when it ended early (a stroke end, a diverged state), "
+        "the controller latched a fault or writing failed, 2 on bad input, 130/143 after SIGINT/SIGTERM"
+    ) in readme
+    sweeps = " ".join((ROOT / "docs" / "sweeps.md").read_text(encoding="utf-8").split())
+    assert "2 for bad input before any work (and a resumed folder whose rows no longer reproduce); 130/143" in sweeps
+
+
+def test_a_calibration_that_fails_names_the_file(tmp_path):
+    # F_Ln's calibration run ends at the rod end in its first periods: exit 2, one line that starts with the file
+    # (the refusal came without it, unlike the scenario's other errors)
+    sc = tmp_path / "cal.toml"
+    sc.write_text(FIG9.read_text().replace("seed = 0\n", "seed = 0\n[plant]\nx_start = 0.99999\n", 1))
+    for command in (["run"], ["export", "c"], ["export", "plant"]):
+        r = CliRunner().invoke(main, [*command, str(sc), "--out", str(tmp_path / "o")])
+        (line,) = r.output.strip().splitlines()
+        assert r.exit_code == 2 and line.startswith(f"arfic: error: {sc}: calibration = "), (command, line)
+        assert "ended early: the piston reached the rod-end stop" in line and not (tmp_path / "o").exists()

@@ -182,6 +182,49 @@ def test_compiled_seeds_and_draws_are_numpys_bit_for_bit():
         assert u.tobytes() == np.array(want).tobytes(), root
 
 
+_EXPAND_COMPILES = """
+from numba.core import event
+n = [0]
+class Count(event.Listener):
+    def on_start(self, ev): pass
+    def on_end(self, ev): n[0] += 1
+event.register("numba:compile", Count())
+from arfic.sweep import expand, parse_sample
+expand({"duration": 2.0}, [], parse_sample(["plant_scale.m=uniform(0.9,1.1)"]), n=3, seed=1)
+print(n[0])
+"""
+
+
+def test_expanding_in_a_warm_process_compiles_nothing(tmp_path):
+    # the seeds' kernel is a cached entry point: a second process loads it (it compiled for 1.8 s of CPU per sweep)
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    runs = [
+        subprocess.run([sys.executable, "-c", _EXPAND_COMPILES], capture_output=True, text=True, env=env, timeout=300)
+        for _ in range(2)
+    ]
+    assert [r.returncode for r in runs] == [0, 0], runs[0].stderr[-2000:]
+    assert int(runs[0].stdout) > 0 and int(runs[1].stdout) == 0
+
+
+def test_points_share_the_tables_they_do_not_vary_and_bad_ones_are_refused_every_time():
+    from arfic.simulation.scenario import parse_scenario
+
+    a = parse_scenario({**tiny_base(), "plant_scale": {"m": 1.1}, "plant": {"P_s": 2.0e7}})
+    b = parse_scenario({**tiny_base(), "plant_scale": {"m": 1.2}, "plant": {"P_s": 2.0e7}})
+    c = parse_scenario({**tiny_base(), "plant": {"P_s": 2.1e7}})
+    assert a.plant is b.plant and a.sensors is b.sensors and a.controller_args["model"] is b.controller_args["model"]
+    assert a.true_plant.m != b.true_plant.m and c.plant.P_s == 2.1e7 and c.plant is not a.plant
+    assert parse_scenario({**tiny_base(), "plant": {"P_s": 2}}).plant.P_s == 2.0  # an int: its own table
+    for _ in range(2):  # a bad table or controller argument is refused every time, not remembered
+        with pytest.raises(ConfigError, match="plant.P_s"):
+            parse_scenario({**tiny_base(), "plant": {"P_s": -1.0}})
+        with pytest.raises(ConfigError, match="controller.u_max"):
+            parse_scenario({**tiny_base(), "controller": {"kind": "arc", "u_max": -1.0}})
+
+
 def test_a_large_sweep_checks_every_value_and_the_extreme_draws(monkeypatch):
     from arfic.sweep import spec
 
@@ -343,6 +386,25 @@ def test_early_end_is_a_row_not_a_crash(tmp_path):
     base.pop("calibration")
     res = run_plan(expand(base, parse_vary(["plant_scale.m=1.0,1.2"])), tmp_path / "o", jobs=1, progress=False)
     assert [r["event"] for r in res.rows] == ["stroke_end"] * 2 and all("stop" in r["error"] for r in res.rows)
+
+
+def test_the_first_end_stop_contact_is_a_column_in_seconds(tmp_path):
+    # contact stops ([D25]): the run goes on on the stop; when it met it was only in the manifest of `arfic run`
+    base = {
+        "duration": 1.0,
+        "plant": {"stroke": 0.2, "x_start": 0.15},
+        "load": {"kind": "force", "force": 0.0},
+        "controller": {"kind": "open_loop", "schedule": 5.0},
+        "end_stops": {"kind": "contact"},
+        "metrics": {"settle_time": 0.0},
+    }
+    res = run_plan(expand(base, parse_vary(["controller.schedule=5.0,0.1"])), tmp_path / "o", jobs=1, progress=False)
+    assert [r["event"] for r in res.rows] == ["completed"] * 2
+    t = read_table(tmp_path / "o" / "results.parquet")
+    hit, miss = t["contact_time"]
+    assert 0.2 < hit < 0.6 and hit == pytest.approx(round(hit, 3), abs=1e-12) and math.isnan(miss)  # a period
+    assert t.units["contact_time"] == "s"
+    assert run_point(tiny_base())["contact_time"] is None  # event stops (the default): never a contact
 
 
 def test_a_point_that_cannot_run_is_a_row_even_as_the_first_of_its_kind(tmp_path):

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import ctypes
+import itertools
 import multiprocessing
 import os
 import shutil
@@ -60,6 +61,7 @@ def run_point(data: Mapping[str, Any], name: str = "scenario", timeseries: str |
     ``timeseries``: a path to write the run's signals to (Parquet, one column
     per signal, units in the field metadata).
     """
+    from arfic.simulation.metrics import outcome_metrics
     from arfic.simulation.scenario import parse_scenario
 
     try:
@@ -69,7 +71,7 @@ def run_point(data: Mapping[str, Any], name: str = "scenario", timeseries: str |
         return {"event": "config_error", "error": str(e)}
     except Exception as e:  # a bug or a numerical failure: a row that says what, not a traceback
         return {"event": "error", "error": f"{type(e).__name__}: {e}"}
-    row = dict(metrics)
+    row = {**metrics, **outcome_metrics(res)}
     row["error"] = res.message
     if timeseries is not None:
         from arfic.sweep.store import write_timeseries
@@ -105,6 +107,7 @@ def warm_up(points: Sequence[Mapping[str, Any]], name: str = "scenario") -> tupl
     WarmUpError
         A warm-up run failed (the message names the point's controller and why).
     """
+    from arfic.simulation.metrics import outcome_metrics
     from arfic.simulation.scenario import parse_scenario
 
     t0 = time.perf_counter()
@@ -118,7 +121,7 @@ def warm_up(points: Sequence[Mapping[str, Any]], name: str = "scenario") -> tupl
             raise WarmUpError(
                 f"the warm-up run (20 control periods of a {kind} point) failed: {type(e).__name__}: {e}"
             ) from e
-        rows.append({**metrics, "error": res.message})
+        rows.append({**metrics, **outcome_metrics(res), "error": res.message})
     return time.perf_counter() - t0, rows
 
 
@@ -420,13 +423,20 @@ class LocalEngine:
         ``"worker_died"``).  Closing the generator (or an exception in the
         caller, e.g. KeyboardInterrupt) stops the workers.
         """
-        queue = list(items)[::-1]
+        source = iter(items)  # taken as points are sent: a point's scenario is built when it goes out
+        queue: list[tuple[int, dict, str | None]] = []  # points to run again, the next last
         attempts: dict[int, int] = {}
         notes: dict[int, str] = {}
         inflight: dict[Future, int] = {}
         by_index = {}
         limit = 2 * self.jobs
+
+        def refill() -> None:
+            if not queue:
+                queue.extend(itertools.islice(source, 1))
+
         try:
+            refill()
             while queue or inflight:
                 broken = False
                 while queue and len(inflight) < limit:
@@ -437,6 +447,7 @@ class LocalEngine:
                         broken = True
                         break
                     queue.pop()
+                    refill()
                     by_index[idx] = (idx, data, ts)
                     attempts[idx] = attempts.get(idx, 0) + 1
                     inflight[fut] = idx
@@ -481,6 +492,7 @@ class LocalEngine:
                             attempts[idx] -= 1  # not its fault: run again without counting
                         retry.append(by_index[idx])
                     queue.extend(retry[::-1])
+                    refill()
                     if queue:
                         self._start()
         finally:
