@@ -212,7 +212,7 @@ def test_the_compiled_period_map_is_the_python_one_bit_for_bit(fig5, profile, la
 def test_a_steady_point_at_vacuum_is_a_failed_point_not_a_traceback():
     # ideal sensors, the paper's law, k2s1 and k3s1 at 0.3x on the 30 %-off plant: at u_L = -1 V and
     # x_p = 0.364 m Newton's steady point has a chamber at vacuum, where a perturbed period divides by zero
-    # (a ZeroDivisionError out of `arfic check` before)
+    # (a ZeroDivisionError, then a LinAlgError of the NaN Jacobian, out of `arfic check` before)
     import tomllib
 
     from arfic.analysis.closed_loop import discrete_stability
@@ -223,8 +223,5 @@ def test_a_steady_point_at_vacuum_is_a_failed_point_not_a_traceback():
     data["controller"]["params"] = {"law": "paper", "k2s1": 0.3 * 1.86e7, "k3s1": 0.3 * 5e-7}
     sc = parse_scenario(data).resolve()
     pm = PeriodMap(sc, 0.02, -1.0, x_p=0.364)
-    z = steady_point(pm)
-    with pytest.raises(ZeroDivisionError):
-        jacobian(pm, z)
     with pytest.raises(ConfigError, match="chamber at vacuum"):
         discrete_stability(pm)

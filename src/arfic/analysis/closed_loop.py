@@ -749,7 +749,9 @@ def discrete_stability(pm: PeriodMap) -> tuple[Stability, np.ndarray]:
     u = pm.step(z)[1]
     try:
         J = jacobian(pm, z)
-    except ZeroDivisionError:  # the steady point sits at the plant domain's edge (a chamber at vacuum)
+    except ZeroDivisionError:  # a controller kernel's division (the plant's give inf or NaN)
+        J = np.full((pm.n, pm.n), np.nan)
+    if not np.all(np.isfinite(J)):  # the steady point sits at the plant domain's edge (a chamber at vacuum)
         raise ConfigError(
             "operating point",
             f"v = {pm.v_ref} m/s, load {pm.load_input}",
