@@ -29,14 +29,55 @@ def test_compiled_code_is_shipped_once_per_cache(tmp_path, monkeypatch):
 
     warm_up([tiny_base()])  # every loop of a Fig 9 point in this process's cache
     blob = pack_cache()
-    assert set(blob) == {"loops", "loops/__pycache__"}  # the generated modules and numba's files beside them
-    assert any(n.startswith("arfic_loop_run_compiled_") for n in blob["loops"])
-    assert all(n.endswith((".nbi", ".nbc")) for n in blob["loops/__pycache__"])
+    assert set(blob) == {"modules", "index"}  # the generated modules and numba's files for them
+    assert any(n.startswith("arfic_loop_run_compiled_") for n in blob["modules"])
+    assert all(n.endswith(".py") for n in blob["modules"])
+    assert all(n.endswith((".nbi", ".nbc")) for n in blob["index"])
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     n = sum(map(len, blob.values()))
     assert install_cache(blob) == n  # an empty cache: every file
     assert install_cache(blob) == 0  # the second worker of the machine: the same bytes are there
+
+
+#: A fresh process: installs the shipped files, runs a point, prints the signatures it compiled.
+_COLD_WORKER = """
+import json, pickle, sys
+from arfic.sweep.engine import compiled_here, run_point
+from arfic.sweep.ship import install_cache
+install_cache(pickle.loads(open(sys.argv[1], "rb").read()))
+row = run_point(json.loads(open(sys.argv[2]).read()))
+print(json.dumps([row["event"], compiled_here()]))
+"""
+
+
+@pytest.mark.parametrize("var", ["NUMBA_CACHE_DIR", "XDG_CACHE_HOME"])
+def test_a_cold_process_that_received_the_shipped_code_compiles_nothing(tmp_path, var):
+    """With an empty cache of either kind (NUMBA_CACHE_DIR: numba's files away from the modules, in a
+    folder named after the modules' path) a worker loads every loop of a point it was shipped."""
+    import os
+    import pickle
+    import subprocess
+    import sys
+
+    from arfic.sweep import warm_up
+    from arfic.sweep.ship import pack_cache
+
+    point = tiny_base()
+    warm_up([point])
+    (tmp_path / "blob").write_bytes(pickle.dumps(pack_cache()))
+    (tmp_path / "point.json").write_text(json.dumps(point))
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
+    env[var] = str(tmp_path / "cache")
+    out = subprocess.run(
+        [sys.executable, "-c", _COLD_WORKER, str(tmp_path / "blob"), str(tmp_path / "point.json")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout.splitlines()[-1]) == ["completed", 0], out.stderr
 
 
 def test_cold_dask_workers_load_the_shipped_code_and_compile_nothing(tmp_path):
@@ -54,7 +95,7 @@ def test_cold_dask_workers_load_the_shipped_code_and_compile_nothing(tmp_path):
         host="127.0.0.1",
         dashboard_address=None,
         silence_logs=40,
-        env={"XDG_CACHE_HOME": str(tmp_path)},  # empty caches (numba's index beside the shipped modules)
+        env={"NUMBA_CACHE_DIR": str(tmp_path)},  # empty caches, as in benchmarks.sweep.bench_dask_cold
     ) as cluster:
         with DaskEngine(warm=[point], scheduler=cluster.scheduler_address) as eng:
             rows = dict(eng.map([(0, point, None)]))

@@ -2,14 +2,17 @@
 
 The process that runs ``arfic sweep`` has every loop of the sweep in its cache after its warm-up:
 the generated modules of :mod:`arfic.core.cache` (``cache_root()/loops``, [D29]) and numba's
-cache files beside them (``loops/__pycache__``).  :func:`pack_cache` reads both (a few MB); each
-worker writes them into its own ``cache_root()/loops`` (:func:`install_cache`) and skips a file
-that is already there with the same bytes: the first worker of a machine writes, the others find
-them.  A generated module is named by the digest of everything it contains and numba's target is
-pinned generic, so the files load on any x86-64 worker running the same arfic and numba (numba
-finds its index beside the module, wherever the folder is); a worker with other code computes
-other names and compiles.  A worker whose ``NUMBA_CACHE_DIR`` is set keeps numba's index elsewhere
-and compiles too.
+cache files for them.  :func:`pack_cache` reads both (a few MB); each worker writes them into its
+own cache (:func:`install_cache`) and skips a file that is already there with the same bytes: the
+first worker of a machine writes, the others find them.  A generated module is named by the digest
+of everything it contains and numba's target is pinned generic, so the files load on any x86-64
+worker running the same arfic and numba; a worker with other code computes other names and compiles.
+
+numba's files are not always beside the modules: with ``NUMBA_CACHE_DIR`` (as numba read it when
+it was imported, which in a Dask worker can differ from the environment the worker ends up with)
+they go to a folder of that directory named after the modules' folder's absolute path, with
+another name on each machine.  Both ends therefore ask numba where it keeps them
+(:func:`index_folder`), and the files travel by name only.
 """
 
 from __future__ import annotations
@@ -19,34 +22,58 @@ import os
 import tempfile
 from pathlib import Path
 
-_SUFFIXES = (".py", ".nbi", ".nbc")
+_PREFIX = "arfic_loop_"  # the generated modules' names (arfic.core.cache.variant)
+_PROBE = "arfic_ship_probe.py"
+_PROBE_TEXT = (
+    '"""Asked by arfic.sweep.ship where numba keeps the compiled code of this folder\'s modules."""\n\n\n'
+    "def probe():\n    pass\n"
+)
 
 
-def _folders() -> dict[str, Path]:
-    """The folders of the generated modules and of numba's cache files, by name in the blob."""
+def _loops() -> Path:
     from arfic.core.cache import cache_root
 
-    loops = cache_root() / "loops"
-    return {"loops": loops, "loops/__pycache__": loops / "__pycache__"}
+    return cache_root() / "loops"
+
+
+def index_folder(loops: Path) -> Path:
+    """Where numba keeps the compiled code (``.nbi``/``.nbc``) of the modules in folder ``loops``: numba's
+    own answer, the cache path of a ``cache=True`` function of a file there (decorating compiles nothing)."""
+    import numba
+
+    probe = loops / _PROBE
+    if not probe.is_file() or probe.read_text(encoding="utf-8") != _PROBE_TEXT:
+        _write(probe, _PROBE_TEXT.encode())
+    space: dict = {}
+    exec(compile(_PROBE_TEXT, str(probe), "exec"), space)
+    return Path(numba.njit(cache=True)(space["probe"]).stats.cache_path)
+
+
+def _ours(names, suffixes) -> list[str]:
+    return sorted(n for n in names if n.startswith(_PREFIX) and n.endswith(suffixes))
 
 
 def pack_cache() -> dict[str, dict[str, bytes]]:
-    """This process's generated modules and their cache files: ``{folder: {file name: bytes}}``."""
+    """This process's generated modules and numba's files for them: ``{"modules"|"index": {file name: bytes}}``."""
+    loops = _loops()
+    try:
+        folders = {"modules": (loops, (".py",)), "index": (index_folder(loops), (".nbi", ".nbc"))}
+    except OSError:
+        return {}  # no cache folder here: nothing to send
     out: dict[str, dict[str, bytes]] = {}
-    for rel, folder in _folders().items():
-        cache = folder
+    for key, (folder, suffixes) in folders.items():
         try:
-            names = sorted(n for n in os.listdir(cache) if n.endswith(_SUFFIXES))
+            names = _ours(os.listdir(folder), suffixes)
         except OSError:
             continue
         files = {}
         for n in names:
             try:
-                files[n] = (cache / n).read_bytes()
+                files[n] = (folder / n).read_bytes()
             except OSError:
                 pass
         if files:
-            out[rel] = files
+            out[key] = files
     return out
 
 
@@ -56,35 +83,42 @@ def install_cache(blob: dict[str, dict[str, bytes]]) -> int:
     A file already present with the same bytes is left alone; each write goes to a temporary file
     renamed over the old one, so a process reading the cache meanwhile sees one or the other.
     """
+    loops = _loops()
+    try:
+        loops.mkdir(parents=True, exist_ok=True)
+        folders = {"modules": loops, "index": index_folder(loops)}
+    except OSError:
+        return 0  # an unwritable cache: the worker compiles
     written = 0
-    dirs = _folders()
-    for rel, files in blob.items():
-        if rel not in dirs:
+    for key, files in blob.items():
+        folder = folders.get(key)
+        if folder is None:
             continue
-        cache = dirs[rel]
-        try:
-            cache.mkdir(parents=True, exist_ok=True)
-        except OSError:
-            return written  # an unwritable cache: the worker compiles
         for name, data in files.items():
-            path = cache / Path(name).name
+            path = folder / Path(name).name
             try:
                 if path.stat().st_size == len(data) and _digest(path.read_bytes()) == _digest(data):
                     continue
             except OSError:
                 pass
-            fd, tmp = tempfile.mkstemp(dir=cache, prefix=".ship-")
             try:
-                with os.fdopen(fd, "wb") as f:
-                    f.write(data)
-                os.replace(tmp, path)
+                _write(path, data)
                 written += 1
             except OSError:
-                try:
-                    os.unlink(tmp)
-                except OSError:
-                    pass
+                pass
     return written
+
+
+def _write(path: Path, data: bytes) -> None:
+    """``path`` with ``data``, through a temporary file renamed over it."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".ship-")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except OSError:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def _digest(data: bytes) -> str:
