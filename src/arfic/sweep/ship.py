@@ -2,11 +2,12 @@
 
 The process that runs ``arfic sweep`` has every loop of the sweep in its cache after its warm-up:
 the generated modules of :mod:`arfic.core.cache` (``cache_root()/loops``, [D29]) and numba's
-cache files for them.  :func:`pack_cache` reads both (a few MB); each worker writes them into its
-own cache (:func:`install_cache`) and skips a file that is already there with the same bytes: the
-first worker of a machine writes, the others find them.  A generated module is named by the digest
-of everything it contains and numba's target is pinned generic, so the files load on any x86-64
-worker running the same arfic and numba; a worker with other code computes other names and compiles.
+cache files for them.  :func:`pack_cache` reads both for the loops this process imported (a few
+MB); each worker writes them into its own cache (:func:`install_cache`) and skips a file that is
+already there with the same bytes: the first worker of a machine writes, the others find them.  A
+generated module is named by the digest of everything it contains and numba's target is pinned
+generic, so the files load on any x86-64 worker running the same arfic and numba; a worker with
+other code computes other names and compiles.
 
 numba's files are not always beside the modules: with ``NUMBA_CACHE_DIR`` (as numba read it when
 it was imported, which in a Dask worker can differ from the environment the worker ends up with)
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -49,31 +51,35 @@ def index_folder(loops: Path) -> Path:
     return Path(numba.njit(cache=True)(space["probe"]).stats.cache_path)
 
 
-def _ours(names, suffixes) -> list[str]:
-    return sorted(n for n in names if n.startswith(_PREFIX) and n.endswith(suffixes))
-
-
 def pack_cache() -> dict[str, dict[str, bytes]]:
-    """This process's generated modules and numba's files for them: ``{"modules"|"index": {file name: bytes}}``."""
+    """The generated modules this process imported (its sweep's loops, after its warm-up) and numba's
+    files for them: ``{"modules"|"index": {file name: bytes}}``.  Not the whole folder: it keeps
+    every variant an earlier version of the code compiled too."""
     loops = _loops()
+    names = {
+        n
+        for n, m in list(sys.modules.items())
+        if n.startswith(_PREFIX) and Path(getattr(m, "__file__", None) or "").parent == loops
+    }
     try:
-        folders = {"modules": (loops, (".py",)), "index": (index_folder(loops), (".nbi", ".nbc"))}
+        index = index_folder(loops)
+        listed = os.listdir(index)
     except OSError:
         return {}  # no cache folder here: nothing to send
+    wanted = {
+        "modules": (loops, sorted(f"{n}.py" for n in names)),
+        "index": (index, sorted(f for f in listed if f.endswith((".nbi", ".nbc")) and f.split(".")[0] in names)),
+    }
     out: dict[str, dict[str, bytes]] = {}
-    for key, (folder, suffixes) in folders.items():
-        try:
-            names = _ours(os.listdir(folder), suffixes)
-        except OSError:
-            continue
-        files = {}
-        for n in names:
+    for key, (folder, files) in wanted.items():
+        got = {}
+        for f in files:
             try:
-                files[n] = (folder / n).read_bytes()
+                got[f] = (folder / f).read_bytes()
             except OSError:
                 pass
-        if files:
-            out[key] = files
+        if got:
+            out[key] = got
     return out
 
 
