@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import pytest
 
@@ -101,3 +102,36 @@ def test_cold_dask_workers_load_the_shipped_code_and_compile_nothing(tmp_path):
             rows = dict(eng.map([(0, point, None)]))
             assert sorted(eng.worker_compiles.values()) == [0, 0]
     assert rows[0]["event"] == "completed"
+
+
+#: A process started as Dask's nanny starts a worker: 200 allocations of a 1 MB array, page faults
+#: before and after the worker plugin that gives large allocations the heap back.
+_HEAP = """
+import json, resource
+import numpy as np
+from arfic.sweep.dask_plugin import PointHeap
+def faults():
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(200):
+        np.ones(1 << 17).sum()
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
+before = faults()
+PointHeap().setup(None)
+faults()
+print(json.dumps([before, faults()]))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_dask_workers_allocate_a_points_arrays_from_the_heap():
+    """With MALLOC_TRIM_THRESHOLD_ (Dask's default) each 1 MB array is a fresh mmap of 256 pages; after
+    PointHeap.setup they come from the heap, faulted in once."""
+    import os
+    import subprocess
+
+    env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
+    out = subprocess.run([sys.executable, "-c", _HEAP], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    before, after = json.loads(out.stdout)
+    assert before >= 200 * 200  # 256 pages an array, a few may stay mapped
+    assert after < 2000

@@ -1,11 +1,19 @@
-"""The Dask worker plugin that installs the sweep's compiled code (:mod:`arfic.sweep.ship`) on every
-worker, also one that joins later, before it runs a task.  Imported only with ``--executor dask``."""
+"""The Dask worker plugins of ``--executor dask``, set up on every worker, also one that joins later,
+before it runs a task: the sweep's compiled code (:mod:`arfic.sweep.ship`) and glibc's heap as a plain
+process has it.  Imported only with ``--executor dask``."""
 
 from __future__ import annotations
+
+import ctypes
 
 from distributed import WorkerPlugin
 
 from arfic.sweep.ship import install_cache
+
+#: glibc's mallopt parameters, and the largest values its own sliding thresholds reach on 64-bit
+#: (M_MMAP_THRESHOLD at most 32 MiB; M_TRIM_THRESHOLD then twice that)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_BYTES = 32 << 20
 
 
 class ShipCache(WorkerPlugin):
@@ -18,3 +26,26 @@ class ShipCache(WorkerPlugin):
 
     def setup(self, worker) -> None:
         install_cache(self.blob)
+
+
+class PointHeap(WorkerPlugin):
+    """Large allocations from the heap again, as in a plain process.
+
+    Dask's nanny starts each worker with ``MALLOC_TRIM_THRESHOLD_=65536``
+    (``distributed.nanny.pre-spawn-environ``); any such variable also freezes glibc's mmap threshold
+    at 128 KiB, so every larger array of a point (a record column of a 20 s run at 1 kHz is 160 kB)
+    is a fresh mmap, faulted in page by page and unmapped when freed: about 1 700 page faults a Fig 9
+    point instead of 15, and the 200-point sweep's map 1.3-1.6x the local engine's.  This sets both
+    thresholds to the largest values glibc's own sliding ones reach; on a system without glibc's
+    ``mallopt`` it does nothing.
+    """
+
+    name = "arfic-point-heap"
+
+    def setup(self, worker) -> None:
+        try:
+            mallopt = ctypes.CDLL(None).mallopt
+        except (AttributeError, OSError):
+            return
+        mallopt(_M_MMAP_THRESHOLD, _MMAP_BYTES)
+        mallopt(_M_TRIM_THRESHOLD, 2 * _MMAP_BYTES)

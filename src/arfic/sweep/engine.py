@@ -587,8 +587,10 @@ class DaskEngine:
                 raise ConfigError("--scheduler", scheduler, "", f"a reachable Dask scheduler ({e})") from None
         self.jobs = len(self.client.scheduler_info()["workers"])
         try:
+            from arfic.sweep.dask_plugin import PointHeap, ShipCache
+
+            self.client.register_plugin(PointHeap(), name=PointHeap.name)
             if ship_cache:
-                from arfic.sweep.dask_plugin import ShipCache
                 from arfic.sweep.ship import pack_cache
 
                 blob = pack_cache()
