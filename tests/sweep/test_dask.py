@@ -105,33 +105,36 @@ def test_cold_dask_workers_load_the_shipped_code_and_compile_nothing(tmp_path):
 
 
 #: A process started as Dask's nanny starts a worker: 200 allocations of a 1 MB array, page faults
-#: before and after the worker plugin that gives large allocations the heap back.
+#: before and after the worker plugin's setup; the objects the collector holds frozen at its teardown.
 _HEAP = """
-import json, resource
+import gc, json, resource
 import numpy as np
-from arfic.sweep.dask_plugin import PointHeap
+from arfic.sweep.dask_plugin import PointWorker
 def faults():
     f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     for _ in range(200):
         np.ones(1 << 17).sum()
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
 before = faults()
-PointHeap().setup(None)
+PointWorker().setup(None)
 faults()
-print(json.dumps([before, faults()]))
+after = faults()
+PointWorker().teardown(None)  # the worker closes: the collector's objects frozen, not traversed at exit
+print(json.dumps([before, after, gc.get_freeze_count()]))
 """
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
-def test_dask_workers_allocate_a_points_arrays_from_the_heap():
+def test_dask_workers_allocate_a_points_arrays_from_the_heap_and_exit_without_collecting():
     """With MALLOC_TRIM_THRESHOLD_ (Dask's default) each 1 MB array is a fresh mmap of 256 pages; after
-    PointHeap.setup they come from the heap, faulted in once."""
+    PointWorker.setup they come from the heap, faulted in once; its teardown freezes the collector's objects."""
     import os
     import subprocess
 
     env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
     out = subprocess.run([sys.executable, "-c", _HEAP], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    before, after = json.loads(out.stdout)
+    before, after, frozen = json.loads(out.stdout)
     assert before >= 200 * 200  # 256 pages an array, a few may stay mapped
     assert after < 2000
+    assert frozen > 10_000

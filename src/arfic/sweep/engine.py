@@ -587,9 +587,9 @@ class DaskEngine:
                 raise ConfigError("--scheduler", scheduler, "", f"a reachable Dask scheduler ({e})") from None
         self.jobs = len(self.client.scheduler_info()["workers"])
         try:
-            from arfic.sweep.dask_plugin import PointHeap, ShipCache
+            from arfic.sweep.dask_plugin import PointWorker, ShipCache
 
-            self.client.register_plugin(PointHeap(), name=PointHeap.name)
+            self.client.register_plugin(PointWorker(), name=PointWorker.name)
             if ship_cache:
                 from arfic.sweep.ship import pack_cache
 
