@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
 import signal
@@ -38,6 +39,17 @@ from arfic.core.options import OutFolder, ScenarioFile, import_option  # noqa: E
 def _fail(msg: str) -> None:
     click.echo(message("error", msg), err=True)
     sys.exit(2)
+
+
+@contextlib.contextmanager
+def _in_file(scenario: Path):
+    """A refusal of one of ``scenario``'s values names the file first, as the scenario's other errors do."""
+    try:
+        yield
+    except ConfigError as e:
+        if e.source:
+            raise
+        raise ConfigError(e.field, e.value, e.unit, e.allowed, source=str(scenario), context=e.context) from None
 
 
 def _terminate(signum, frame) -> None:
@@ -150,7 +162,19 @@ def _wrote(out: Path, files: list[str]) -> None:
     click.echo(f"wrote {', '.join(files)} to {out}")
 
 
-@main.command()
+#: ``arfic run --help``'s list of exit statuses (``\b``: Click keeps the lines as they are).
+RUN_EXIT = """\b
+Exit status:
+  0    the run completed (also one that went on on a contact end stop)
+  1    it ended early (a stroke end, a diverged state) or the controller
+       latched a fault; or writing failed (full disk, permissions)
+  2    bad input (the scenario, an option, --out), before any work, or a
+       calibration the scenario asks for that fails its check, before the run
+  130  interrupted (SIGINT); 143: terminated (SIGTERM)
+On 1 for writing, 2, 130 and 143 a previous --out is left as it was."""
+
+
+@main.command(epilog=RUN_EXIT)
 @import_option
 @click.argument("scenario", type=ScenarioFile())
 @click.option(
@@ -198,7 +222,7 @@ def run(
     except ConfigError as e:
         _fail(f"{scenario}: {e}")
     _imported()
-    signals = kind_signals(sc.controller_kind, sc.load)
+    signals = kind_signals(sc.controller_kind, sc.load, sc.valve)
     names = record_names(record, [s.name for s in signals])
     every = record_stride(record_every, sc.dt)
     folder = ResultFolder(
@@ -207,7 +231,8 @@ def run(
     t1 = time.perf_counter()
     clock["load_s"] = t1 - t0
     with folder:
-        resolved = sc.resolve()
+        with _in_file(scenario):  # a calibration that fails its check names the file
+            resolved = sc.resolve()
         t2 = time.perf_counter()
         clock["resolve_s"] = t2 - t1
         prov = provenance(seed=resolved.seed, scenario=resolved.resolved(), start=folder.start)
@@ -218,9 +243,11 @@ def run(
         t3 = time.perf_counter()
         clock["simulate_and_record_s"] = t3 - t2
         from arfic.io.files import write_json
+        from arfic.simulation.metrics import outcome_metrics
 
         write_json(
-            folder.path / "metrics.json", {**metrics, "provenance": {k: v for k, v in prov.items() if k != "scenario"}}
+            folder.path / "metrics.json",
+            {**metrics, **outcome_metrics(res), "provenance": {k: v for k, v in prov.items() if k != "scenario"}},
         )
         (folder.path / "scenario.toml").write_text(tomli_w.dumps(res.metadata), encoding="utf-8")
         clock["write_s"] = time.perf_counter() - t3
@@ -357,7 +384,20 @@ def bench(json_path: Path | None, size: str, only: str | None, check: bool, md_p
         sys.exit(1)
 
 
-@main.command()
+#: ``arfic sweep --help``'s list of exit statuses.
+SWEEP_EXIT = """\b
+Exit status:
+  0    every requirement's yield is at least --min-yield (without --require:
+       every point completed)
+  1    a yield below --min-yield; without --require, a point that did not
+       complete (the event column); no point could run; or writing failed
+  2    bad input (the scenario, a --vary/--sample value, an option, --out),
+       before any work; or a resumed folder's rows no longer reproduce
+  130  interrupted (SIGINT); 143: terminated (SIGTERM): finished rows kept,
+       the same command resumes"""
+
+
+@main.command(epilog=SWEEP_EXIT)
 @import_option
 @click.argument("scenario", type=ScenarioFile())
 @click.option(
@@ -715,8 +755,9 @@ def export_c(scenario: Path, out: Path, force: bool) -> None:
 
     folder = _export_folder("export c", scenario, sc, out, force)
     _imported()
-    ctrl = sc.resolve().make_controller()  # F_Ln calibrated where the scenario asks, as `arfic run` does
-    with folder:
+    with _in_file(scenario):
+        ctrl = sc.resolve().make_controller()  # F_Ln calibrated where the scenario asks, as `arfic run` does
+    with _in_file(scenario), folder:
         folder.extra["controller"] = write_c(ctrl, folder.path, source=scenario.name)
     click.echo(f"{sc.name}: {ctrl.kind} controller, {len(ctrl.params)} parameters, {len(ctrl.initial_state)} states")
     _wrote(folder.out, folder.written + ["manifest.json"])
@@ -738,11 +779,13 @@ def export_plant(scenario: Path, out: Path, force: bool) -> None:
     sc = _export_scenario(scenario)
     from arfic.export.plant_c import check_load, check_rig, plant_sources
 
-    check_load(sc.actuator())
-    check_rig(sc.actuator(), sc.daq.delay)
+    with _in_file(scenario):
+        check_load(sc.actuator())
+        check_rig(sc.actuator(), sc.daq.delay)
     folder = _export_folder("export plant", scenario, sc, out, force)
     _imported()
-    resolved = sc.resolve()  # the start state set where the scenario asks, as `arfic run` does
+    with _in_file(scenario):
+        resolved = sc.resolve()  # the start state set where the scenario asks, as `arfic run` does
     with folder:
         for name, text in plant_sources(resolved.actuator(), resolved.dt, resolved.substeps, scenario.name).items():
             (folder.path / name).write_text(text, encoding="utf-8")
@@ -783,14 +826,16 @@ def export_fmu_cmd(scenario: Path, part: str, out: Path, fmi: str, cc: str | Non
     from arfic.export.fmu import export_fmu, fmi_headers
     from arfic.export.plant_c import check_load, check_rig
 
-    check_load(sc.actuator(), unit=part == "plant")
-    if part == "plant":
-        check_rig(sc.actuator(), sc.daq.delay)
+    with _in_file(scenario):
+        check_load(sc.actuator(), unit=part == "plant")
+        if part == "plant":
+            check_rig(sc.actuator(), sc.daq.delay)
     fmi_headers()
     compiler(cc)
     folder = _export_folder("export fmu", scenario, sc, out, force, part=part)
     _imported()
-    resolved = sc.resolve()  # F_Ln calibrated and the start state set where the scenario asks, as `arfic run` does
+    with _in_file(scenario):
+        resolved = sc.resolve()  # F_Ln calibrated and the start state set where the scenario asks, as `arfic run` does
     if sc.sensors.profile != "ideal":
         click.echo(
             f"arfic: note: the {sc.sensors.profile} sensors of {scenario.name} are not part of the units: "
