@@ -368,10 +368,11 @@ def bench_sweeps(size: str, progress: Callable[[str], None], cores: int) -> dict
             }
             # a point's cost on a worker (wall x workers / points) and a task's beyond its points' own
             per_point = (wd - start) * 2 / cfg["n_large"]
-            from arfic.sweep.engine import DASK_POINTS_PER_TASK  # tasks of 8 at 200 points on 2 workers
+            from arfic.sweep.engine import dask_task_sizes
 
-            per_task = DASK_POINTS_PER_TASK * (per_point - out["point_cost"]["wall_s_per_point"])
-            out["dask"].update(worker_s_per_point=per_point, overhead_s_per_task=per_task)
+            tasks = len(dask_task_sizes(cfg["n_large"], 2))
+            per_task = cfg["n_large"] / tasks * (per_point - out["point_cost"]["wall_s_per_point"])
+            out["dask"].update(worker_s_per_point=per_point, overhead_s_per_task=per_task, tasks=tasks)
     return out
 
 
@@ -605,7 +606,7 @@ def rows(sw: dict[str, Any], tg: dict[str, dict[str, Any]], g: Callable[..., str
         )
         out.append(
             (
-                "  dask: a point on a worker / a task's cost beyond its points (tasks of 8)",
+                f"  dask: a point on a worker / a task's cost beyond its points ({d['tasks']} tasks)",
                 f"{g(d['worker_s_per_point'] * 1e3)} / {g(d['overhead_s_per_task'] * 1e3)} ms",
                 "",
                 "",

@@ -24,6 +24,22 @@ def test_dask_local_cluster_matches_the_local_engine(tmp_path):
     assert dask.timings["engine_start_s"] > 0
 
 
+@pytest.mark.parametrize(("points", "workers"), [(200, 2), (10_000, 64), (24, 2), (7, 2), (1, 1), (0, 3)])
+def test_dask_tasks_shrink_towards_the_end(points, workers):
+    from arfic.sweep.engine import DASK_POINTS_PER_TASK, dask_task_sizes
+
+    sizes = dask_task_sizes(points, workers)
+    assert sum(sizes) == points and all(s >= 1 for s in sizes)
+    assert sizes == sorted(sizes, reverse=True) and max(sizes, default=1) <= DASK_POINTS_PER_TASK
+    left = points
+    for s in sizes:  # never more than half of what is left per worker (rounded up): the last tasks single points
+        assert s <= -(-left // (2 * workers))
+        left -= s
+    assert sizes[-workers:] == [1] * min(workers, len(sizes))
+    if points == 200:
+        assert sizes[0] == 8 and len(sizes) == 31  # 8 points a task until 32 are left
+
+
 def test_compiled_code_is_shipped_once_per_cache(tmp_path, monkeypatch):
     from arfic.sweep import warm_up
     from arfic.sweep.ship import install_cache, pack_cache

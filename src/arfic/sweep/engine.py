@@ -633,18 +633,19 @@ class DaskEngine:
         gives each of its points a row that says so (KilledWorker).
 
         A task per point costs the scheduler (on the same cores, on a small machine) about as much as
-        a short point: Dask's advice is tasks of 100 ms or more.  Up to :data:`DASK_POINTS_PER_TASK`
-        points go in a task, fewer when there are not 8 tasks per worker.
+        a short point: Dask's advice is tasks of 100 ms or more.  The points go in tasks of
+        :func:`dask_task_sizes`.
         """
         from distributed import as_completed
         from distributed.client import FutureCancelledError
 
         items = list(items)
-        size = max(1, min(DASK_POINTS_PER_TASK, -(-len(items) // (8 * max(1, self.jobs)))))
         futs = {}
         tag = uuid.uuid4().hex[:12]
-        for j in range(0, len(items), size):
+        j = 0
+        for size in dask_task_sizes(len(items), self.jobs):
             batch = items[j : j + size]
+            j += size
             key = f"arfic-points-{batch[0][0]}-{tag}"
             fut = self.client.submit(
                 run_points, batch, self.name, self.extensions, self.calibrations, pure=False, key=key
@@ -673,6 +674,20 @@ class DaskEngine:
 
 
 DASK_POINTS_PER_TASK = 8
+
+
+def dask_task_sizes(points: int, workers: int) -> list[int]:
+    """The points of each Dask task, in the order submitted: up to :data:`DASK_POINTS_PER_TASK`, fewer when
+    there are not 8 tasks per worker, and shrinking towards 1 over the last tasks (each at most half
+    of what is left per worker: guided self-scheduling), so the workers end within about a point of
+    each other rather than a whole task (tasks of 8 at 200 points on 2 workers: 13 on one, 12 on the other)."""
+    w = max(1, workers)
+    first = max(1, min(DASK_POINTS_PER_TASK, -(-points // (8 * w))))
+    sizes, left = [], points
+    while left > 0:
+        sizes.append(max(1, min(first, -(-left // (2 * w)))))
+        left -= sizes[-1]
+    return sizes
 
 
 def run_points(
