@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import sys
 
@@ -117,6 +118,8 @@ def test_cold_dask_workers_load_the_shipped_code_and_compile_nothing(tmp_path):
         with DaskEngine(warm=[point], scheduler=cluster.scheduler_address) as eng:
             rows = dict(eng.map([(0, point, None)]))
             assert sorted(eng.worker_compiles.values()) == [0, 0]
+            assert gc.get_freeze_count() > 10_000  # this process's objects out of the collections meanwhile
+        assert gc.get_freeze_count() == 0
     assert rows[0]["event"] == "completed"
 
 

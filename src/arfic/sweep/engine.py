@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import ctypes
+import gc
 import multiprocessing
 import os
 import shutil
@@ -603,6 +604,9 @@ class DaskEngine:
             self.close()
             raise WarmUpError(f"a Dask worker failed its warm-up: {e}") from e
         self.worker_compiles = {w: c for w, (_, c) in warmed.items()}
+        # the client's, scheduler's and nannies' messages allocate enough to start full collections of
+        # every object here (numba's, the loops'): 0.28 s each; left out of them until close()
+        gc.freeze()
         self.start_s = time.perf_counter() - t0
         self.warm_s = 0.0
         self.restarts = 0
@@ -615,6 +619,7 @@ class DaskEngine:
                 pass
             self.client.close()
         finally:
+            gc.unfreeze()
             if self.cluster is not None:
                 self.cluster.close()
 
