@@ -406,6 +406,48 @@ def bench_dask_cold(base: dict, ship: bool) -> dict[str, Any]:
     return {"cluster_start_s": t1 - t0, "first_result_s": t2 - t1, "compiled_in_workers": compiles}
 
 
+def bench_dask_map(base: dict, n: int = 200, rounds: int = 3) -> dict[str, Any]:
+    """``n`` points on a 2-worker Dask LocalCluster against the local engine's 2 workers, in paired rounds:
+    the wall of the map alone (start-up and close timed apart), its ratio to the local one in the
+    same round, and the minor page faults of the workers during the map."""
+    import psutil
+
+    from arfic.sweep.engine import DaskEngine, LocalEngine, warm_up
+
+    plan = _plan(base, n)
+    warm_up([plan.scenarios[0]], plan.name)
+
+    def faults() -> int:
+        return sum(_minflt(c.pid) for c in psutil.Process().children(recursive=True))
+
+    engines = {"local": LocalEngine, "dask": DaskEngine}
+    out: dict[str, Any] = {"points": n, "load_average_start": _load()}
+    out.update({k: {"map_s": [], "start_s": [], "close_s": [], "worker_minor_faults": []} for k in engines})
+    for _ in range(rounds):
+        for kind, engine in engines.items():
+            t0 = time.perf_counter()
+            with engine(jobs=2, warm=[plan.scenarios[0]], name=plan.name) as eng:
+                t1, f0 = time.perf_counter(), faults()
+                list(eng.map((i, plan.scenarios[i], None) for i in range(n)))
+                t2, f1 = time.perf_counter(), faults()
+            r = out[kind]
+            r["start_s"].append(t1 - t0)
+            r["map_s"].append(t2 - t1)
+            r["close_s"].append(time.perf_counter() - t2)
+            r["worker_minor_faults"].append(f1 - f0)
+    out["dask_map_vs_local"] = [d / l for d, l in zip(out["dask"]["map_s"], out["local"]["map_s"])]
+    out["load_average_end"] = _load()
+    return out
+
+
+def _minflt(pid: int) -> int:
+    """The minor page faults of process ``pid`` so far (Linux: /proc/PID/stat; 0 elsewhere)."""
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[7])
+    except (OSError, IndexError, ValueError):
+        return 0
+
+
 def bench_tune(cfg: dict, cores: int) -> dict[str, Any]:
     """The README's tune against its loops (see the module docstring)."""
     from arfic.analysis.tune import evaluate, parse_gains, tune, with_gains

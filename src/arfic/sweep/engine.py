@@ -569,8 +569,18 @@ class DaskEngine:
         #: each machine's shared calibrations: a folder of this name in its temporary directory
         self.calibrations = os.path.join(tempfile.gettempdir(), f"arfic-calibrations-{uuid.uuid4().hex[:16]}")
         t0 = time.perf_counter()
-        # one retry of a task whose worker died; no statistical profiler sampling every worker thread
-        dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.profile.enabled": False})
+        # one retry of a task whose worker died; no statistical profiler sampling every worker thread;
+        # the event loops' tick and system and memory monitors at 1-2 s instead of 20-500 ms (their CPU in
+        # a 200-point map on 2 workers: 0.45-0.78 s -> 0.26-0.32 s, beside 8.5 s of points)
+        dask.config.set(
+            {
+                "distributed.scheduler.allowed-failures": 1,
+                "distributed.worker.profile.enabled": False,
+                "distributed.admin.tick.interval": "1s",
+                "distributed.admin.system-monitor.interval": "2s",
+                "distributed.worker.memory.monitor-interval": "1s",
+            }
+        )
         self.cluster = None
         if scheduler is None:
             jobs = default_jobs() if jobs is None else jobs
