@@ -20,11 +20,14 @@
 * ``dask_cold``: a 2-worker LocalCluster whose workers start with an empty numba cache: the time from
   the cluster's start to the first finished point and the signatures each worker compiled, with this
   process's compiled code shipped to the workers (:mod:`arfic.sweep.ship`) and without.
-* ``tune``: the README's ``arfic tune scenarios/paper/fig09_arfic.toml --gains k1,k2s1,k3s1`` through
+* ``tune``: the README's ``arfic tune scenarios/arfic_realistic_perturbed.toml --gains k1,k2s1,k3s1`` through
   :func:`arfic.analysis.tune.tune` on every core ("tiny": 2 generations of 4), wall time against its
-  loops on every core: the candidates that passed the check times the loops of one candidate
-  (calibration and two runs) plus those that failed times a calibration's, measured here
-  (:func:`_timed_loops`) on candidates near the start, divided by the cores.
+  loops on every core: the search's own compiled loops, timed (:func:`_timed_loops`) in its forked
+  workers and in this process during the same run, divided by the cores (with ``spawn``, not Linux:
+  the candidates that passed the check times the loops of one candidate, calibration and two runs,
+  plus those that failed times a calibration's, measured here on candidates near the start).  Beside
+  it the search's CPU time (this process's and its workers') against its loops' CPU time, and one
+  candidate's wall time in this process against its loops.
 * ``lanes``: whether advancing several runs together pays (:func:`bench_lanes`).
 * ``expand_us_per_point``: :func:`arfic.sweep.expand` of a Monte Carlo sweep of ``n_expand`` points
   (two sampled keys), µs per point, median of 3.
@@ -143,19 +146,27 @@ def _sweep_wall(plan, jobs: int, executor: str = "local") -> tuple[float, dict[s
 
 
 @contextlib.contextmanager
-def _timed_loops():
+def _timed_loops(shared=None):
     """While the body runs, the wall time [s] spent in the compiled loops of :mod:`arfic.simulation.simulate`
-    (the closed loop and its open-loop inputs) accumulates in the yielded one-element list."""
+    (the closed loop and its open-loop inputs) accumulates in the yielded list's first entry, their CPU
+    time (this thread's) in its second; with ``shared`` (a ``multiprocessing`` Array of 2 doubles) also
+    there, by this process and the workers it forks meanwhile."""
     S = sys.modules["arfic.simulation.simulate"]  # the package's ``simulate`` name is the function
-    spent = [0.0]
+    spent = [0.0, 0.0]
 
     def timed(f):
         def call(*a):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 return f(*a)
             finally:
-                spent[0] += time.perf_counter() - t0
+                dw, dc = time.perf_counter() - t0, time.thread_time() - c0
+                spent[0] += dw
+                spent[1] += dc
+                if shared is not None:
+                    with shared.get_lock():
+                        shared[0] += dw
+                        shared[1] += dc
 
         call.signatures = f.signatures  # simulate_chunks asks whether the loop is compiled
         return call
@@ -450,41 +461,58 @@ def _minflt(pid: int) -> int:
 
 def bench_tune(cfg: dict, cores: int) -> dict[str, Any]:
     """The README's tune against its loops (see the module docstring)."""
+    import multiprocessing
+
     from arfic.analysis.tune import evaluate, parse_gains, tune, with_gains
     from arfic.io import read_table
     from arfic.io.bounded import read_toml
     from arfic.simulation.scenario import parse_scenario
+    from arfic.sweep.engine import default_start_method
 
     root = Path(__file__).resolve().parents[1]
-    src = read_toml(root / "scenarios" / "paper" / "fig09_arfic.toml", what="scenario")
-    src["name"] = "fig09_arfic"
+    src = read_toml(root / "scenarios" / "arfic_realistic_perturbed.toml", what="scenario")
+    src["name"] = "arfic_realistic_perturbed"
     start = parse_gains("k1,k2s1,k3s1", parse_scenario(src))
     evaluate([src], start, (0, 1))  # compiled, imported
-    passed, cal = [], []
+    passed, cal, one = [], [], []
     for k in range(3):  # gains near the start, each new to the calibration cache
         near = {n: v * (1.0 + 1e-3 * (k + 1)) for n, v in start.items()}
         with _timed_loops() as spent:
+            t0 = time.perf_counter()
             evaluate([src], near, (0, 1))
+            one.append((time.perf_counter() - t0) / spent[0])
         passed.append(spent[0])
         with _timed_loops() as spent:
             parse_scenario(with_gains(src, {n: v * (1.0 + 2e-3 * (k + 1)) for n, v in start.items()})).resolve()
         cal.append(spent[0])
-    with tempfile.TemporaryDirectory(prefix="arfic-bench-tune-") as d:
-        t0 = time.perf_counter()
+    # the search's own loops, timed in its forked workers (and here), in the same run as its wall time
+    shared = multiprocessing.get_context("fork").Array("d", 2) if default_start_method() == "fork" else None
+    with tempfile.TemporaryDirectory(prefix="arfic-bench-tune-") as d, _timed_loops(shared):
+        cpu0, t0 = _children_cpu() + time.process_time(), time.perf_counter()
         tune([src], start, Path(d) / "t", jobs=cores, progress=lambda m: None, **cfg["tune"])
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, _children_cpu() + time.process_time() - cpu0
         fails = read_table(Path(d) / "t" / "history.parquet")["check_failures"]
     n_fail = int(sum(1 for f in fails if f != 0))  # NaN: a candidate that could not run (a calibration)
     n_pass = len(fails) - n_fail
-    loops = n_pass * statistics.median(passed) + n_fail * statistics.median(cal)
+    estimate = n_pass * statistics.median(passed) + n_fail * statistics.median(cal)
+    loops, loops_cpu = (shared[0], shared[1]) if shared is not None else (estimate, math.nan)
     return {
         "candidates": len(fails),
         "checked_out": n_fail,
         "wall_s": wall,
         "loops_s_per_candidate": statistics.median(passed),
         "loops_s_per_calibration": statistics.median(cal),
+        "loops_s": loops,
         "loops_on_every_core_s": loops / cores,
         "vs_loops": wall / (loops / cores),
+        # the loops timed in the search against those of its candidates run one after another here: how
+        # much the workers' loops were stretched (other jobs on the machine, two workers on two cores)
+        "loops_vs_serial": loops / estimate,
+        # the same work as CPU time (this process's and its workers'), which other jobs on the machine
+        # do not stretch, and one candidate's wall time in this process against its loops
+        "cpu_s": cpu,
+        "cpu_vs_loops": cpu / loops_cpu,
+        "one_candidate_vs_loops": statistics.median(one),
     }
 
 
@@ -593,6 +621,14 @@ def rows(sw: dict[str, Any], tg: dict[str, dict[str, Any]], g: Callable[..., str
             f"wall / loops on {c} cores",
             f"{g(tu['wall_s'])} / {g(tu['loops_on_every_core_s'])} s = {g(tu['vs_loops'])}x",
             *met("tune_vs_loops"),
+        )
+    )
+    out.append(
+        (
+            "README tune: CPU (parent and workers) / the loops' CPU; one candidate in one process, wall / loops",
+            f"{g(tu['cpu_vs_loops'])}x; {g(tu['one_candidate_vs_loops'])}x",
+            "",
+            "",
         )
     )
     out.append(

@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
+import sys
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -248,45 +250,90 @@ class PeriodMap:
         (``tests/analysis``).  Where the probe does not reproduce them, :meth:`step` row by row.
         """
         Z = np.ascontiguousarray(Z, dtype=np.float64).reshape(-1, self.n)
-        maps = None if self.valve or self.n_held else self._maps()  # the compiled rows: no rig dynamics
-        if maps is None:
+        rows = self._rows()
+        if rows is None:
             rows = [self.step(z) for z in Z]
             return np.array([r[0] for r in rows]).reshape(len(Z), -1), np.array([r[1] for r in rows])
-        zmap, zcoef, omap, ocoef = maps
-        # the bases and offsets for the state0 of now: a caller may hold other estimates there (drift_path)
+        kernel, n_out, bound, none = rows
+        out, U = np.empty((Z.shape[0], n_out)), np.empty(Z.shape[0])
+        plant = (self.t, self.p, self.load, (float(self.exo[0]), float(self.exo[1])), self.sp, self._noise)
+        kernel(Z, out, U, *bound, *plant, self.params, self.fuzzy, self.ref, self.dt / self.n_sub, self.n_sub, *none)
+        return out, U
+
+    def step_noisy(self, Z: np.ndarray, W: np.ndarray, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Φ, u, controller state)`` of every row of ``Z``, row r with the sensor noise draws ``W[r]`` and
+        the sensor parameters ``sp``: :meth:`step` with ``sp`` and ``W[r]`` in place of its own, in one
+        compiled call (row by row where :meth:`step_many` has none)."""
+        Z = np.ascontiguousarray(Z, dtype=np.float64).reshape(-1, self.n)
+        W = np.ascontiguousarray(W, dtype=np.float64).reshape(Z.shape[0], N_NOISE)
+        rows = self._rows()
+        if rows is None:
+            sp0, self.sp = self.sp, sp
+            got = []
+            try:
+                for z, w in zip(Z, W):
+                    self._noise[:] = w
+                    got.append((*self.step(z), self.ctrl.get_state()))
+            finally:
+                self.sp = sp0
+                self._noise[:] = 0.0
+            return tuple(np.array([r[k] for r in got]) for k in range(3))  # type: ignore[return-value]
+        kernel, n_out, bound, _ = rows
+        out, U, C = np.empty((Z.shape[0], n_out)), np.empty(Z.shape[0]), np.empty((Z.shape[0], len(bound[2])))
+        plant = (self.t, self.p, self.load, (float(self.exo[0]), float(self.exo[1])), sp, np.zeros(N_NOISE))
+        kernel(Z, out, U, *bound, *plant, self.params, self.fuzzy, self.ref, self.dt / self.n_sub, self.n_sub, W, C)
+        return out, U, C
+
+    def iterate(self, z: np.ndarray, periods: int) -> np.ndarray:
+        """The reduced state after ``periods`` periods of the closed loop from ``z`` (:meth:`step_many` fed
+        back, in one compiled call), or after the first period that leaves a non-finite entry; NaN from a
+        period outside the plant's domain (a chamber below vacuum)."""
+        rows = self._rows()
+        y = np.array(z, dtype=np.float64).reshape(1, self.n)
+        try:
+            if rows is None:
+                for _ in range(periods):
+                    y = self.step_many(y)[0]
+                    if not np.all(np.isfinite(y)):
+                        break
+                return y[0]
+            kernel, n_out, bound, none = rows
+            out, U = np.empty((1, n_out)), np.empty(1)
+            plant = (self.t, self.p, self.load, (float(self.exo[0]), float(self.exo[1])), self.sp, self._noise)
+            _steps_kernel(type(self.ctrl).kernel, type(self.actuator.load))(
+                y,
+                periods,
+                out,
+                U,
+                *bound,
+                *plant,
+                self.params,
+                self.fuzzy,
+                self.ref,
+                self.dt / self.n_sub,
+                self.n_sub,
+                *none,
+            )
+        except ZeroDivisionError:
+            return np.full(self.n, np.nan)
+        return y[0]
+
+    def _rows(self):
+        """``(kernel, outputs, first arguments)`` of :meth:`step_many`'s compiled call (the affine maps and
+        the bases for the ``state0`` of now: a caller may hold other estimates there, drift_path), or None."""
+        maps = None if self.valve or self.n_held else self._maps()  # the compiled rows: no rig dynamics
+        if maps is None:
+            return None
         key = self.state0.tobytes()
-        if self.__dict__.get("_bases_key") != key:
+        if self.__dict__.get("_rows_key") != key:
+            zmap, zcoef, omap, ocoef = maps
             x0, s0, c0 = (np.ascontiguousarray(a, dtype=np.float64) for a in self._parts(np.zeros(self.n)))
             ooff = self._pack(np.zeros_like(x0), np.zeros_like(s0), np.zeros_like(c0))
-            self.__dict__.update(_bases_key=key, _bases=(x0, s0, c0, ooff))
-        x0, s0, c0, ooff = self.__dict__["_bases"]
-        n_out = len(ooff)
-        out, U = np.empty((Z.shape[0], n_out)), np.empty(Z.shape[0])
-        _period_kernel(type(self.ctrl).kernel, type(self.actuator.load))(
-            Z,
-            out,
-            U,
-            x0,
-            s0,
-            c0,
-            zmap,
-            zcoef,
-            ooff,
-            omap,
-            ocoef,
-            self.t,
-            self.p,
-            self.load,
-            (float(self.exo[0]), float(self.exo[1])),
-            self.sp,
-            self._noise,
-            self.params,
-            self.fuzzy,
-            self.ref,
-            self.dt / self.n_sub,
-            self.n_sub,
-        )
-        return out, U
+            kernel = _period_kernel(type(self.ctrl).kernel, type(self.actuator.load))
+            bound = (x0, s0, c0, zmap, zcoef, ooff, omap, ocoef)
+            none = (np.empty((0, N_NOISE)), np.empty((0, len(c0))))  # no noise rows, no state rows
+            self.__dict__.update(_rows_key=key, _rows_bound=(kernel, len(ooff), bound, none))
+        return self.__dict__["_rows_bound"]
 
     def _maps(self):
         """The affine entries of :meth:`_unpack` and :meth:`_pack` (see :meth:`step_many`), or None."""
@@ -391,10 +438,10 @@ _MAPS: dict = {}
 
 def _reproduces(pm: PeriodMap, maps) -> bool:
     """Whether ``maps`` applied as :func:`_period_rows` applies them give ``pm``'s _unpack and _pack exactly
-    on a state near its guess."""
+    on a test state (every entry non-zero, of its typical size, no two alike)."""
     zmap, zcoef, omap, ocoef = maps
     bases = [np.array(b, dtype=np.float64) for b in pm._parts(np.zeros(pm.n))]
-    z = pm.guess() * (1.0 + 1e-3 * np.random.default_rng(0).standard_normal(pm.n))
+    z = pm.scale * np.linspace(0.7, 1.3, pm.n)
     got = [b.copy() for b in bases]
     for (j, a, i), c in zip(zmap, zcoef):
         got[a][i] = bases[a][i] + c * z[j]
@@ -414,13 +461,40 @@ STEP, _sense = controller_step, None
 
 @njit(cache=True, nogil=True)
 def _period_rows(
-    Z, out, U, x0, s0, c0, zmap, zcoef, ooff, omap, ocoef, t, p, load, exo, sp, noise, params, fuzzy, ref, h, n_sub
+    Z,
+    out,
+    U,
+    x0,
+    s0,
+    c0,
+    zmap,
+    zcoef,
+    ooff,
+    omap,
+    ocoef,
+    t,
+    p,
+    load,
+    exo,
+    sp,
+    noise,
+    params,
+    fuzzy,
+    ref,
+    h,
+    n_sub,
+    W,
+    C,
 ):
     """:meth:`PeriodMap.step` of every row of ``Z``: the reduced state unpacked, the sensors, the
-    controller's step in its shell and RK4 over the period (the simulator's functions), packed again."""
+    controller's step in its shell and RK4 over the period (the simulator's functions), packed again.
+    With rows in ``W``, row r's sensor noise is ``W[r]`` (written into ``noise``); with rows in ``C``,
+    ``C[r]`` is the controller's state after row r's step."""
     x, s, c = np.empty_like(x0), np.empty_like(s0), np.empty_like(c0)
     meas, diag = np.zeros(N_MEAS), np.full(N_DIAG, np.nan)
     for r in range(Z.shape[0]):
+        if W.shape[0] > 0:
+            noise[:] = W[r]
         x[:] = x0
         s[:] = s0
         c[:] = c0
@@ -436,6 +510,8 @@ def _period_rows(
         meas[:] = 0.0
         _sense(t, x, p, load, exo, sp, noise, s, meas)
         U[r] = STEP(params, c, fuzzy, meas, ref, diag)
+        if C.shape[0] > 0:
+            C[r, :] = c
         rk4_advance(x, U[r], exo, h, n_sub, p, load)
         out[r, :] = ooff
         for k in range(omap.shape[0]):
@@ -452,7 +528,83 @@ def _period_kernel(kernel, load_cls: type):
     return variant(_period_rows, tag, {"STEP": step_for(kernel), "_sense": sense_v, "rk4_advance": rk4})
 
 
+ROWS = _period_rows  # the template's period map: each compiled copy has its kind's (:func:`_steps_kernel`)
+
+
+@njit(cache=True, nogil=True)
+def _period_steps(
+    Z,
+    periods,
+    out,
+    U,
+    x0,
+    s0,
+    c0,
+    zmap,
+    zcoef,
+    ooff,
+    omap,
+    ocoef,
+    t,
+    p,
+    load,
+    exo,
+    sp,
+    noise,
+    params,
+    fuzzy,
+    ref,
+    h,
+    n_sub,
+    W,
+    C,
+):
+    """:func:`_period_rows` on the one row of ``Z`` ``periods`` times, each result fed back into ``Z``,
+    stopping after the first period that leaves a non-finite entry (:meth:`PeriodMap.iterate`)."""
+    for _ in range(periods):
+        ROWS(
+            Z,
+            out,
+            U,
+            x0,
+            s0,
+            c0,
+            zmap,
+            zcoef,
+            ooff,
+            omap,
+            ocoef,
+            t,
+            p,
+            load,
+            exo,
+            sp,
+            noise,
+            params,
+            fuzzy,
+            ref,
+            h,
+            n_sub,
+            W,
+            C,
+        )
+        Z[0, :] = out[0, :]
+        for i in range(out.shape[1]):
+            if not np.isfinite(out[0, i]):
+                return
+
+
+@functools.lru_cache(maxsize=None)
+def _steps_kernel(kernel, load_cls: type):
+    """:func:`_period_steps` compiled for one controller kernel and load model."""
+    tag = f"{kernel_tag(kernel)}--{load_cls.__module__}.{load_cls.__qualname__}"
+    return variant(_period_steps, tag, {"ROWS": _period_kernel(kernel, load_cls)})
+
+
 _STEADY_MOTION: dict = {}
+#: MINPACK's forward-difference step for a function exact to the machine precision (fdjac1: √max(epsfcn, ε),
+#: scipy's default epsfcn = ε).
+_FD_STEP = math.sqrt(sys.float_info.epsilon)
 
 
 def _steady_motion(v_ref: float, load_input: float, actuator, x_p: float) -> tuple[np.ndarray, float]:
@@ -483,6 +635,19 @@ def _steady_motion(v_ref: float, load_input: float, actuator, x_p: float) -> tup
     return x.copy(), u
 
 
+def _last_call(fn):
+    """``fn`` of one array, its last result kept for a call with the same argument again (a copy each time)."""
+    last: list = [None, None]
+
+    def call(y):
+        key = np.asarray(y, dtype=np.float64).tobytes()
+        if last[0] != key:
+            last[0], last[1] = key, fn(y)
+        return last[1].copy()
+
+    return call
+
+
 def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
     """The fixed point z* = Φ(z*) (steady motion under the controller), by scipy's ``root``.
 
@@ -502,8 +667,25 @@ def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
         except ZeroDivisionError:  # an iterate outside the plant's domain (a chamber below vacuum)
             return np.full(pm.n, np.nan)
 
+    def jac(y):
+        # the Jacobian hybrd takes by forward differences (MINPACK's fdjac1: the same steps, points and
+        # quotients), its n + 1 periods in one compiled call: hybrj then follows hybrd's iterates exactly ([D34])
+        h = _FD_STEP * np.abs(y)
+        h[h == 0.0] = _FD_STEP
+        Y = np.tile(y, (pm.n + 1, 1))
+        Y[1:][np.diag_indices(pm.n)] = y + h
+        Z = Y * s
+        try:
+            P = pm.step_many(Z)[0]
+        except ZeroDivisionError:
+            P = np.array([phi(z) for z in Z])
+        F = (P - Z) / s
+        return ((F[1:] - F[0]) / h[:, None]).T
+
     def solve(start):
-        sol = root(lambda y: (phi(y * s) - y * s) / s, start / s, method="hybr", options={"xtol": 1e-13})
+        options = {"xtol": 1e-13, "maxfev": 200 * (pm.n + 1)}  # hybrd's default budget
+        fun = _last_call(lambda y: (phi(y * s) - y * s) / s)  # scipy's shape check, then hybrj: at the start twice
+        sol = root(fun, start / s, jac=_last_call(jac), method="hybr", options=options)
         z = sol.x * s
         return sol, z, np.abs(phi(z) - z) / s
 
@@ -511,11 +693,7 @@ def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
     if not (np.all(np.isfinite(r)) and r.max() < 1e-6):
         # Newton lost its way from the plant's steady motion: run the closed loop itself for a few
         # seconds at the operating point (a stable loop converges to its steady point) and restart there
-        y = z0.copy()
-        for _ in range(int(round(3.0 / pm.dt))):
-            y = phi(y)
-            if not np.all(np.isfinite(y)):
-                break
+        y = pm.iterate(z0, int(round(3.0 / pm.dt)))
         if np.all(np.isfinite(y)):
             sol, z, r = solve(y)
     if not (np.all(np.isfinite(r)) and r.max() < 1e-6):
@@ -523,7 +701,7 @@ def steady_point(pm: PeriodMap, z0: np.ndarray | None = None) -> np.ndarray:
             "operating point",
             f"v = {pm.v_ref} m/s, load {pm.load_input}",
             "",
-            f"a steady point of the closed loop (none found: {sol.message.strip()})",
+            f"a steady point of the closed loop (none found: {' '.join(sol.message.split())})",
         )
     return z
 
@@ -569,7 +747,16 @@ def discrete_stability(pm: PeriodMap) -> tuple[Stability, np.ndarray]:
     """Spectral radius of the linearised sampled closed loop at ``pm``'s steady point; also returns z*."""
     z = steady_point(pm)
     u = pm.step(z)[1]
-    J = jacobian(pm, z)
+    try:
+        J = jacobian(pm, z)
+    except ZeroDivisionError:  # the steady point sits at the plant domain's edge (a chamber at vacuum)
+        raise ConfigError(
+            "operating point",
+            f"v = {pm.v_ref} m/s, load {pm.load_input}",
+            "",
+            "a steady point where the loop can be linearised (the one found has a chamber at vacuum: "
+            "periods perturbed about it leave the domain, so the loop cannot be linearised there)",
+        ) from None
     eig = np.linalg.eigvals(J)
     umax = float(pm.params[CTRL_P.u_max])
     return Stability(
@@ -620,28 +807,23 @@ def noise_response(pm: PeriodMap, z: np.ndarray, A: np.ndarray | None = None) ->
     spn[SENSOR_P.sigma_p] = full[SENSOR_P.sigma_p]
     adaptive = pm.kind != "pi"
 
-    def g(dz: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-        sp0, pm.sp = pm.sp, spn
-        pm._noise[:] = w
-        try:
-            f, u = pm.step(z + dz)
-        finally:
-            pm.sp = sp0
-            pm._noise[:] = 0.0
-        th = pm.ctrl.get_state()[list(_THETA)] if adaptive else np.zeros(3)
-        return f, u, th
+    def g(dz: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Φ, u, θ̂)`` of the period from ``z + dz[r]`` with the noise draws ``w[r]``, every row r."""
+        f, u, c = pm.step_noisy(z + dz, w, spn)
+        return f, u, (c[:, list(_THETA)] if adaptive else np.zeros((len(u), 3)))
 
     n, m = pm.n, N_NOISE
     A = jacobian(pm, z) if A is None else A
-    # linear maps of the state and the noise to the next state and to u
+    # linear maps of the state and the noise to the next state and to u: ±h along each, one batch
+    D2 = np.zeros((2 * (n + m), n + m))
+    for i in range(n + m):
+        D2[2 * i, i] = (1e-5 * pm.scale[i]) if i < n else 1e-3
+        D2[2 * i + 1] = -D2[2 * i]
+    f, u, _ = g(D2[:, :n], D2[:, n:])
     M = np.zeros((n + 1, n + m))
     for i in range(n + m):
-        h = (1e-5 * pm.scale[i]) if i < n else 1e-3
-        d = np.zeros(n + m)
-        d[i] = h
-        fp, up, _ = g(d[:n], d[n:])
-        fm, um, _ = g(-d[:n], -d[n:])
-        M[:n, i], M[n, i] = (fp - fm) / (2 * h), (up - um) / (2 * h)
+        h = D2[2 * i, i]
+        M[:n, i], M[n, i] = (f[2 * i] - f[2 * i + 1]) / (2 * h), (u[2 * i] - u[2 * i + 1]) / (2 * h)
     B, Cu, Du = M[:n, n:], M[n, :n], M[n, n:]
     D = pm.scale  # solved in the states' typical sizes: pascals and metres in one matrix are ill-conditioned
     Bs = B / D[:, None]
@@ -653,12 +835,12 @@ def noise_response(pm: PeriodMap, z: np.ndarray, A: np.ndarray | None = None) ->
     rate = np.zeros(3)
     t_bound = np.inf
     if adaptive:
-        th0 = g(np.zeros(n), np.zeros(m))[2]
         lam, vec = np.linalg.eigh(S)
-        for l_, v_ in zip(lam, vec.T):
-            if l_ > 0.0:
-                d = v_ * np.sqrt(l_)
-                rate += 0.5 * (g(d[:n], d[n:])[2] + g(-d[:n], -d[n:])[2] - 2.0 * th0)
+        axes = [v_ * np.sqrt(l_) for l_, v_ in zip(lam, vec.T) if l_ > 0.0]
+        D2 = np.array([np.zeros(n + m)] + [e for d in axes for e in (d, -d)]).reshape(-1, n + m)
+        th = g(D2[:, :n], D2[:, n:])[2]  # at z, then ± each axis
+        for k in range(len(axes)):
+            rate += 0.5 * (th[1 + 2 * k] + th[2 + 2 * k] - 2.0 * th[0])
         rate /= pm.dt
         ap = pm.ctrl.arc_params
         lo, hi = np.asarray(ap.theta_min, float), np.asarray(ap.theta_max, float)
