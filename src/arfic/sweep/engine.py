@@ -555,7 +555,10 @@ class DaskEngine:
     start (or connect to) the cluster and warm it up.  With ``ship_cache`` every worker, also one
     that joins later, first receives this process's compiled code (:mod:`arfic.sweep.ship`, a
     worker plugin) and loads its loops instead of compiling them; ``worker_compiles`` gives the
-    signatures each worker's warm-up compiled.  ``extensions`` (default:
+    signatures each worker's warm-up compiled.  Every worker also gets
+    :class:`arfic.sweep.dask_plugin.PointWorker` (glibc's heap as a plain process has it, a quick
+    exit); while the engine runs, this process's objects stay out of the collector's full collections
+    (``gc.freeze``).  ``extensions`` (default:
     :func:`arfic.core.extensions.loaded`) go with the warm-up and with every task, so a
     worker that joins later imports them too; a ``.py`` path must be readable there.
     """
