@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import ctypes
+import gc
 import itertools
 import multiprocessing
 import os
@@ -554,7 +555,10 @@ class DaskEngine:
     start (or connect to) the cluster and warm it up.  With ``ship_cache`` every worker, also one
     that joins later, first receives this process's compiled code (:mod:`arfic.sweep.ship`, a
     worker plugin) and loads its loops instead of compiling them; ``worker_compiles`` gives the
-    signatures each worker's warm-up compiled.  ``extensions`` (default:
+    signatures each worker's warm-up compiled.  Every worker also gets
+    :class:`arfic.sweep.dask_plugin.PointWorker` (glibc's heap as a plain process has it, a quick
+    exit); while the engine runs, this process's objects stay out of the collector's full collections
+    (``gc.freeze``).  ``extensions`` (default:
     :func:`arfic.core.extensions.loaded`) go with the warm-up and with every task, so a
     worker that joins later imports them too; a ``.py`` path must be readable there.
     """
@@ -578,8 +582,18 @@ class DaskEngine:
         #: each machine's shared calibrations: a folder of this name in its temporary directory
         self.calibrations = os.path.join(tempfile.gettempdir(), f"arfic-calibrations-{uuid.uuid4().hex[:16]}")
         t0 = time.perf_counter()
-        # one retry of a task whose worker died; no statistical profiler sampling every worker thread
-        dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.profile.enabled": False})
+        # one retry of a task whose worker died; no statistical profiler sampling every worker thread;
+        # the event loops' tick and system and memory monitors at 1-2 s instead of 20-500 ms (their CPU in
+        # a 200-point map on 2 workers: 0.45-0.78 s -> 0.26-0.32 s, beside 8.5 s of points)
+        dask.config.set(
+            {
+                "distributed.scheduler.allowed-failures": 1,
+                "distributed.worker.profile.enabled": False,
+                "distributed.admin.tick.interval": "1s",
+                "distributed.admin.system-monitor.interval": "2s",
+                "distributed.worker.memory.monitor-interval": "1s",
+            }
+        )
         self.cluster = None
         if scheduler is None:
             jobs = default_jobs() if jobs is None else jobs
@@ -599,8 +613,10 @@ class DaskEngine:
                 raise ConfigError("--scheduler", scheduler, "", f"a reachable Dask scheduler ({e})") from None
         self.jobs = len(self.client.scheduler_info()["workers"])
         try:
+            from arfic.sweep.dask_plugin import PointWorker, ShipCache
+
+            self.client.register_plugin(PointWorker(), name=PointWorker.name)
             if ship_cache:
-                from arfic.sweep.dask_plugin import ShipCache
                 from arfic.sweep.ship import pack_cache
 
                 blob = pack_cache()
@@ -611,6 +627,9 @@ class DaskEngine:
             self.close()
             raise WarmUpError(f"a Dask worker failed its warm-up: {e}") from e
         self.worker_compiles = {w: c for w, (_, c) in warmed.items()}
+        # the client's, scheduler's and nannies' messages allocate enough to start full collections of
+        # every object here (numba's, the loops'): 0.28 s each; left out of them until close()
+        gc.freeze()
         self.start_s = time.perf_counter() - t0
         self.warm_s = 0.0
         self.restarts = 0
@@ -623,6 +642,7 @@ class DaskEngine:
                 pass
             self.client.close()
         finally:
+            gc.unfreeze()
             if self.cluster is not None:
                 self.cluster.close()
 
@@ -641,18 +661,19 @@ class DaskEngine:
         gives each of its points a row that says so (KilledWorker).
 
         A task per point costs the scheduler (on the same cores, on a small machine) about as much as
-        a short point: Dask's advice is tasks of 100 ms or more.  Up to :data:`DASK_POINTS_PER_TASK`
-        points go in a task, fewer when there are not 8 tasks per worker.
+        a short point: Dask's advice is tasks of 100 ms or more.  The points go in tasks of
+        :func:`dask_task_sizes`.
         """
         from distributed import as_completed
         from distributed.client import FutureCancelledError
 
         items = list(items)
-        size = max(1, min(DASK_POINTS_PER_TASK, -(-len(items) // (8 * max(1, self.jobs)))))
         futs = {}
         tag = uuid.uuid4().hex[:12]
-        for j in range(0, len(items), size):
+        j = 0
+        for size in dask_task_sizes(len(items), self.jobs):
             batch = items[j : j + size]
+            j += size
             key = f"arfic-points-{batch[0][0]}-{tag}"
             fut = self.client.submit(
                 run_points, batch, self.name, self.extensions, self.calibrations, pure=False, key=key
@@ -681,6 +702,20 @@ class DaskEngine:
 
 
 DASK_POINTS_PER_TASK = 8
+
+
+def dask_task_sizes(points: int, workers: int) -> list[int]:
+    """The points of each Dask task, in the order submitted: up to :data:`DASK_POINTS_PER_TASK`, fewer when
+    there are not 8 tasks per worker, and shrinking towards 1 over the last tasks (each at most half
+    of what is left per worker: guided self-scheduling), so the workers end within about a point of
+    each other rather than a whole task (tasks of 8 at 200 points on 2 workers: 13 on one, 12 on the other)."""
+    w = max(1, workers)
+    first = max(1, min(DASK_POINTS_PER_TASK, -(-points // (8 * w))))
+    sizes, left = [], points
+    while left > 0:
+        sizes.append(max(1, min(first, -(-left // (2 * w)))))
+        left -= sizes[-1]
+    return sizes
 
 
 def run_points(
