@@ -185,14 +185,16 @@ def bench_point_cost(base: dict, n: int, repeats: int = 3) -> dict[str, Any]:
     time per point, median over ``repeats`` passes (see the module docstring)."""
     from arfic.sweep.engine import run_point, warm_up
 
-    plan = _plan(base, n + 1)
+    # points of their own for each pass: a point seen before would find its calibration in this process's
+    # memo and leave out the calibration's loop, which every point of a Monte Carlo sweep of the plant runs
+    plan = _plan(base, n * repeats + 1)
     warm_up([plan.scenarios[0]], plan.name)
     run_point(plan.scenarios[0], plan.name)  # the first full point: every buffer and cache in place
     walls, loops = [], []
-    for _ in range(repeats):
+    for r in range(repeats):
         with _timed_loops() as spent:
             t0 = time.perf_counter()
-            for data in plan.scenarios[1:]:
+            for data in plan.scenarios[1 + r * n : 1 + (r + 1) * n]:
                 run_point(data, plan.name)
             walls.append((time.perf_counter() - t0) / n)
         loops.append(spent[0] / n)
@@ -708,16 +710,20 @@ def rows(sw: dict[str, Any], tg: dict[str, dict[str, Any]], g: Callable[..., str
 def _lane_kernels():
     from numba import njit
 
-    from arfic.plant.dynamics import rk4_advance
+    from arfic.plant.dynamics import plant_kernels
+    from arfic.plant.loads import ThrottlingCylinder
 
-    @njit(cache=True, nogil=True, error_model="numpy")
+    # the compiled plant the loops call, not the template (whose inlined stages numba would copy 16 times)
+    rk4_advance = plant_kernels(ThrottlingCylinder).rk4_advance
+
+    @njit(nogil=True, error_model="numpy")
     def one_after_another(X, U, exo, h, n_sub, p, load, periods):
         for j in range(X.shape[0]):
             x = X[j]
             for _ in range(periods):
                 rk4_advance(x, U[j], exo, h, n_sub, p, load)
 
-    @njit(cache=True, nogil=True, error_model="numpy")
+    @njit(nogil=True, error_model="numpy")
     def together(X, U, exo, h, n_sub, p, load, periods):
         for _ in range(periods):
             for j in range(X.shape[0]):
