@@ -250,6 +250,8 @@ def tune(
     """
     from arfic.io import LongRunFolder, PartWriter, consolidate, digest, read_parts, read_table
     from arfic.io.files import atomic_write_text, write_json
+
+    _require_cma()  # before the folder: cma itself loads later, while the starting gains run
     from arfic.analysis.check import check
     from arfic.simulation.scenario import parse_scenario
     from arfic.sweep.engine import DaskEngine, LocalEngine
@@ -392,6 +394,17 @@ def tune(
 #: that only its surrogate fitness models read (kendalltau; they fall back to their own).  Half of a
 #: tune's start-up on the 2-core machine (2.2 s and 1.6 s of 4.5 s at load 10, ``python -X importtime``).
 _CMA_UNUSED = ("matplotlib.pyplot", "scipy.stats")
+
+
+def _require_cma() -> None:
+    """Raise :func:`~arfic.core.errors.need`'s error when cma is not installed, without importing it."""
+    import importlib.util
+    import sys
+
+    from arfic.core.errors import need
+
+    if sys.modules.get("cma", 0) is None or importlib.util.find_spec("cma") is None:
+        need("cma", "analysis")
 
 
 def _import_cma():
