@@ -7,7 +7,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from benchmarks.common import _median, _timed
+from benchmarks.common import _median, _timed, physics_off
 from arfic.experiments.paper import shortened_fig09 as _fig09
 from arfic.plant.rig import DAQ
 
@@ -82,77 +82,24 @@ def bench_closed_loop(cfg: dict, progress: Callable[[str], None]) -> tuple[dict[
     from arfic.simulation.simulate import compiled_loop, prepare_run
 
     n_all = int(round(sc.duration / sc.dt))
-    args = prepare_run(sc.reference, act, sc.sensors, n_all, sc.dt, sc.seed)
-
     loop = compiled_loop(type(ctrl).kernel, type(act.load))
 
-    def run_core():
-        ctrl.reset()
-        p_, load_, R_, E_, sp_, noise_, rec_ = args
-        loop(
-            act.initial_state(),
-            p_,
-            load_,
-            R_,
-            E_,
-            sp_,
-            noise_,
-            ctrl.params,
-            ctrl.state,
-            ctrl.fuzzy,
-            0,
-            n_all,
-            int(sc.substeps),
-            sc.dt,
-            rec_,
-            np.zeros(N_MEAS),
-            np.zeros(N_DIAG),
-            np.zeros(N_SENSOR_STATE),
-            DAQ().state(),
-        )
+    def runner(c, a):
+        """One call of the compiled loop over the run, controller ``c`` on actuator ``a``."""
+        p_, load_, R_, E_, sp_, noise_, rec_ = prepare_run(sc.reference, a, sc.sensors, n_all, sc.dt, sc.seed)
 
+        def run():
+            c.reset()
+            loop(a.initial_state(), p_, load_, R_, E_, sp_, noise_, c.params, c.state, c.fuzzy, 0, n_all,
+                 int(sc.substeps), sc.dt, rec_, np.zeros(N_MEAS), np.zeros(N_DIAG), np.zeros(N_SENSOR_STATE),
+                 DAQ().state())  # fmt: skip
+
+        return run
+
+    run_core = runner(ctrl, act)
     # the same loop with the physics of the last turns switched off (constant-β plant, the paper's ARC law
     # without observers), interleaved with the default one: what the entrained air and the observers cost
-    import dataclasses
-
-    from arfic.control import ARCParams, make_controller
-    from arfic.plant.dynamics import Actuator
-
-    act_off = Actuator(plant=act.plant.replace(bulk_model="constant"), load=act.load, disturbance=act.disturbance)
-    ctrl_off = make_controller(
-        sc.controller_kind,
-        dt=sc.dt,
-        **{
-            **sc.controller_args,
-            "params": dataclasses.replace(sc.controller_args.get("params", ARCParams()), law="paper"),
-        },
-    )
-    args_off = prepare_run(sc.reference, act_off, sc.sensors, n_all, sc.dt, sc.seed)
-
-    def run_off():
-        ctrl_off.reset()
-        p_, load_, R_, E_, sp_, noise_, rec_ = args_off
-        loop(
-            act_off.initial_state(),
-            p_,
-            load_,
-            R_,
-            E_,
-            sp_,
-            noise_,
-            ctrl_off.params,
-            ctrl_off.state,
-            ctrl_off.fuzzy,
-            0,
-            n_all,
-            int(sc.substeps),
-            sc.dt,
-            rec_,
-            np.zeros(N_MEAS),
-            np.zeros(N_DIAG),
-            np.zeros(N_SENSOR_STATE),
-            DAQ().state(),
-        )
+    run_off = runner(*reversed(physics_off(sc, act)))
 
     run_core()
     run_off()

@@ -106,3 +106,16 @@ def machine_info() -> dict[str, Any]:
         "python": platform.python_version(),
         "versions": versions,
     }
+
+
+def physics_off(sc, act):
+    """``(actuator, controller)`` of scenario ``sc`` with the physics of the later turns switched off: the
+    constant-β plant instead of the entrained-air one, the paper's ARC law instead of the robust one."""
+    import dataclasses
+
+    from arfic.control import ARCParams, make_controller
+    from arfic.plant.dynamics import Actuator
+
+    act_off = Actuator(plant=act.plant.replace(bulk_model="constant"), load=act.load, disturbance=act.disturbance)
+    params = dataclasses.replace(sc.controller_args.get("params", ARCParams()), law="paper")
+    return act_off, make_controller(sc.controller_kind, dt=sc.dt, **{**sc.controller_args, "params": params})

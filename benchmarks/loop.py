@@ -21,6 +21,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from benchmarks.common import physics_off
+
 LANES = (8, 32, 128)
 
 
@@ -36,12 +38,9 @@ def _fastest(f: Callable[[], Any], copies: Callable[[], tuple], repeats: int) ->
 
 
 def bench_loop(cfg: dict, say: Callable[[str], None]) -> dict[str, Any]:
-    import dataclasses
 
-    from arfic.control import ARCParams, make_controller
     from arfic.control.base import N_DIAG, N_MEAS
     from arfic.experiments.paper import shortened_fig09
-    from arfic.plant.dynamics import Actuator
     from arfic.plant.rig import DAQ
     from arfic.plant.sensors import N_SENSOR_STATE
     from arfic.simulation.lanes import Point, lane_record, prepare_lanes, run_lanes
@@ -55,9 +54,7 @@ def bench_loop(cfg: dict, say: Callable[[str], None]) -> dict[str, Any]:
     n = int(round(sc.duration / sc.dt))
     kernel, load_cls = type(ctrl).kernel, type(act.load)
     loop = compiled_loop(kernel, load_cls)
-    act_off = Actuator(plant=act.plant.replace(bulk_model="constant"), load=act.load, disturbance=act.disturbance)
-    params_off = dataclasses.replace(sc.controller_args.get("params", ARCParams()), law="paper")
-    ctrl_off = make_controller(sc.controller_kind, dt=sc.dt, **{**sc.controller_args, "params": params_off})
+    act_off, ctrl_off = physics_off(sc, act)
 
     def inputs(c, a):
         p, load, R, E, sp, noise, rec = prepare_run(sc.reference, a, sc.sensors, n, sc.dt, sc.seed)
