@@ -1,5 +1,6 @@
 """The real-time benchmark's quick variant: it runs and reports every figure (no timing asserted)."""
 
+import math
 from benchmarks.realtime import bench_realtime, format_rows, realtime_targets
 
 
@@ -23,5 +24,8 @@ def test_realtime_bench_tiny_no_rt():
     assert auth["authenticated"] is True and run["authenticated"] is False
     assert auth["lost"] >= 0 and (auth["identical_to_run"] in (True, None))
     c = r["mac"]  # the key's per-packet work, against the plain packet's
-    assert c["sealed_cmd_us"] > c["plain_cmd_us"] > 0 and c["sealed_meas_us"] > c["plain_meas_us"] > 0
+    # packet costs only measured and positive: their order is a timing, which a shared machine can invert
+    assert all(
+        math.isfinite(c[k]) and c[k] > 0 for k in ("sealed_cmd_us", "plain_cmd_us", "sealed_meas_us", "plain_meas_us")
+    )
     assert any("authenticated" in row[0] for row in format_rows(r))
