@@ -103,16 +103,21 @@ def test_editing_the_file_rebuilds_its_loop(tmp_path):
             capture_output=True,
             text=True,
             timeout=600,
-            env=dict(os.environ),
+            env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")},  # not a cache an earlier run left
         )
         assert p.returncode == 0, p.stderr
         return json.loads(p.stdout.strip().splitlines()[-1])
 
     first = run()
+    assert first["hits"] == 0  # compiled here, in the test's own cache
     again = run()
     assert again["hits"] == 1 and again["u"] == first["u"]  # served from the disk cache
     src = tmp_path / "p_feedforward.py"
     src.write_text(src.read_text().replace("GAIN = 1.0", "GAIN = 2.0"))
+    # Python's own .pyc is keyed on the source's whole-second mtime and size, both unchanged by an
+    # edit of the same length within the second: move the mtime on, as any later edit would.
+    st = src.stat()
+    os.utime(src, ns=(st.st_atime_ns, st.st_mtime_ns + 2_000_000_000))
     edited = run()
     assert edited["hits"] == 0, "the stale loop was served"
     assert edited["u"] != first["u"]
