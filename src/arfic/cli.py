@@ -10,6 +10,10 @@ import sys
 import warnings
 from pathlib import Path
 
+from arfic.core import portable
+
+portable.pin()  # numpy's BLAS kernels and SIMD loops chosen for any CPU, before numpy loads ([D39])
+
 # Importing numba, pyarrow, ... and setting up numba's CPU target create about a million
 # long-lived objects, which the collector's default thresholds rescan some 300 times in a warm
 # `arfic run` (0.13 s of CPU): fewer young collections while the modules load, then (_imported)

@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from arfic.core import portable
 from arfic.core.errors import ConfigError
 from arfic.plant.dynamics import N_STATE, plant_kernels
 from arfic.plant.loads import ThrottlingCylinder
@@ -428,6 +429,7 @@ class FitResult:
 
 def fit(log: Log, sc, names: tuple[str, ...] = DEFAULT_FIT, *, equation_start: bool = True) -> FitResult:
     """Fit ``names`` of ``sc``'s ``[plant]`` to ``log`` (module docstring)."""
+    portable.warn_if_unpinned("identify fit (least squares)")
     from scipy.optimize import least_squares
 
     t0 = time.perf_counter()

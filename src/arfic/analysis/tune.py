@@ -39,6 +39,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from arfic.core import portable
 from arfic.core.errors import ConfigError
 
 WEIGHTS = {"e_ref": 1e-4, "c_ref": 0.01, "u_ref": 1.0, "w_u": 0.1, "F_ref": 1e3, "w_F": 0.1}
@@ -251,6 +252,7 @@ def tune(
     from arfic.io import LongRunFolder, PartWriter, consolidate, digest, read_parts, read_table
     from arfic.io.files import atomic_write_text, write_json
 
+    portable.warn_if_unpinned("tune (CMA-ES)")
     _require_cma()  # before the folder: cma itself loads later, while the starting gains run
     from arfic.analysis.check import check
     from arfic.simulation.scenario import parse_scenario

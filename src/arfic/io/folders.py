@@ -35,6 +35,7 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from arfic.core import portable
 from arfic.io.provenance import git_commit, now_utc, versions
 
 MANIFEST = "manifest.json"
@@ -108,6 +109,7 @@ def write_manifest(
         "git_commit": commit,
         "git_dirty": dirty,
         "versions": versions(),
+        "numerics": portable.state(),
         "start": start,
         "end": end or now_utc(),
         "status": status,

@@ -18,6 +18,8 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+from arfic.core import portable
+
 _PACKAGES = ("numpy", "numba", "scipy", "pyarrow")
 
 
@@ -123,7 +125,8 @@ def provenance(
     Keys: ``arfic_version``, ``git_commit`` and ``git_dirty`` (``None`` outside a
     checkout), ``seed``, ``scenario`` (the resolved scenario) and its
     ``scenario_digest``, ``versions`` (Python, numpy, numba, …), ``platform``,
-    ``start`` (UTC; now if not given) and any ``extra`` keys.
+    ``numerics`` (numpy's CPU choices, :func:`arfic.core.portable.state`), ``start``
+    (UTC; now if not given) and any ``extra`` keys.
     """
     commit, dirty = git_commit()
     v = versions()
@@ -136,6 +139,7 @@ def provenance(
         "scenario": _plain(scenario) if scenario is not None else None,
         "versions": dict(v),
         "platform": _platform(),
+        "numerics": portable.state(),
         "start": start or now_utc(),
     }
     out.update(_plain(extra))
