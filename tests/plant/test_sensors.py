@@ -62,3 +62,25 @@ def test_ideal_sensors_are_exact():
 def test_filter_cutoff_above_nyquist_is_an_error():
     with pytest.raises(ConfigError, match="Nyquist"):
         SensorParams(profile="realistic", velocity_cutoff=600.0).pack(1e-3)
+
+
+def test_noise_stream_kept_draws_are_the_generators_numbers():
+    """Streams of one seed drawn in other chunk sizes, after and between kept draws, give the generator's
+    own sequence; a kept draw is a copy (writing into it changes no later draw)."""
+    from arfic.plant import sensors
+
+    sensors._DRAWS.clear()
+    sp = SensorParams(profile="realistic")
+    want = np.random.default_rng(7).standard_normal((300, 4))
+    a = sp.noise_stream(7)
+    first = a(100)
+    first[:] = 0.0
+    got_a = np.concatenate([first, a(150), a(50)])
+    got_b = np.concatenate([sp.noise_stream(7)(100), sp.noise_stream(7)(100)])  # each its own stream
+    c = sp.noise_stream(7)
+    got_c = np.concatenate([c(100), c(150), c(20), c(30)])  # kept, kept, then new chunks from the kept state
+    assert np.array_equal(got_a[100:], want[100:])
+    assert np.array_equal(got_b, np.concatenate([want[:100], want[:100]]))
+    assert np.array_equal(got_c, want)
+    assert np.array_equal(sp.noise_stream(8)(100), np.random.default_rng(8).standard_normal((100, 4)))
+    assert len(sensors._DRAWS) <= sensors._DRAWS_MAX

@@ -32,6 +32,7 @@ import dataclasses
 import importlib
 import math
 import queue
+import threading
 import time
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -318,6 +319,7 @@ def tune(
             for gg, i, x in first:  # its runs started while cma loads here
                 ev.add((gg, i), task(x), checked=start_checked)
             es = _import_cma().CMAEvolutionStrategy(x0, sigma0, opts)
+            plotting = None
             try:
                 for g in range(generations):
                     X = es.ask()
@@ -325,12 +327,11 @@ def tune(
                     for gg, i, x in todo:
                         ev.add((gg, i), task(x))
                     todo = (first if g == 0 else []) + todo
-                    # while the workers run: the previous generation's part file and manifest, and before
-                    # the last one the plot's matplotlib (the search's end would wait for them)
+                    # while the workers run: the previous generation's part file and manifest, and from the
+                    # first one on the plot's matplotlib, in a thread (the search's end would wait for them)
                     if pw.flush() is not None:
                         lf.update()
-                    if g == generations - 1:
-                        importlib.import_module("matplotlib.figure")
+                    plotting = plotting or _import_in_background(_PLOT_MODULES)
                     for (gg, i, x), r in zip(todo, ev.wait([(gg, i) for gg, i, _ in todo])):
                         row = {
                             "generation": gg,
@@ -387,15 +388,21 @@ def tune(
             "seconds": time.perf_counter() - t0,
         }
         write_json(lf.path / "tune.json", summary)
+        if plotting is not None:
+            plotting.join()
         _plot(lf.path / "convergence.png", read_table(lf.path / "history.parquet"))
         lf.finish()
     return summary
 
 
-#: What ``import cma`` pulls in that the search does not use: its plotting (pyplot) and the scipy.stats
-#: that only its surrogate fitness models read (kendalltau; they fall back to their own).  Half of a
-#: tune's start-up on the 2-core machine (2.2 s and 1.6 s of 4.5 s at load 10, ``python -X importtime``).
-_CMA_UNUSED = ("matplotlib.pyplot", "scipy.stats")
+#: What ``import cma`` pulls in that the search does not use: its plotting (matplotlib and its pyplot) and
+#: the scipy.stats that only its surrogate fitness models read (kendalltau; they fall back to their own).
+#: Half of a tune's start-up on the 2-core machine (2.2 s and 1.6 s of 4.5 s at load 10, ``python -X
+#: importtime``); matplotlib itself, which cma.s imports to find pyplot refused, was 0.3 of cma's 0.33 s
+#: at load 5 ([D37]).
+_CMA_UNUSED = ("matplotlib", "matplotlib.pyplot", "scipy.stats")
+#: The modules :func:`_plot` uses, imported while the workers run the search (:func:`_import_in_background`).
+_PLOT_MODULES = ("matplotlib.figure", "matplotlib.ticker", "matplotlib.backends.backend_agg")
 
 
 def _require_cma() -> None:
@@ -430,6 +437,23 @@ def _import_cma():
         for m in hidden:
             if sys.modules.get(m, 0) is None:
                 del sys.modules[m]
+
+
+def _import_in_background(names: Sequence[str]) -> threading.Thread:
+    """A daemon thread importing ``names`` in turn: the search's main thread only waits for its workers'
+    results meanwhile, so the import costs the parent no time of its own ([D37]).  An import that fails
+    is left to the code that needs the module to raise."""
+
+    def run() -> None:
+        for name in names:
+            try:
+                importlib.import_module(name)
+            except Exception:
+                return
+
+    t = threading.Thread(target=run, name="arfic-tune-imports", daemon=True)
+    t.start()
+    return t
 
 
 class _Evaluations:

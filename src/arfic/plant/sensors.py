@@ -38,6 +38,10 @@ from arfic.core.errors import ConfigError
 #: Columns of the standard-normal noise draws: position, P1, P2, load pressure.
 NOISE = slots("NOISE", __name__, "x_p P1 P2 P_L")
 N_NOISE = len(NOISE)
+#: Noise chunks drawn in this process, ``(seed, rows drawn before, rows) -> (draws, generator state after)``,
+#: the oldest dropped beyond :data:`_DRAWS_MAX` (a run of 20 s is 0.6 MB): :meth:`SensorParams.noise_stream`.
+_DRAWS: dict = {}
+_DRAWS_MAX = 8
 #: Most injected faults of one run (``[[faults]]`` of a scenario).
 MAX_FAULTS = 16
 #: Sensor state between samples: previous measured position [m], the biquad's two states [m/s],
@@ -158,11 +162,37 @@ class SensorParams:
         return np.random.default_rng(seed).standard_normal((n_samples, N_NOISE))
 
     def noise_stream(self, seed: int):
-        """``draw(m)``: the next ``m`` rows of :meth:`noise` (chunk after chunk, the same numbers)."""
+        """``draw(m)``: the next ``m`` rows of :meth:`noise` (chunk after chunk, the same numbers).
+
+        A chunk drawn before in this process at the same seed and place is a copy of that draw
+        (:data:`_DRAWS`): a tuning's candidates run the same seeds again and again ([D37]).
+        """
         if self.profile == "ideal":
             return lambda m: np.zeros((m, N_NOISE))
-        rng = np.random.default_rng(seed)
-        return lambda m: rng.standard_normal((m, N_NOISE))
+        if not isinstance(seed, (int, np.integer)):  # a SeedSequence or Generator: drawn, not kept
+            rng = np.random.default_rng(seed)
+            return lambda m: rng.standard_normal((m, N_NOISE))
+        at: dict = {"rows": 0, "rng": None, "state": None}  # rows drawn so far; the generator there, or its state
+
+        def draw(m: int) -> np.ndarray:
+            key = (int(seed), at["rows"], int(m))
+            got = _DRAWS.get(key)
+            if got is None:
+                rng = at["rng"]
+                if rng is None:
+                    rng = at["rng"] = np.random.default_rng(seed)
+                    if at["state"] is not None:
+                        rng.bit_generator.state = at["state"]
+                got = (rng.standard_normal((m, N_NOISE)), rng.bit_generator.state)
+                if len(_DRAWS) >= _DRAWS_MAX:
+                    del _DRAWS[next(iter(_DRAWS))]
+                _DRAWS[key] = got
+            else:  # the generator would be behind: the next draw starts from the state after this one
+                at["rng"], at["state"] = None, got[1]
+            at["rows"] += m
+            return got[0].copy()
+
+        return draw
 
     def noise_sigmas(self) -> tuple[float, float]:
         """What the profile declares a controller's observers must filter: (σ_x [m], σ_p [Pa]).
