@@ -53,6 +53,12 @@ def test_tune_resumes_and_writes_its_results(tmp_path):
         assert (tmp_path / "cut" / f).is_file(), f
     assert json.loads((tmp_path / "cut" / "manifest.json").read_text())["status"] == "complete"
     assert resumed["J_tuned"] <= resumed["J_start"]
+    history = read_table(tmp_path / "whole" / "history.parquet")
+    again = tune([SHORT], gains, tmp_path / "whole", **kw)  # a finished search, rerun: replayed, the same
+    assert again["J_tuned"] == whole["J_tuned"] and again["gains"] == whole["gains"]
+    kept = read_table(tmp_path / "whole" / "history.parquet")
+    assert list(kept.columns) == list(history.columns)
+    assert all(np.array_equal(np.asarray(kept[k]), np.asarray(history[k]), equal_nan=True) for k in history.columns)
 
 
 def test_cli_tune_bad_input(tmp_path):

@@ -250,7 +250,7 @@ def tune(
     Candidates are evaluated on the sweep engine's warm workers (:class:`arfic.sweep.engine.LocalEngine`,
     or :class:`~arfic.sweep.engine.DaskEngine` with ``executor="dask"``).
     """
-    from arfic.io import LongRunFolder, PartWriter, consolidate, digest, read_parts, read_table
+    from arfic.io import LongRunFolder, PartWriter, consolidate, digest, part_files, read_parts, read_table
     from arfic.io.files import atomic_write_text, write_json
 
     portable.warn_if_unpinned("tune (CMA-ES)")
@@ -363,7 +363,8 @@ def tune(
             finally:
                 pw.flush()  # the finished generations, also when interrupted
         pw.close()
-        consolidate(hist_dir, lf.path / "history.parquet")
+        if part_files(hist_dir) or not (lf.path / "history.parquet").is_file():  # a finished search rerun: kept
+            consolidate(hist_dir, lf.path / "history.parquet")
         start = done[(-1, 0)]
         best = min(done.values(), key=lambda r: r["J"])
         tuned = {n: best[n] for n in names}
