@@ -331,7 +331,8 @@ def tune(
                     # first one on the plot's matplotlib, in a thread (the search's end would wait for them)
                     if pw.flush() is not None:
                         lf.update()
-                    plotting = plotting or _import_in_background(_PLOT_MODULES)
+                    if plotting is None:
+                        plotting = ev.before_fork = _import_in_background(_PLOT_MODULES)
                     for (gg, i, x), r in zip(todo, ev.wait([(gg, i) for gg, i, _ in todo])):
                         row = {
                             "generation": gg,
@@ -476,6 +477,9 @@ class _Evaluations:
         self._runs: dict = {}  # key -> its runs' rows, None until each is done
         self._events: queue.SimpleQueue = queue.SimpleQueue()  # (key, run index or None, future), when done
         self._broken = False
+        #: joined before a fresh pool forks (a thread importing modules: a child forked meanwhile could
+        #: inherit their import locks held, and wait on them for ever)
+        self.before_fork: threading.Thread | None = None
 
     def add(self, key, task: tuple, checked: dict | None = None) -> None:
         """Start evaluating the candidate ``task`` (the arguments of :func:`_work`) under ``key``; ``checked``:
@@ -538,6 +542,8 @@ class _Evaluations:
 
     def _alone(self) -> None:
         """Every added candidate without a result, again, one at a time on a fresh pool."""
+        if self.before_fork is not None:
+            self.before_fork.join()
         self.engine.restart()
         for key in [k for k in self.tasks if k not in self._results]:
             self._events, self._broken = queue.SimpleQueue(), False  # the dead pool's events are dropped
