@@ -39,14 +39,22 @@ KERNEL = _no_kernel
 
 
 @njit(cache=True, inline="always")
-def _check_channel(v, t, lo, hi, rate, good, t_good, seeded, T):
-    """(bad, non-finite) for one sample against its range and its rate from the last good sample (≥ T apart)."""
+def _check_channel(params, state, i, v, t, seeded, T):
+    """(bad, non-finite) for channel ``i``'s sample ``v`` [its unit] at ``t`` [s] against its range and its rate
+    from the last good sample (≥ T apart); a good sample becomes the channel's last good value and time.
+
+    The channel's limits are read here, not all before the first channel: the 15 numbers held across the
+    five checks spilled to the stack and back (``params`` and ``state`` are distinct arrays, so the same values).
+    """
     if not np.isfinite(v):
         return True, True
-    if v < lo or v > hi:
+    k = CTRL_P.lo_x_p + 3 * i  # lo, hi, rate of each channel in a row (CHANNELS' order)
+    if v < params[k] or v > params[k + 1]:
         return True, False
-    if seeded != 0.0 and abs(v - good) > rate * max(t - t_good, T) * (1.0 + 1e-9):
+    good, t_good = state[CTRL_S.good_x_p + i], state[CTRL_S.good_t_x_p + i]
+    if seeded and abs(v - good) > params[k + 2] * max(t - t_good, T) * (1.0 + 1e-9):
         return True, False
+    state[CTRL_S.good_x_p + i], state[CTRL_S.good_t_x_p + i] = v, t
     return False, False
 
 
@@ -59,30 +67,18 @@ def plausible(params, state, m):
     channel's last good value, a good one becomes the last good value.  A bad sample with no good
     value before it (the first period) is unrecoverable.
     """
-    P = CTRL_P
     S = CTRL_S
-    t, T = m[MEAS.t], params[P.dt]
-    seeded = state[S.good_seeded]
-    lims = (
-        (params[P.lo_x_p], params[P.hi_x_p], params[P.rate_x_p]),
-        (params[P.lo_v], params[P.hi_v], params[P.rate_v]),
-        (params[P.lo_P1], params[P.hi_P1], params[P.rate_P1]),
-        (params[P.lo_P2], params[P.hi_P2], params[P.rate_P2]),
-        (params[P.lo_F_L], params[P.hi_F_L], params[P.rate_F_L]),
-    )
-    vals = (m[MEAS.x_p], m[MEAS.v], m[MEAS.P1], m[MEAS.P2], m[MEAS.F_L])
+    t, T = m[MEAS.t], params[CTRL_P.dt]
+    seeded = state[S.good_seeded] != 0.0  # tested once, not in each channel
     n_rep, nonfin = 0, False
     # the last good values are the state's slots good_* and good_t_* (each channel's in a row, in CHANNELS'
     # order); no list or array is made: an allocation per period cost the fast loop a third of its time
     for i in range(5):
-        lo, hi, rate = lims[i]
-        bad, nf = _check_channel(vals[i], t, lo, hi, rate, state[S.good_x_p + i], state[S.good_t_x_p + i], seeded, T)
+        bad, nf = _check_channel(params, state, i, m[MEAS.x_p + i], t, seeded, T)
         if bad:  # the channel keeps its last good value and time
             n_rep += 1
             nonfin = nonfin or nf
-        else:
-            state[S.good_x_p + i], state[S.good_t_x_p + i] = vals[i], t
-    unrecoverable = n_rep > 0 and seeded == 0.0
+    unrecoverable = n_rep > 0 and not seeded
     if not unrecoverable:
         state[S.good_seeded] = 1.0
     return (
