@@ -164,6 +164,7 @@ def derivatives(
     content: bool = False,
     guess: tuple = (0.0, 0.0, 0.0),
     q: tuple = (0.0,),
+    air: bool = True,
 ) -> tuple:
     """ẋ as a tuple for the state tuple ``s = (x_p, ẋ_p, P1, P2, P_L, u_v, u̇_v)`` with valve voltage ``u`` [V].
 
@@ -173,6 +174,8 @@ def derivatives(
     contents M = V/(e + g) [m³] instead of pressures, each pressure is solved from V/M
     (:func:`~arfic.plant.physics.mixture_pressure`, Newton from ``guess``) and the rates returned for
     them are Ṁ = (M/V)·(net inflow), the same Eqs 2–3 (d(V/(e+g))/dt = Q/(e+g) since β = (e+g)/−d(e+g)/dP).
+    ``air`` False: the plant has no entrained air (``c.air == 0``, as the RK4 steps of the constant-β plant
+    know when compiled), so the stages do not test it.
     With the servo valve on (``valve``: ``c.valve != 0``, [D25]) the orifices see the spool's clip(u_v, ±u_sat)
     and u_v follows u (second order); else u itself and the spool's rates are 0.  With contact stops, beyond an end of
     the stroke the stop's force max(0, k·δ + c·ẋ_p) (δ the penetration) acts on the mass.
@@ -201,7 +204,7 @@ def derivatives(
     Ffc = friction(c.F_fc0, c.eta, v)[0]
     # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
     acc = (A1 * P1 - A2 * P2 - c.b * v - FL + c.G - Ffc + c.f) * c.inv_m
-    if c.stops != 0.0 and (xp > c.x_max or xp < c.x_min):  # a stiff, damped stop ([D25]): it pushes, never pulls
+    if (xp > c.x_max or xp < c.x_min) and c.stops != 0.0:  # a stiff, damped stop ([D25]): it pushes, never pulls
         if xp > c.x_max:
             F_stop = max(c.k_stop * (xp - c.x_max) + c.c_stop * v, 0.0)
         else:
@@ -214,7 +217,7 @@ def derivatives(
     # Eqs 2–3: chamber pressures, dP/dt = β(P)/V · (net inflow).
     if content:  # oil contents: Ṁ = (M/V)·(inflow); the volume change is in V
         k1, k2, kL = M1 / V1, M2 / V2, ML / VL
-    elif c.air != 0.0:  # the mixture bulk modulus of each chamber's oil with entrained air ([D21])
+    elif air and c.air != 0.0:  # the mixture bulk modulus of each chamber's oil with entrained air ([D21])
         k1 = k2 = kL = 0.0
         for i in range(3 if cylinder else 2):  # one call site: numba inlines it once
             P, V = (P1, V1) if i == 0 else ((P2, V2) if i == 1 else (PL, VL))
@@ -290,16 +293,16 @@ def _rk4_steps(
         step += 1
         # the four stages written out: derivatives() is compiled once and inlined by LLVM at each (forceinline,
         # plant_kernels), not copied by numba; the sum is k1 + 2 k2 + 2 k3 + k4, left to right
-        d = derivatives(s, u, c, valve, content, guess, q)
+        d = derivatives(s, u, c, valve, content, guess, q, content)
         k1, kq1 = d[:7], LOAD_RATES(s[0], s[1], q, c.u_L, c.lp)
         y, qy = _add(s, 0.5 * h, k1, valve), LOAD_ADD(q, 0.5 * h, kq1)
-        d = derivatives(y, u, c, valve, content, d[7:], qy)
+        d = derivatives(y, u, c, valve, content, d[7:], qy, content)
         k2, kq2 = d[:7], LOAD_RATES(y[0], y[1], qy, c.u_L, c.lp)
         y, qy = _add(s, 0.5 * h, k2, valve), LOAD_ADD(q, 0.5 * h, kq2)
-        d = derivatives(y, u, c, valve, content, d[7:], qy)
+        d = derivatives(y, u, c, valve, content, d[7:], qy, content)
         k3, kq3 = d[:7], LOAD_RATES(y[0], y[1], qy, c.u_L, c.lp)
         y, qy = _add(s, h, k3, valve), LOAD_ADD(q, h, kq3)
-        d = derivatives(y, u, c, valve, content, d[7:], qy)
+        d = derivatives(y, u, c, valve, content, d[7:], qy, content)
         k4, kq4 = d[:7], LOAD_RATES(y[0], y[1], qy, c.u_L, c.lp)
         guess = d[7:]
         acc = _add(_add(_add(k1, 2.0, k2, valve), 2.0, k3, valve), 1.0, k4, valve)
