@@ -591,7 +591,7 @@ def load_rate_update(params, state, F_L):
 
 # observe, arc_core and the kernels are compiled once each (the ARC and ARFIC steps share the first two) and
 # inlined by LLVM (forceinline); numba's inline="always" copied their whole IR into every caller, twice.
-@njit(cache=True, forceinline=True, refcounts=False)
+@njit(cache=True, forceinline=True)
 def observe(params, state, meas):
     """The signals the law and the impedance layer use: ``(law_meas, law_Ḟ_L, F̂_L, Ḟ̂_L)``.
 
@@ -741,7 +741,7 @@ def _valve_input(n, valve):
     return n / (kqx * (h1 * g1 + ar * h2 * g2))
 
 
-@njit(cache=True, forceinline=True, refcounts=False)
+@njit(cache=True, forceinline=True)
 def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     """ARC law (Eqs 16–27, [D2]–[D10]) tracking ẋ_s; updates ∫z1 and θ̂; returns u [V] unlimited."""
     p = params
@@ -831,7 +831,7 @@ def arc_core(params, state, meas, xs, xs_d1, xs_d2, fl_dot, diag):
     return u
 
 
-@njit(cache=True, forceinline=True, refcounts=False)
+@njit(cache=True, forceinline=True)
 def _arc_step(params, state, fuzzy, meas, ref, diag):
     """ARC alone: ẋ_s = ẋ_d."""
     obs, fl_dot, _, _ = observe(params, state, meas)

@@ -83,7 +83,7 @@ def _impedance_gains(params, state, fuzzy, xd):
     return m_c, b_c
 
 
-@njit(cache=True, forceinline=True, refcounts=False)
+@njit(cache=True, forceinline=True)
 def _arfic_step(params, state, fuzzy, meas, ref, diag):
     """Impedance layer (Eq 9, [D13]–[D15]) feeding the ARC law."""
     obs, fl_dot, f_meas, f_meas_dot = observe(params, state, meas)

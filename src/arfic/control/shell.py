@@ -89,21 +89,7 @@ def plausible(params, state, m):
     )
 
 
-@njit(cache=True, inline="never")  # numba's reference counts for the copy; out of line, a period in a thousand
-def held_step(params, state, fuzzy, meas, ref, diag):
-    """``KERNEL``'s output for a period with a replaced sample, every controller state kept as it was."""
-    saved = state.copy()
-    u = KERNEL(params, state, fuzzy, meas, ref, diag)
-    for i in range(len(CTRL_S), len(saved)):
-        state[i] = saved[i]
-    return u
-
-
-# The held step of the template; each compiled shell has its kernel's (:func:`step_for`).
-HELD = held_step
-
-
-@njit(cache=True, refcounts=False)  # allocates nothing: no reference counts on its arrays ([D38])
+@njit(cache=True)
 def controller_step(params, state, fuzzy, meas, ref, diag):
     """One control period of ``KERNEL`` in the safety shell; returns the limited voltage [V].
 
@@ -133,10 +119,11 @@ def controller_step(params, state, fuzzy, meas, ref, diag):
         for i in range(len(diag)):  # DIAG and the kind's own diagnostics
             diag[i] = np.nan
         u = params[CTRL_P.u_safe]
-    elif n_rep > 0:  # held: the output, every controller state kept (a copy: numba's runtime, out of line)
-        u = HELD(params, state, fuzzy, m, r, diag)
-    else:  # a small kernel (inline="always") is inlined here, a big one called (LLVM inlines it)
+    else:  # one call site: a small kernel (inline="always") is inlined here, a big one called (LLVM inlines it)
+        saved = state.copy() if n_rep > 0 else state[:0]  # held: the output, every controller state kept
         u = KERNEL(params, state, fuzzy, m, r, diag)
+        for i in range(len(CTRL_S), len(saved)):
+            state[i] = saved[i]
     diag[DIAG.u_raw] = u
     if not np.isfinite(u):
         state[CTRL_S.fault] = 1.0
@@ -155,5 +142,4 @@ def kernel_tag(kernel) -> str:
 @functools.lru_cache(maxsize=None)
 def step_for(kernel):
     """The compiled :func:`controller_step` of ``kernel`` (one per kernel and process)."""
-    held = variant(held_step, kernel_tag(kernel), {"KERNEL": kernel})
-    return variant(controller_step, kernel_tag(kernel), {"KERNEL": kernel, "HELD": held})
+    return variant(controller_step, kernel_tag(kernel), {"KERNEL": kernel})

@@ -50,19 +50,13 @@ __all__ = ["bound", "cache_root", "entry", "generated_file", "njit", "numba_thre
 _NOT_INHERITED = ("cache", "nopython", "forceobj")
 
 
-def njit(*args: Any, refcounts: bool = True, **options: Any) -> Any:
+def njit(*args: Any, **options: Any) -> Any:
     """numba's ``njit`` without its per-file disk cache (``cache=`` is accepted and dropped).
 
     A library kernel is compiled in each process that uses it, or (the loops, the controller steps,
     the plant of each load kind) inside a :func:`variant`'s generated module, which numba caches.
-    ``refcounts=False`` (numba's ``_nrt=False``) compiles a function that allocates no array and returns
-    none without numba's reference counts: a function compiled apart (``forceinline``, the loops) otherwise
-    increments and decrements the count of each array argument and view it takes, two calls into numba's
-    runtime each, per call ([D38]).  Its arrays live in the caller, which holds them for the call.  Every
-    kernel states its own choice: numba would otherwise compile a callee with its caller's.
     """
     options.pop("cache", None)
-    options["_nrt"] = refcounts
     return numba.njit(*args, **options)
 
 

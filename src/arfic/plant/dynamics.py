@@ -323,7 +323,7 @@ def _rk4_steps(
     return s, q, guess, event, touched
 
 
-@njit(cache=True, inline="always", refcounts=False)
+@njit(cache=True, inline="always")
 def rk4_advance(
     x: np.ndarray, u: float, exo: np.ndarray | tuple, h: float, n: int, p: np.ndarray, load: np.ndarray
 ) -> int:
@@ -387,7 +387,7 @@ def rk4_advance(
     return 3 if event == 0 and touched else event
 
 
-@njit(cache=True, inline="always", refcounts=False)
+@njit(cache=True, inline="always")
 def period_advance(
     x: np.ndarray,
     u: float,

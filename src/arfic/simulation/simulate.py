@@ -84,7 +84,7 @@ def _open_loop_inputs(ref, load, dist, k0, n, dt, R, E):
         exogenous(t, load, dist, E[k])
 
 
-@njit(cache=True, inline="always", refcounts=False)
+@njit(cache=True, inline="always")
 def _sense(t, x, p, load, exo, sp, noise_row, sstate, meas):
     """Sensors at the start of a period; returns the true F_L [N]."""
     FL = load_force(x, exo, p, load)
@@ -116,7 +116,7 @@ def _record(rec, k, x, FL, u, meas, diag):
 STEP = controller_step
 
 
-@njit(cache=True, nogil=True, refcounts=False)  # threads can share one warm process (and a worker's watchdog runs)
+@njit(cache=True, nogil=True)  # threads can share one warm process (and a worker's watchdog runs)
 def _run_compiled(
     x, p, load, R, E, sp, noise, cparams, cstate, fuzzy, k0, n_steps, n_sub, dt, rec, meas, diag, sstate, rig
 ):
