@@ -39,22 +39,14 @@ KERNEL = _no_kernel
 
 
 @njit(cache=True, inline="always")
-def _check_channel(params, state, i, v, t, seeded, T):
-    """(bad, non-finite) for channel ``i``'s sample ``v`` [its unit] at ``t`` [s] against its range and its rate
-    from the last good sample (≥ T apart); a good sample becomes the channel's last good value and time.
-
-    The channel's limits are read here, not all before the first channel: the 15 numbers held across the
-    five checks spilled to the stack and back (``params`` and ``state`` are distinct arrays, so the same values).
-    """
+def _check_channel(v, t, lo, hi, rate, good, t_good, seeded, T):
+    """(bad, non-finite) for one sample against its range and its rate from the last good sample (≥ T apart)."""
     if not np.isfinite(v):
         return True, True
-    k = CTRL_P.lo_x_p + 3 * i  # lo, hi, rate of each channel in a row (CHANNELS' order)
-    if v < params[k] or v > params[k + 1]:
+    if v < lo or v > hi:
         return True, False
-    good, t_good = state[CTRL_S.good_x_p + i], state[CTRL_S.good_t_x_p + i]
-    if seeded and abs(v - good) > params[k + 2] * max(t - t_good, T) * (1.0 + 1e-9):
+    if seeded and abs(v - good) > rate * max(t - t_good, T) * (1.0 + 1e-9):
         return True, False
-    state[CTRL_S.good_x_p + i], state[CTRL_S.good_t_x_p + i] = v, t
     return False, False
 
 
@@ -74,10 +66,18 @@ def plausible(params, state, m):
     # the last good values are the state's slots good_* and good_t_* (each channel's in a row, in CHANNELS'
     # order); no list or array is made: an allocation per period cost the fast loop a third of its time
     for i in range(5):
-        bad, nf = _check_channel(params, state, i, m[MEAS.x_p + i], t, seeded, T)
+        # each channel's limits read at its check, not all 15 before the first (held across the five, they spilled
+        # to the stack and back; params and state are distinct arrays, so the same values); scalars passed, so the
+        # inlined check takes no array reference
+        k, v = CTRL_P.lo_x_p + 3 * i, m[MEAS.x_p + i]
+        bad, nf = _check_channel(
+            v, t, params[k], params[k + 1], params[k + 2], state[S.good_x_p + i], state[S.good_t_x_p + i], seeded, T
+        )
         if bad:  # the channel keeps its last good value and time
             n_rep += 1
             nonfin = nonfin or nf
+        else:
+            state[S.good_x_p + i], state[S.good_t_x_p + i] = v, t
     unrecoverable = n_rep > 0 and not seeded
     if not unrecoverable:
         state[S.good_seeded] = 1.0
