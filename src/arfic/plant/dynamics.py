@@ -204,7 +204,7 @@ def derivatives(
     Ffc = friction(c.F_fc0, c.eta, v)[0]
     # Eq 1: m ẍ_p = P1 A1 − P2 A2 − b ẋ_p − F_L + G − F_fc + f
     acc = (A1 * P1 - A2 * P2 - c.b * v - FL + c.G - Ffc + c.f) * c.inv_m
-    if (xp > c.x_max or xp < c.x_min) and c.stops != 0.0:  # a stiff, damped stop ([D25]): it pushes, never pulls
+    if c.stops != 0.0 and (xp > c.x_max or xp < c.x_min):  # a stiff, damped stop ([D25]): it pushes, never pulls
         if xp > c.x_max:
             F_stop = max(c.k_stop * (xp - c.x_max) + c.c_stop * v, 0.0)
         else:
