@@ -45,7 +45,7 @@ def _check_channel(v, t, lo, hi, rate, good, t_good, seeded, T):
         return True, True
     if v < lo or v > hi:
         return True, False
-    if seeded != 0.0 and abs(v - good) > rate * max(t - t_good, T) * (1.0 + 1e-9):
+    if seeded and abs(v - good) > rate * max(t - t_good, T) * (1.0 + 1e-9):
         return True, False
     return False, False
 
@@ -59,30 +59,26 @@ def plausible(params, state, m):
     channel's last good value, a good one becomes the last good value.  A bad sample with no good
     value before it (the first period) is unrecoverable.
     """
-    P = CTRL_P
     S = CTRL_S
-    t, T = m[MEAS.t], params[P.dt]
-    seeded = state[S.good_seeded]
-    lims = (
-        (params[P.lo_x_p], params[P.hi_x_p], params[P.rate_x_p]),
-        (params[P.lo_v], params[P.hi_v], params[P.rate_v]),
-        (params[P.lo_P1], params[P.hi_P1], params[P.rate_P1]),
-        (params[P.lo_P2], params[P.hi_P2], params[P.rate_P2]),
-        (params[P.lo_F_L], params[P.hi_F_L], params[P.rate_F_L]),
-    )
-    vals = (m[MEAS.x_p], m[MEAS.v], m[MEAS.P1], m[MEAS.P2], m[MEAS.F_L])
+    t, T = m[MEAS.t], params[CTRL_P.dt]
+    seeded = state[S.good_seeded] != 0.0  # tested once, not in each channel
     n_rep, nonfin = 0, False
     # the last good values are the state's slots good_* and good_t_* (each channel's in a row, in CHANNELS'
     # order); no list or array is made: an allocation per period cost the fast loop a third of its time
     for i in range(5):
-        lo, hi, rate = lims[i]
-        bad, nf = _check_channel(vals[i], t, lo, hi, rate, state[S.good_x_p + i], state[S.good_t_x_p + i], seeded, T)
+        # each channel's limits read at its check, not all 15 before the first (held across the five, they spilled
+        # to the stack and back; params and state are distinct arrays, so the same values); scalars passed, so the
+        # inlined check takes no array reference
+        k, v = CTRL_P.lo_x_p + 3 * i, m[MEAS.x_p + i]
+        bad, nf = _check_channel(
+            v, t, params[k], params[k + 1], params[k + 2], state[S.good_x_p + i], state[S.good_t_x_p + i], seeded, T
+        )
         if bad:  # the channel keeps its last good value and time
             n_rep += 1
             nonfin = nonfin or nf
         else:
-            state[S.good_x_p + i], state[S.good_t_x_p + i] = vals[i], t
-    unrecoverable = n_rep > 0 and seeded == 0.0
+            state[S.good_x_p + i], state[S.good_t_x_p + i] = v, t
+    unrecoverable = n_rep > 0 and not seeded
     if not unrecoverable:
         state[S.good_seeded] = 1.0
     return (
