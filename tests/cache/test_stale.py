@@ -58,6 +58,14 @@ LOOP = textwrap.dedent("""
 """)
 
 
+def _edit(path: Path, text: str) -> None:
+    """``path`` rewritten as an editor would, its mtime moved on: Python's own .pyc is keyed on the
+    source's whole-second mtime and size, which an edit of the same length within the second keeps."""
+    old = path.stat().st_mtime_ns
+    path.write_text(text)
+    os.utime(path, ns=(old + 2_000_000_000, old + 2_000_000_000))
+
+
 def _run(src: Path, cache: Path, script: str, *args: str) -> dict:
     """``src/script src *args`` in a fresh process with arfic's cache in ``cache``: its last JSON line."""
     env = {**os.environ, "XDG_CACHE_HOME": str(cache)}
@@ -79,11 +87,11 @@ def test_an_edit_of_a_function_the_loop_calls_rebuilds_the_loop(tmp_path):
     assert first["value"] == 6.0 and first["hits"] == 0  # 2 × (2·1 + 1)
     again = _run(src, cache, "loop.py")
     assert again == {**first, "hits": 1}  # served from the disk cache, from the same generated file
-    (src / "helper.py").write_text(HELPER.format(value="3.0"))  # loop.py and kernel.py unchanged
+    _edit(src / "helper.py", HELPER.format(value="3.0"))  # loop.py and kernel.py unchanged
     edited = _run(src, cache, "loop.py")
     assert edited["value"] == 8.0, "the loop compiled against the old helper was served"
     assert edited["hits"] == 0 and edited["file"] != first["file"]
-    (src / "helper.py").write_text(HELPER.format(value="2.0"))
+    _edit(src / "helper.py", HELPER.format(value="2.0"))
     back = _run(src, cache, "loop.py")
     assert back == {**first, "hits": 1}  # the first version's module and code, still valid
     # the library functions themselves are never in numba's per-file cache (they could be linked stale)
@@ -93,7 +101,7 @@ def test_an_edit_of_a_function_the_loop_calls_rebuilds_the_loop(tmp_path):
 
 
 LONG_LIVED = textwrap.dedent("""
-    import json, pathlib, sys
+    import json, os, pathlib, sys
     sys.path.insert(0, sys.argv[1])
     from arfic.core.cache import njit, variant
     import helper
@@ -104,7 +112,10 @@ LONG_LIVED = textwrap.dedent("""
 
     GAIN = None
     if sys.argv[2] == "edit":  # the source changes on disk while this process runs
-        pathlib.Path(sys.argv[1], "helper.py").write_text(sys.argv[3])
+        p = pathlib.Path(sys.argv[1], "helper.py")
+        t = p.stat().st_mtime_ns + 2_000_000_000  # moved on, as an editor's write (.pyc: mtime and size)
+        p.write_text(sys.argv[3])
+        os.utime(p, ns=(t, t))
     loop = variant(scaled, "v", {"GAIN": helper.gain})  # made after the edit, from the imported code
     print(json.dumps({"value": loop(1.0), "hits": sum(loop.stats.cache_hits.values())}))
 """)
