@@ -560,6 +560,40 @@ def test_a_worker_dying_while_points_are_submitted(tmp_path, monkeypatch):
     assert read_manifest(tmp_path / "o")["worker_restarts"] == 1
 
 
+@pytest.mark.skipif(engine_mod.default_start_method() != "fork", reason="patches the forked workers")
+def test_points_in_tasks_of_several_keep_each_row_and_retry_only_the_dead_point(tmp_path, monkeypatch):
+    # 24 points on 2 workers go in tasks of 2 (engine.dask_task_sizes); the second point of a task kills
+    # its worker once: the first, finished before, is not run again; the rows are those of --jobs 1
+    plan = expand(tiny_base(), [], parse_sample(["plant_scale.m=uniform(0.8,1.2)"]), n=24, seed=3)
+    assert engine_mod.dask_task_sizes(24, 2)[:3] == [2, 2, 2]
+    victim, ran = plan.inputs[5]["plant_scale.m"], tmp_path / "ran"
+    real = engine_mod.run_point
+
+    def run(data, name="scenario", timeseries=None):
+        m = data["plant_scale"]["m"]
+        with open(ran, "a") as f:
+            f.write(f"{m!r}\n")
+        if m == victim and not (tmp_path / "marker").exists():
+            (tmp_path / "marker").write_text("killed once")
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(data, name, timeseries)
+
+    monkeypatch.setattr(engine_mod, "run_point", run)
+    res = run_plan(plan, tmp_path / "o", jobs=2, progress=False)
+    assert [r["attempts"] for r in res.rows] == [2 if i == 5 else 1 for i in range(24)]
+    assert res.rows[5]["worker_error"] == "worker died on attempt 1 (killed by SIGKILL); retried"
+    runs = ran.read_text().split()
+    assert runs.count(repr(plan.inputs[4]["plant_scale.m"])) == 1  # its task's first point: finished, kept
+    assert runs.count(repr(victim)) == 2
+    monkeypatch.setattr(engine_mod, "run_point", real)
+    alone = run_plan(plan, tmp_path / "p", jobs=1, progress=False).rows
+    how = ("attempts", "worker_error")
+    assert same_rows(
+        [{k: v for k, v in r.items() if k not in how} for r in res.rows],
+        [{k: v for k, v in r.items() if k not in how} for r in alone],
+    )
+
+
 def test_a_failing_worker_warm_up_is_loud(monkeypatch):
     def broken(points, name="scenario"):
         raise WarmUpError("no luck")

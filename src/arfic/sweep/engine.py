@@ -35,10 +35,11 @@ import tempfile
 import threading
 import time
 import uuid
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from multiprocessing import connection
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Any, Collection, Iterable, Iterator, Mapping, Sequence
 
 from arfic.core.errors import ConfigError
 from arfic.core.extensions import ensure as ensure_extensions, loaded as loaded_extensions
@@ -161,6 +162,7 @@ def compiled_here() -> int:
 # ------------------------------------------------------------------ workers
 _SLOTS = None  # worker: shared array [pid, point] per slot
 _SLOT = -1
+_ROWS = None  # worker: (the write end of the engine's row pipe, its lock)
 _COMPILED_BEFORE = 0  # worker: compiled_here() inherited from the parent (fork)
 
 
@@ -195,8 +197,9 @@ def _init_worker(
     info,
     extensions: tuple[str, ...] = (),
     calibrations: str | None = None,
+    rows=None,
 ) -> None:
-    global _SLOTS, _SLOT, _COMPILED_BEFORE
+    global _SLOTS, _SLOT, _COMPILED_BEFORE, _ROWS
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what an interrupt does
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent(parent)
@@ -209,7 +212,7 @@ def _init_worker(
     with counter.get_lock():
         _SLOT = counter.value
         counter.value += 1
-    _SLOTS = slots
+    _SLOTS, _ROWS = slots, rows
     if _SLOT < len(slots) // 2:
         slots[2 * _SLOT], slots[2 * _SLOT + 1] = os.getpid(), -1
     try:
@@ -233,6 +236,18 @@ def _worker_run(index: int, data: dict, name: str, timeseries: str | None) -> di
     finally:
         if _SLOTS is not None and 0 <= _SLOT < len(_SLOTS) // 2:
             _SLOTS[2 * _SLOT + 1] = -1
+
+
+def _worker_run_points(batch: Sequence[tuple[int, dict, str | None]], name: str) -> int:
+    """Run the ``(index, data, timeseries)`` points of one task in turn, each row sent to the parent through
+    the engine's row pipe as soon as the point ends (so it is written and survives an interrupt as a
+    point of its own task does); returns how many ran."""
+    conn, lock = _ROWS
+    for index, data, timeseries in batch:
+        row = _worker_run(index, data, name, timeseries)
+        with lock:
+            conn.send((index, row))
+    return len(batch)
 
 
 def _ping() -> int:
@@ -301,6 +316,11 @@ class LocalEngine:
         counter = self.ctx.Value("i", 0)
         barrier = self.ctx.Barrier(self.jobs + 1)
         errors, info = self.ctx.Queue(), self.ctx.Queue()
+        self._close_rows()
+        # the rows of tasks of several points, one message per point as it ends (map); the workers hold the
+        # write end, so reading gives EOF once every worker of this pool has ended
+        self._rows, writer = self.ctx.Pipe(duplex=False)
+        self._rows_eof = False
         self._ex = ProcessPoolExecutor(
             max_workers=self.jobs,
             mp_context=self.ctx,
@@ -316,6 +336,7 @@ class LocalEngine:
                 info,
                 self.extensions,
                 self.calibrations,
+                (writer, self.ctx.Lock()),
             ),
         )
         pings = []
@@ -335,6 +356,7 @@ class LocalEngine:
             raise WarmUpError(msg) from None
         for p in pings:
             p.result()
+        writer.close()  # every worker is started (a pool that loses one breaks; it never starts another)
         #: signatures each worker compiled itself (0: it got every loop from the parent or the cache)
         self.worker_compiles = dict(info.get(timeout=5.0) for _ in range(self.jobs))
         self._procs = dict(getattr(self._ex, "_processes", {}) or {})
@@ -360,9 +382,15 @@ class LocalEngine:
         if manager is not None:
             manager.join(timeout=5.0)
 
+    def _close_rows(self) -> None:
+        rows, self._rows = getattr(self, "_rows", None), None
+        if rows is not None:
+            rows.close()
+
     def close(self) -> None:
         """Stop the workers (running points are abandoned)."""
         self._kill()
+        self._close_rows()
         shutil.rmtree(self.calibrations, ignore_errors=True)
 
     def __enter__(self) -> "LocalEngine":
@@ -394,7 +422,7 @@ class LocalEngine:
         self.restarts += 1
         self._start()
 
-    def _dead_points(self, inflight: Mapping[Any, int]) -> list[tuple[int, int]]:
+    def _dead_points(self, points: Collection[int]) -> list[tuple[int, int]]:
         """``(point, exit code)`` of each point running on a worker that died by itself (not stopped by the pool)."""
         # The broken pool's manager thread terminates the other workers and reaps them all meanwhile; an exit
         # code read before it is done can be None (Popen.poll gives None to the thread that loses the waitpid
@@ -413,63 +441,102 @@ class LocalEngine:
                 if running.get(pid, -1) >= 0:
                     dead.append((running[pid], code))
         if not culprit:  # a worker ended by SIGTERM, like those the pool stops: every running point is a suspect
-            dead = [(i, -signal.SIGTERM) for i in running.values() if i >= 0 and i in inflight.values()]
+            dead = [(i, -signal.SIGTERM) for i in running.values() if i >= 0 and i in points]
         return dead
 
-    def map(self, items: Iterable[tuple[int, dict, str | None]]) -> Iterator[tuple[int, dict[str, Any]]]:
+    def _read_rows(self, block: bool = False) -> list[tuple[int, dict[str, Any]]]:
+        """The rows in the row pipe now (``block``: at least one, the pipe has it)."""
+        got: list[tuple[int, dict[str, Any]]] = []
+        while not self._rows_eof and self._rows.poll(None if block and not got else 0):
+            try:
+                got.append(self._rows.recv())
+            except (EOFError, OSError):  # every worker ended (one maybe in the middle of a row: lost, run again)
+                self._rows_eof = True
+        return got
+
+    def map(
+        self, items: Iterable[tuple[int, dict, str | None]], total: int | None = None
+    ) -> Iterator[tuple[int, dict[str, Any]]]:
         """Run ``(index, scenario mapping, timeseries path or None)`` items; yields ``(index, row)``.
 
-        Rows come back as they finish.  A point whose worker dies is retried
-        once on a fresh pool; a second death is its row (``event`` =
-        ``"worker_died"``).  Closing the generator (or an exception in the
-        caller, e.g. KeyboardInterrupt) stops the workers.
+        Rows come back as they finish.  With ``total`` (how many items there are) the points go in
+        tasks of several (:func:`dask_task_sizes`: up to 8, shrinking to 1 towards the end), each row
+        sent back as its point ends; without, a task per point.  A point whose worker dies is
+        retried once on a fresh pool, alone; a second death is its row (``event`` =
+        ``"worker_died"``); the points of its task that had not run go again without counting.
+        Closing the generator (or an exception in the caller, e.g. KeyboardInterrupt) stops the workers.
         """
         source = iter(items)  # taken as points are sent: a point's scenario is built when it goes out
-        queue: list[tuple[int, dict, str | None]] = []  # points to run again, the next last
+        sizes = iter(dask_task_sizes(total, self.jobs)) if total else iter(())
+        queue: list[list[tuple[int, dict, str | None]]] = []  # tasks to send again (retries alone), the next last
+        task: list[tuple[int, dict, str | None]] = []  # the next task's points
         attempts: dict[int, int] = {}
         notes: dict[int, str] = {}
-        inflight: dict[Future, int] = {}
+        inflight: dict[Future, set[int]] = {}  # each task's points whose rows have not come back
+        owner: dict[int, set[int]] = {}  # a point's entry of inflight
         by_index = {}
         limit = 2 * self.jobs
+        wake = _Wake()  # a task that ends wakes the wait below, as a row does
 
-        def refill() -> None:
-            if not queue:
-                queue.extend(itertools.islice(source, 1))
+        def take() -> None:
+            if not task:
+                task.extend(queue.pop() if queue else itertools.islice(source, next(sizes, 1)))
+
+        def finished(got) -> Iterator[tuple[int, dict[str, Any]]]:
+            for idx, row in got:
+                left = owner.pop(idx, None)
+                if left is None:
+                    continue
+                left.discard(idx)
+                row = dict(row)
+                row["attempts"] = attempts[idx]
+                row["worker_error"] = notes.get(idx, "")
+                by_index.pop(idx, None)
+                yield idx, row
 
         try:
-            refill()
-            while queue or inflight:
+            take()
+            while task or inflight:
                 broken = False
-                while queue and len(inflight) < limit:
-                    idx, data, ts = queue[-1]
+                while task and len(inflight) < limit:
                     try:
-                        fut = self.submit(data, idx, ts)
+                        if len(task) == 1:
+                            idx, data, ts = task[0]
+                            fut = self.submit(data, idx, ts)
+                        else:
+                            fut = self._ex.submit(_worker_run_points, list(task), self.name)
                     except BrokenProcessPool:  # a worker died while points were being submitted
                         broken = True
                         break
-                    queue.pop()
-                    refill()
-                    by_index[idx] = (idx, data, ts)
-                    attempts[idx] = attempts.get(idx, 0) + 1
-                    inflight[fut] = idx
-                done, _ = wait(inflight, timeout=1.0, return_when=FIRST_COMPLETED)
-                for f in done:
-                    idx = inflight.pop(f)
+                    inflight[fut] = left = {item[0] for item in task}
+                    for item in task:
+                        by_index[item[0]] = item
+                        attempts[item[0]] = attempts.get(item[0], 0) + 1
+                        owner[item[0]] = left
+                    task.clear()
+                    take()
+                    fut.add_done_callback(wake.set)
+                connection.wait([wake.r] if self._rows_eof else [self._rows, wake.r], timeout=1.0)
+                wake.clear()
+                yield from finished(self._read_rows())
+                for f in [f for f in inflight if f.done()]:
                     try:
                         row = f.result()
                     except BrokenProcessPool:
                         broken = True
-                        inflight[f] = idx
                         continue
-                    row = dict(row)
-                    row["attempts"] = attempts[idx]
-                    row["worker_error"] = notes.get(idx, "")
-                    by_index.pop(idx, None)
-                    yield idx, row
+                    left = inflight.pop(f)
+                    if isinstance(row, dict):  # a task of one point: its row
+                        yield from finished([(next(iter(left)), row)])
+                    while left and not self._rows_eof:  # a task sends its rows before it ends: they are in the pipe
+                        yield from finished(self._read_rows(block=True))
                 if broken:
-                    dead = dict(self._dead_points(inflight))
-                    lost = list(inflight.values())
+                    # every worker has ended once _dead_points returns: read the rows they sent
+                    dead = dict(self._dead_points(set().union(*inflight.values())))
+                    yield from finished(self._read_rows())
+                    lost = sorted(set().union(*inflight.values()))
                     inflight.clear()
+                    owner.clear()
                     self._kill()
                     self.restarts += 1
                     retry = []
@@ -492,14 +559,47 @@ class LocalEngine:
                         else:
                             attempts[idx] -= 1  # not its fault: run again without counting
                         retry.append(by_index[idx])
-                    queue.extend(retry[::-1])
-                    refill()
-                    if queue:
+                    if task:  # the task the broken pool refused goes after the retries
+                        queue.append(list(task))
+                        task.clear()
+                    queue.extend([item] for item in retry[::-1])
+                    take()
+                    if task:
                         self._start()
         finally:
-            if inflight:
-                for f in inflight:
-                    f.cancel()
+            for f in inflight:
+                f.cancel()
+            wake.close()
+
+
+class _Wake:
+    """A pipe that wakes :func:`multiprocessing.connection.wait` from another thread (a Future's callback)."""
+
+    def __init__(self) -> None:
+        self.r, self._w = os.pipe()
+        os.set_blocking(self.r, False)
+        os.set_blocking(self._w, False)
+        self._lock = threading.Lock()
+
+    def set(self, _future: Any = None) -> None:
+        with self._lock:  # never a write to a closed (or reused) descriptor
+            if self._w >= 0:
+                try:
+                    os.write(self._w, b".")
+                except BlockingIOError:  # full: awake already
+                    pass
+
+    def clear(self) -> None:
+        try:
+            os.read(self.r, 4096)
+        except BlockingIOError:
+            pass
+
+    def close(self) -> None:
+        with self._lock:
+            os.close(self._w)
+            self._w = -1
+        os.close(self.r)
 
 
 def _signal_text(code: int) -> str:
@@ -656,9 +756,11 @@ class DaskEngine:
         """Run ``fn(*args)`` on a worker; a ``distributed`` Future (``.result()`` as in :meth:`LocalEngine.call`)."""
         return self.client.submit(fn, *args, pure=False)
 
-    def map(self, items: Iterable[tuple[int, dict, str | None]]) -> Iterator[tuple[int, dict[str, Any]]]:
-        """As :meth:`LocalEngine.map`, in tasks of a few points each; a task whose worker died twice
-        gives each of its points a row that says so (KilledWorker).
+    def map(
+        self, items: Iterable[tuple[int, dict, str | None]], total: int | None = None
+    ) -> Iterator[tuple[int, dict[str, Any]]]:
+        """As :meth:`LocalEngine.map` (``total`` is not needed: the items are listed), in tasks of a few
+        points each; a task whose worker died twice gives each of its points a row that says so (KilledWorker).
 
         A task per point costs the scheduler (on the same cores, on a small machine) about as much as
         a short point: Dask's advice is tasks of 100 ms or more.  The points go in tasks of

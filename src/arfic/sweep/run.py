@@ -217,7 +217,7 @@ def run_plan(
                     if keep_timeseries
                     else (lambda i: None)
                 )
-                for i, r in engine.map((i, plan.scenarios[i], ts(i)) for i in pending):
+                for i, r in engine.map(((i, plan.scenarios[i], ts(i)) for i in pending), total=len(pending)):
                     if "first_result_s" not in timings:
                         timings["first_result_s"] = time.perf_counter() - t0
                         lf.extra["first_result_unix_s"] = time.time()
