@@ -23,7 +23,7 @@ from arfic.sweep.engine import (
 )
 from arfic.sweep.spec import Plan, Requirement, structure
 from arfic.sweep.store import PARTS, Columns, finished_rows, write_results
-from arfic.sweep.summary import finite, write_summary
+from arfic.sweep.summary import finite, import_figure, write_summary
 
 #: Row keys that describe how a point ran, not what it computed (left out of the resume check).
 _HOW = {"attempts", "worker_error"}
@@ -226,6 +226,8 @@ def run_plan(
                     unwritten.append(row)
                     if on_row is not None:
                         on_row(i, row)
+                    if len(rows) == len(stored) + 1:  # while the workers run, not alone after the last point
+                        import_figure()
                     if bar is not None:
                         bar.update(1)
                     if time.monotonic() - last >= flush_s:

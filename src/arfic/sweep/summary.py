@@ -59,6 +59,13 @@ def finite(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
+def import_figure() -> None:
+    """Import what :func:`figure` draws with (matplotlib's figure and Agg canvas: 0.6 s of CPU in a fresh
+    process); :func:`arfic.sweep.run_plan` does it while the workers run, not after the last point."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+
 def figure(
     rows: Sequence[Mapping[str, Any]], inputs: Sequence[str], requirements: Sequence[Requirement]
 ) -> tuple[bytes, str] | None:
