@@ -461,7 +461,7 @@ class LocalEngine:
 
         Rows come back as they finish.  With ``total`` (how many items there are) the points go in
         tasks of several (:func:`dask_task_sizes`: up to 8, shrinking to 1 towards the end), each row
-        sent back as its point ends; without, a task per point.  A point whose worker dies is
+        sent back as its point ends ([D36]); without, a task per point.  A point whose worker dies is
         retried once on a fresh pool, alone; a second death is its row (``event`` =
         ``"worker_died"``); the points of its task that had not run go again without counting.
         Closing the generator (or an exception in the caller, e.g. KeyboardInterrupt) stops the workers.
