@@ -28,10 +28,22 @@ KEYS = [
 ]
 
 
-def _dispatch_features() -> str:
-    from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+#: The suite runs with numpy's CPU choices pinned ([D39], tests/conftest.py): the runs here take the
+#: machine's own choices, which each variant then turns down.
+PINNED = ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS", "NPY_DISABLE_CPU_FEATURES")
+UNPINNED = {k: v for k, v in os.environ.items() if k not in PINNED}
 
-    return " ".join(f for f in __cpu_dispatch__ if __cpu_features__.get(f) and f not in __cpu_baseline__)
+FEATURES = """
+from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+print(" ".join(f for f in __cpu_dispatch__ if __cpu_features__.get(f) and f not in __cpu_baseline__))
+"""
+
+
+def _dispatch_features() -> str:
+    """numpy's dispatched features that this CPU has, beyond the baseline (asked of an unpinned process)."""
+    out = subprocess.run([sys.executable, "-c", FEATURES], env=UNPINNED, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout.strip()
 
 
 VARIANTS = {
@@ -42,7 +54,7 @@ VARIANTS = {
 
 
 def _bytes(extra: dict[str, str]) -> dict:
-    env = {**os.environ, **extra}
+    env = {**UNPINNED, **extra}
     out = subprocess.run(
         [sys.executable, str(HERE / "bytes_of_runs.py"), *KEYS], env=env, capture_output=True, text=True, timeout=900
     )
