@@ -5,7 +5,8 @@ import os
 
 from arfic.core import portable
 
-assert portable.pin(), "numpy loaded before the suite could pin its CPU choices (arfic.core.portable, [D39])"
+# whatever the environment says: the suite's numbers are those of any machine
+assert portable.pin(force=True), "numpy loaded before the suite could pin its CPU choices (arfic.core.portable, [D39])"
 
 from hypothesis import settings  # noqa: E402
 

@@ -61,6 +61,26 @@ def test_tune_resumes_and_writes_its_results(tmp_path):
     assert all(np.array_equal(np.asarray(kept[k]), np.asarray(history[k]), equal_nan=True) for k in history.columns)
 
 
+#: A short tune's result as written on an AMD EPYC (no AVX-512) with numpy's CPU choices pinned ([D39],
+#: tests/conftest.py). Unpinned (OpenBLAS's FMA kernels, OPENBLAS_CORETYPE=Haswell) the same tune ends
+#: elsewhere in the last bits: J 0x1.0d0413fb80648p-3, k1 0x1.9fae0a7ba2ef5p+4 (CMA-ES samples and
+#: decomposes its covariance through BLAS).
+TUNE_6 = {
+    "J": "0x1.0d0413fb80c74p-3",
+    "k1": "0x1.9fae0a7ba2ec8p+4",
+    "k2s1": "0x1.ed870c18d40edp+23",
+    "k3s1": "0x1.4ea5e9bc9e99dp-21",
+}
+
+
+def test_a_tune_gives_the_same_bits_on_any_cpu(tmp_path):
+    gains = {"k1": 56.0, "k2s1": 1.86e7, "k3s1": 5e-7}
+    r = tune([SHORT], gains, tmp_path / "t", seeds=(0,), generations=6, popsize=4, jobs=1, progress=lambda m: None)
+    got = {"J": r["J_tuned"].hex(), **{k: float(v["tuned"]).hex() for k, v in r["gains"].items()}}
+    assert got == TUNE_6
+    assert json.loads((tmp_path / "t" / "manifest.json").read_text())["numerics"]["pinned"]
+
+
 def test_cli_tune_bad_input(tmp_path):
     sc = tmp_path / "s.toml"
     sc.write_text('[controller]\nkind = "arc"\n')

@@ -397,8 +397,7 @@ def test_the_clock_is_anchored_on_the_first_measurements_own_number(tmp_path):
     assert run_control(opts, transport=_TimedRig(100, lost=1), say=lambda s: None) == 0
     log = _log(out)
     first = np.flatnonzero(log["seq"] >= 0)[0]
-    # 1 ns: the loop's clock counts from boot, whose seconds carry 7e-12 s of rounding after 10 h of uptime
-    assert log["seq"][first] == 1 and log["deadline"][first] == pytest.approx(1e-3, abs=1e-9)
+    assert log["seq"][first] == 1 and log["deadline"][first] == pytest.approx(1e-3, abs=1e-12)
     assert log["arrival"][first] == pytest.approx(opts.guard_s, abs=1e-9)  # s
 
 

@@ -36,12 +36,13 @@ def _wanted() -> dict[str, str]:
     return {**_BLAS, "NPY_DISABLE_CPU_FEATURES": _NUMPY_DISPATCH} if (major, minor) >= (2, 4) else dict(_BLAS)
 
 
-def pin() -> bool:
-    """Set the generic choices in ``os.environ`` (each one the user has not set) if numpy has not
-    loaded yet; return whether the process now has them (see :func:`state`)."""
+def pin(force: bool = False) -> bool:
+    """Set the generic choices in ``os.environ`` (each one the user has not set; ``force``: every one) if
+    numpy has not loaded yet; return whether the process now has them (see :func:`state`)."""
     if "numpy" not in sys.modules:
         for k, v in _wanted().items():
-            os.environ.setdefault(k, v)
+            if force or k not in os.environ:
+                os.environ[k] = v
     return state()["pinned"]
 
 
@@ -50,7 +51,7 @@ def state() -> dict[str, object]:
     whether they are the generic ones, so that results do not depend on this CPU."""
     want = _wanted()
     got: dict[str, object] = {k: os.environ.get(k) for k in want}
-    got["pinned"] = len(want) == 3 and all(os.environ.get(k) == v for k, v in want.items())
+    got["pinned"] = "NPY_DISABLE_CPU_FEATURES" in want and all(os.environ.get(k) == v for k, v in want.items())
     return got
 
 

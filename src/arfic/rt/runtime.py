@@ -394,7 +394,7 @@ def control_loop(
             bad_in_row += 1
             flags |= lg.F_NO_MEAS
             row[:] = nan
-            row[0], row[2], row[3], row[C_FLAGS] = j, D - anchor0, lateness, flags
+            row[0], row[2], row[3], row[C_FLAGS] = j, (anchor - anchor0) + expect * T, lateness, flags
             header[0] = j + 1
             j += 1
             expect += 1
@@ -458,7 +458,7 @@ def control_loop(
         row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (
             j,
             seq,
-            D - anchor0,
+            (anchor - anchor0) + seq * T,  # D less anchor0, without the rounding of the clock's seconds since boot
             lateness,
             arrival,
             t_sent - t_arr,
