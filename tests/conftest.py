@@ -5,8 +5,7 @@ import os
 
 from arfic.core import portable
 
-# whatever the environment says: the suite's numbers are those of any machine
-assert portable.pin(force=True), "numpy loaded before the suite could pin its CPU choices (arfic.core.portable, [D39])"
+assert portable.pin(), "numpy loaded before the suite could pin its CPU choices (arfic.core.portable, [D39])"
 
 from hypothesis import settings  # noqa: E402
 

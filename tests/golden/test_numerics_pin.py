@@ -37,15 +37,16 @@ def _probe(how: str, **env: str) -> dict:
     return json.loads(out.stdout)
 
 
-def test_the_command_pins_before_numpy_loads_and_keeps_a_users_choice():
+def test_the_command_pins_before_numpy_loads_whatever_the_environment_says():
     pinned = _probe("command")
     assert pinned["state"]["pinned"] and pinned["state"]["OPENBLAS_CORETYPE"] == "Prescott"
     # the same bits as with the generic choices set by hand
     by_hand = _probe("plain", OPENBLAS_CORETYPE="Prescott", OPENBLAS_NUM_THREADS="1", **_npy())
     assert pinned["bits"] == by_hand["bits"]
     assert not _probe("plain")["state"]["pinned"]  # a library user who sets nothing is told so
-    own = _probe("command", OPENBLAS_CORETYPE="Haswell")
-    assert own["state"]["OPENBLAS_CORETYPE"] == "Haswell" and not own["state"]["pinned"]
+    # the environment's own choice of kernel does not move the command's numbers either
+    forced = _probe("command", OPENBLAS_CORETYPE="Haswell", NPY_DISABLE_CPU_FEATURES="X86_V3")
+    assert forced["state"]["pinned"] and forced["bits"] == pinned["bits"]
 
 
 def _npy() -> dict[str, str]:

@@ -5,7 +5,7 @@ A run's path keeps clear of both ([D22]), but CMA-ES in ``arfic tune`` (numpy's 
 ``arfic check`` go through OpenBLAS, which picks its kernels by CPU (and splits long sums across
 as many threads as there are cores), and through numpy's loops, which dispatch to AVX2 and AVX-512
 versions that round differently.  Both choices are made once, when numpy loads, from the
-environment.  :func:`pin` sets the generic ones, keeping any a user set; the ``arfic`` command and
+environment.  :func:`pin` sets the generic ones, over any the environment had; the ``arfic`` command and
 the test suite call it before anything imports numpy.  This module imports nothing but the
 standard library.
 """
@@ -36,13 +36,11 @@ def _wanted() -> dict[str, str]:
     return {**_BLAS, "NPY_DISABLE_CPU_FEATURES": _NUMPY_DISPATCH} if (major, minor) >= (2, 4) else dict(_BLAS)
 
 
-def pin(force: bool = False) -> bool:
-    """Set the generic choices in ``os.environ`` (each one the user has not set; ``force``: every one) if
-    numpy has not loaded yet; return whether the process now has them (see :func:`state`)."""
+def pin() -> bool:
+    """Set the generic choices in ``os.environ`` (over any the environment had: the numbers must not depend
+    on them either) if numpy has not loaded yet; return whether the process now has them (:func:`state`)."""
     if "numpy" not in sys.modules:
-        for k, v in _wanted().items():
-            if force or k not in os.environ:
-                os.environ[k] = v
+        os.environ.update(_wanted())
     return state()["pinned"]
 
 
